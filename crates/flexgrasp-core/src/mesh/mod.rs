@@ -28,6 +28,31 @@ pub use load::{LoadOptions, LoadedMesh, MeshError, MeshFormat};
 
 use crate::math::Pose;
 
+/// Why a preprocessing step (decimation, subdivision, convex hull) could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PreprocessError {
+    /// The decimation ratio must be in (0, 1].
+    #[error("decimation ratio {ratio} is outside (0, 1]: give the fraction of faces to keep, e.g. 0.1")]
+    InvalidRatio {
+        /// The ratio given.
+        ratio: f32,
+    },
+    /// The result would exceed the face cap.
+    #[error("the result would have {faces} faces, more than the limit of {max}")]
+    TooManyFaces {
+        /// Faces the result would have.
+        faces: usize,
+        /// The cap.
+        max: usize,
+    },
+    /// The convex hull could not be built (e.g. all points coplanar).
+    #[error("convex hull failed: {reason}")]
+    Hull {
+        /// What went wrong.
+        reason: String,
+    },
+}
+
 /// How many face indices a warning lists before it only counts.
 pub const WARNING_MAX_LISTED: usize = 5;
 
