@@ -1,11 +1,514 @@
-//! OBJ loader.
-use super::{LoadOptions, LoadedMesh, MeshError};
+//! Wavefront OBJ (+ MTL) loading through `tobj`, with line-accurate errors.
+//!
+//! `tobj` does the parsing (objects and groups merged, polygons fan-triangulated, `usemtl` per
+//! face group, `v x y z r g b` vertex colours). Before handing it the text we check every face
+//! line ourselves — vertex count, index syntax and range — so a bad file gets an error naming its
+//! line and face, and `tobj` never sees an index it could overflow on.
 
-/// Loads OBJ bytes.
+use std::cell::RefCell;
+use std::io::Cursor;
+
+use glam::Vec3;
+
+use super::{LoadOptions, LoadedMesh, MeshError, MeshFormat, MtlFile};
+use crate::mesh::{DEFAULT_MESH_COLOR, MeshWarning, RawMesh, Rgba, TriangleMesh};
+
+const FORMAT: MeshFormat = MeshFormat::Obj;
+
+/// Loads OBJ bytes. `mtl_files` are the material libraries the user supplied with it: the one
+/// whose name matches the OBJ's `mtllib` is used, or the only one given when none matches. A
+/// missing or unreadable MTL is a warning (geometry loads with the default colour), not an error.
 pub fn load_obj(
-    _bytes: &[u8],
-    _mtl_files: &[super::MtlFile<'_>],
-    _options: &LoadOptions,
+    bytes: &[u8],
+    mtl_files: &[MtlFile<'_>],
+    options: &LoadOptions,
 ) -> Result<LoadedMesh, MeshError> {
-    todo!()
+    let text = String::from_utf8_lossy(bytes);
+    let scan = scan_lines(&text, options)?;
+    if scan.faces == 0 {
+        return Err(if scan.vertices == 0 {
+            MeshError::NotAMesh {
+                format: FORMAT,
+                reason: "no 'v' vertex or 'f' face lines found".to_owned(),
+            }
+        } else {
+            MeshError::Empty {
+                format: Some(FORMAT),
+            }
+        });
+    }
+
+    let requested = RefCell::new(Vec::<(String, Option<String>)>::new());
+    let material_loader = |path: &std::path::Path| {
+        let wanted = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let found = mtl_files
+            .iter()
+            .find(|m| file_name(m.name).eq_ignore_ascii_case(&wanted))
+            .or(if mtl_files.len() == 1 {
+                mtl_files.first()
+            } else {
+                None
+            });
+        let result = match found {
+            Some(mtl) => tobj::load_mtl_buf(&mut Cursor::new(mtl.bytes)).map_err(|e| e.to_string()),
+            None => Err("not supplied (select the MTL file together with the OBJ)".to_owned()),
+        };
+        requested
+            .borrow_mut()
+            .push((wanted, result.as_ref().err().cloned()));
+        result.map_err(|_| tobj::LoadError::OpenFileFailed)
+    };
+    let tobj_options = tobj::LoadOptions {
+        single_index: false,
+        triangulate: true,
+        ignore_points: true,
+        ignore_lines: true,
+        ..Default::default()
+    };
+    let (models, materials) = tobj::load_obj_buf(
+        &mut Cursor::new(text.as_bytes()),
+        &tobj_options,
+        material_loader,
+    )
+    .map_err(|error| diagnose(&text, error))?;
+
+    let mut warnings = Vec::new();
+    for (name, error) in requested.into_inner() {
+        if let Some(reason) = error {
+            warnings.push(MeshWarning::MaterialLibraryUnreadable { name, reason });
+        }
+    }
+    if scan.mtllib_lines == 0 && !mtl_files.is_empty() {
+        warnings.push(MeshWarning::Other {
+            message:
+                "the OBJ names no material library (no 'mtllib' line); the given MTL was not used"
+                    .to_owned(),
+        });
+    }
+    let materials = materials.unwrap_or_default();
+
+    let mut raw = RawMesh::default();
+    for model in &models {
+        let mesh = &model.mesh;
+        let base = raw.positions.len() as u32;
+        raw.positions.extend(
+            mesh.positions
+                .chunks_exact(3)
+                .map(|p| Vec3::new(p[0], p[1], p[2])),
+        );
+        let material_color = match mesh.material_id {
+            Some(id) => match materials.get(id) {
+                Some(material) => material
+                    .diffuse
+                    .map(|[r, g, b]| Rgba([r, g, b, material.dissolve.unwrap_or(1.0)]).clamped()),
+                None => None,
+            },
+            None => None,
+        };
+        if mesh.material_id.is_some() && material_color.is_none() && !materials.is_empty() {
+            warnings.push(MeshWarning::UnknownMaterial {
+                group: model.name.clone(),
+            });
+        }
+        let vertex_colors = &mesh.vertex_color;
+        for triangle in mesh.indices.chunks_exact(3) {
+            let color = if vertex_colors.len() == mesh.positions.len() {
+                average_vertex_color(vertex_colors, triangle)
+            } else {
+                material_color.unwrap_or(DEFAULT_MESH_COLOR)
+            };
+            raw.triangles
+                .push([triangle[0] + base, triangle[1] + base, triangle[2] + base]);
+            raw.colors.push(color);
+        }
+    }
+    if raw.triangles.len() > options.max_faces {
+        return Err(MeshError::TooManyFaces {
+            format: Some(FORMAT),
+            faces: raw.triangles.len(),
+            max: options.max_faces,
+        });
+    }
+    if raw.positions.iter().any(|p| !p.is_finite()) {
+        return Err(first_non_finite_vertex(&text));
+    }
+    let (mesh, mut build_warnings) =
+        TriangleMesh::from_raw(raw).map_err(|e| e.with_format(FORMAT))?;
+    warnings.append(&mut build_warnings);
+    Ok(LoadedMesh { mesh, warnings })
+}
+
+fn file_name(path: &str) -> &str {
+    path.rsplit(['/', '\\']).next().unwrap_or(path)
+}
+
+fn average_vertex_color(vertex_colors: &[f32], triangle: &[u32]) -> Rgba {
+    let mut sum = [0.0f32; 3];
+    for &v in triangle {
+        let v = v as usize * 3;
+        for (channel, s) in sum.iter_mut().enumerate() {
+            *s += vertex_colors.get(v + channel).copied().unwrap_or(0.0);
+        }
+    }
+    Rgba::rgb(sum[0] / 3.0, sum[1] / 3.0, sum[2] / 3.0).clamped()
+}
+
+/// What the line scan found.
+struct Scan {
+    vertices: usize,
+    faces: usize,
+    mtllib_lines: usize,
+}
+
+/// Checks the face lines (so `tobj` only sees valid indices) and the face cap.
+fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
+    // First pass: totals, since positive indices may refer to vertices defined later.
+    let mut total_vertices = 0usize;
+    let mut face_lines = 0usize;
+    for line in text.lines() {
+        let line = line.trim_start();
+        if line.starts_with("v ") || line.starts_with("v\t") {
+            total_vertices += 1;
+        } else if line.starts_with("f ") || line.starts_with("f\t") {
+            face_lines += 1;
+        }
+    }
+    if face_lines > options.max_faces {
+        return Err(MeshError::TooManyFaces {
+            format: Some(FORMAT),
+            faces: face_lines,
+            max: options.max_faces,
+        });
+    }
+
+    let mut vertices_so_far = 0usize;
+    let mut face = 0usize;
+    let mut triangles = 0usize;
+    let mut mtllib_lines = 0usize;
+    for (line_index, line) in text.lines().enumerate() {
+        let line_number = line_index + 1;
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => vertices_so_far += 1,
+            Some("mtllib") => mtllib_lines += 1,
+            Some("f") => {
+                let mut corners = 0usize;
+                for word in words {
+                    corners += 1;
+                    let index_text = word.split('/').next().unwrap_or_default();
+                    let index: i64 = index_text.parse().map_err(|_| MeshError::Parse {
+                        format: FORMAT,
+                        line: line_number,
+                        message: format!("face {face}: '{word}' is not a vertex index"),
+                    })?;
+                    let resolved = if index > 0 {
+                        Some(index - 1).filter(|&i| (i as usize) < total_vertices)
+                    } else if index < 0 {
+                        (vertices_so_far as i64)
+                            .checked_add(index)
+                            .filter(|&i| i >= 0)
+                    } else {
+                        None
+                    };
+                    if resolved.is_none() {
+                        return Err(MeshError::IndexOutOfRange {
+                            format: Some(FORMAT),
+                            line: Some(line_number),
+                            face,
+                            index: if index > 0 { index - 1 } else { index },
+                            vertex_count: total_vertices,
+                        });
+                    }
+                    // Texture and normal indices are not used, but tobj parses them too.
+                    for other in word.split('/').skip(1).filter(|s| !s.is_empty()) {
+                        if other
+                            .parse::<i64>()
+                            .map(|i| i.checked_abs().is_none())
+                            .unwrap_or(true)
+                        {
+                            return Err(MeshError::Parse {
+                                format: FORMAT,
+                                line: line_number,
+                                message: format!(
+                                    "face {face}: '{word}' has an invalid texture or normal index"
+                                ),
+                            });
+                        }
+                    }
+                    if word.split('/').count() > 3 {
+                        return Err(MeshError::Parse {
+                            format: FORMAT,
+                            line: line_number,
+                            message: format!(
+                                "face {face}: '{word}' has more than three '/'-separated indices"
+                            ),
+                        });
+                    }
+                }
+                if corners < 3 {
+                    return Err(MeshError::Parse {
+                        format: FORMAT,
+                        line: line_number,
+                        message: format!(
+                            "face {face} has {corners} corner(s); a face needs at least 3"
+                        ),
+                    });
+                }
+                triangles += corners - 2;
+                if triangles > options.max_faces {
+                    return Err(MeshError::TooManyFaces {
+                        format: Some(FORMAT),
+                        faces: triangles,
+                        max: options.max_faces,
+                    });
+                }
+                face += 1;
+            }
+            _ => {}
+        }
+    }
+    Ok(Scan {
+        vertices: total_vertices,
+        faces: face,
+        mtllib_lines,
+    })
+}
+
+/// Turns a `tobj` error into one naming the offending line, by finding the first line of the kind
+/// the error is about that fails to parse.
+fn diagnose(text: &str, error: tobj::LoadError) -> MeshError {
+    use tobj::LoadError as E;
+    let keyword: &[&str] = match error {
+        E::PositionParseError | E::ColorParseError | E::ScalingByZeroError => &["v"],
+        E::NormalParseError => &["vn"],
+        E::TexcoordParseError => &["vt"],
+        E::FaceParseError | E::InvalidPolygon | E::FaceVertexOutOfBounds => &["f"],
+        E::FaceTexCoordOutOfBounds => &["f", "vt"],
+        E::FaceNormalOutOfBounds => &["f", "vn"],
+        E::FaceColorOutOfBounds => {
+            return MeshError::Parse {
+                format: FORMAT,
+                line: first_vertex_line_without_color(text).unwrap_or(1),
+                message: "some vertices have colours ('v x y z r g b') and others do not"
+                    .to_owned(),
+            };
+        }
+        E::MaterialParseError | E::InvalidObjectName => &["usemtl", "newmtl", "o", "g"],
+        _ => &[],
+    };
+    if matches!(error, E::PositionParseError | E::ColorParseError) {
+        if let Some(found) = first_bad_number_line(text, "v", 3) {
+            return found;
+        }
+    }
+    if matches!(error, E::NormalParseError) {
+        if let Some(found) = first_bad_number_line(text, "vn", 3) {
+            return found;
+        }
+    }
+    if matches!(error, E::TexcoordParseError) {
+        if let Some(found) = first_bad_number_line(text, "vt", 1) {
+            return found;
+        }
+    }
+    let line = text.lines().position(|l| {
+        l.split_whitespace()
+            .next()
+            .is_some_and(|w| keyword.contains(&w))
+    });
+    match (line, error) {
+        (_, E::ReadError) => MeshError::NotAMesh {
+            format: FORMAT,
+            reason: "the text could not be read".to_owned(),
+        },
+        (Some(line), error) => MeshError::Parse {
+            format: FORMAT,
+            line: line + 1,
+            message: error.to_string(),
+        },
+        (None, error) => MeshError::NotAMesh {
+            format: FORMAT,
+            reason: error.to_string(),
+        },
+    }
+}
+
+/// The first line starting with `keyword` whose first `count` numbers do not parse, or are not
+/// finite.
+fn first_bad_number_line(text: &str, keyword: &str, count: usize) -> Option<MeshError> {
+    let mut vertex = 0usize;
+    for (index, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if words.next() != Some(keyword) {
+            continue;
+        }
+        let numbers: Vec<&str> = words.collect();
+        let parsed: Vec<Option<f32>> = numbers.iter().map(|w| w.parse::<f32>().ok()).collect();
+        if numbers.len() < count || parsed.iter().any(Option::is_none) {
+            return Some(MeshError::Parse {
+                format: FORMAT,
+                line: index + 1,
+                message: format!(
+                    "'{keyword}' line {vertex} needs {count} or more numbers, found '{}'",
+                    numbers.join(" ")
+                ),
+            });
+        }
+        if parsed.iter().flatten().any(|x| !x.is_finite()) && keyword == "v" {
+            return Some(MeshError::NonFinite {
+                format: Some(FORMAT),
+                line: Some(index + 1),
+                vertex,
+            });
+        }
+        vertex += 1;
+    }
+    None
+}
+
+fn first_non_finite_vertex(text: &str) -> MeshError {
+    first_bad_number_line(text, "v", 3).unwrap_or(MeshError::NonFinite {
+        format: Some(FORMAT),
+        line: None,
+        vertex: 0,
+    })
+}
+
+fn first_vertex_line_without_color(text: &str) -> Option<usize> {
+    text.lines()
+        .position(|l| {
+            let mut words = l.split_whitespace();
+            words.next() == Some("v") && words.count() < 6
+        })
+        .map(|i| i + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> Result<LoadedMesh, MeshError> {
+        load_obj(text.as_bytes(), &[], &LoadOptions::default())
+    }
+
+    const QUAD_MTL: &str = "newmtl body\nKd 0.2 0.4 0.6\nnewmtl fragile\nKd 1 0 0\n";
+    const QUADS: &str = "mtllib quads.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\n\
+                         o first\nusemtl body\nf 1 2 3 4\ng second\nusemtl fragile\nf 1 2 6 5\n";
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn groups_merge_polygons_triangulate_and_materials_colour_faces() {
+        let mtl = [MtlFile {
+            name: "some/dir/quads.mtl",
+            bytes: QUAD_MTL.as_bytes(),
+        }];
+        let loaded = load_obj(QUADS.as_bytes(), &mtl, &LoadOptions::default()).expect("loads");
+        assert!(loaded.warnings.is_empty(), "{:?}", loaded.warnings);
+        let mesh = loaded.mesh;
+        assert_eq!(mesh.face_count(), 4);
+        assert_eq!(
+            mesh.vertex_count(),
+            6,
+            "shared vertices are welded across groups"
+        );
+        assert_eq!(mesh.forbidden(), &[false, false, true, true]);
+        assert_eq!(mesh.colors()[0], Rgba::rgb(0.2, 0.4, 0.6));
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn missing_or_broken_mtl_warns_and_keeps_geometry() {
+        let loaded = load(QUADS).expect("geometry loads");
+        assert_eq!(loaded.mesh.face_count(), 4);
+        assert_eq!(loaded.mesh.forbidden_count(), 0);
+        assert!(matches!(
+            loaded.warnings.first(),
+            Some(MeshWarning::MaterialLibraryUnreadable { name, .. }) if name == "quads.mtl"
+        ));
+        let broken = [MtlFile {
+            name: "quads.mtl",
+            bytes: b"newmtl body\nKd 1 zero 0\n",
+        }];
+        let loaded =
+            load_obj(QUADS.as_bytes(), &broken, &LoadOptions::default()).expect("geometry loads");
+        assert_eq!(loaded.mesh.face_count(), 4);
+        assert!(
+            loaded
+                .warnings
+                .iter()
+                .any(|w| matches!(w, MeshWarning::MaterialLibraryUnreadable { .. }))
+        );
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn vertex_colours_make_red_faces_forbidden() {
+        let text = "v 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 0 1 0 1 0 0\nv 0 0 1 0 0 1\nf 1 2 3\nf 1 2 4\n";
+        let mesh = load(text).expect("loads").mesh;
+        assert_eq!(mesh.forbidden(), &[true, false]);
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn bad_files_name_line_and_face() {
+        let cases: &[(&str, &str)] = &[
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n",
+                "OBJ line 4: face 0 uses vertex index 3, but there are 3 vertices",
+            ),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 -7 2\n",
+                "OBJ line 5: face 1 uses vertex index -7",
+            ),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n",
+                "OBJ line 4: face 0 uses vertex index 0",
+            ),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n",
+                "OBJ line 4: face 0 has 2 corner(s)",
+            ),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 x 3\n",
+                "OBJ line 4: face 0: 'x' is not a vertex index",
+            ),
+            ("v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n", "OBJ line 2:"),
+            (
+                "v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n",
+                "OBJ line 2: vertex 1 has a coordinate that is not a finite number",
+            ),
+            ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", "OBJ: mesh has no faces"),
+            ("hello world\n", "not a OBJ mesh"),
+            ("", "not a OBJ mesh"),
+            (
+                "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n",
+                "OBJ: mesh has no faces",
+            ),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 -9223372036854775808 2\n",
+                "OBJ line 4: face 0 uses vertex index",
+            ),
+        ];
+        for (text, expected) in cases {
+            let error = load(text).expect_err(text).to_string();
+            assert!(
+                error.contains(expected),
+                "for {text:?}: got '{error}', expected '{expected}'"
+            );
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn face_cap_is_checked_before_parsing() {
+        let options = LoadOptions { max_faces: 1 };
+        let error = load_obj(QUADS.as_bytes(), &[], &options).expect_err("too many");
+        assert!(
+            matches!(error, MeshError::TooManyFaces { max: 1, .. }),
+            "{error}"
+        );
+    }
 }
