@@ -47,7 +47,8 @@ pub fn to_obj_mtl(mesh: &TriangleMesh, mtl_file_name: &str) -> ObjExport {
         })
         .collect();
 
-    let mut mtl = String::from("# flexgrasp material library; 'forbidden' (Kd 1 0 0) marks fragile faces\n");
+    let mut mtl =
+        String::from("# flexgrasp material library; 'forbidden' (Kd 1 0 0) marks fragile faces\n");
     for (name, color) in &materials {
         let [r, g, b, a] = color.0;
         let _ = write!(

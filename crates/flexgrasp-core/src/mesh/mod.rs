@@ -32,7 +32,9 @@ use crate::math::Pose;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PreprocessError {
     /// The decimation ratio must be in (0, 1].
-    #[error("decimation ratio {ratio} is outside (0, 1]: give the fraction of faces to keep, e.g. 0.1")]
+    #[error(
+        "decimation ratio {ratio} is outside (0, 1]: give the fraction of faces to keep, e.g. 0.1"
+    )]
     InvalidRatio {
         /// The ratio given.
         ratio: f32,
