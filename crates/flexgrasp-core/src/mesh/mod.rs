@@ -15,7 +15,6 @@ pub mod load;
 pub mod subdivide;
 pub mod topology;
 
-use std::collections::HashMap;
 use std::fmt;
 
 use glam::Vec3;
@@ -214,7 +213,7 @@ impl TriangleMesh {
         // Weld identical positions (bitwise, with -0.0 folded into 0.0).
         let mut remap = Vec::with_capacity(vertex_count);
         let mut welded: Vec<Vec3> = Vec::with_capacity(vertex_count);
-        let mut seen: HashMap<[u32; 3], u32> = HashMap::with_capacity(vertex_count);
+        let mut seen: crate::hash::FastHashMap<[u32; 3], u32> = crate::hash::map_with_capacity(vertex_count);
         for p in &positions {
             let key = [p.x, p.y, p.z].map(|c| (c + 0.0).to_bits());
             let next = welded.len() as u32;
@@ -230,7 +229,7 @@ impl TriangleMesh {
         let mut kept_forbidden = Vec::with_capacity(triangles.len());
         let mut degenerate = Vec::new();
         let mut duplicate = Vec::new();
-        let mut faces_seen: HashMap<[u32; 3], ()> = HashMap::with_capacity(triangles.len());
+        let mut faces_seen = crate::hash::set_with_capacity::<[u32; 3]>(triangles.len());
         for (face, triangle) in triangles.iter().enumerate() {
             let t = triangle.map(|i| remap[i as usize]);
             let [a, b, c] = t.map(|i| welded[i as usize]);
@@ -245,7 +244,7 @@ impl TriangleMesh {
             }
             let mut key = t;
             key.sort_unstable();
-            if faces_seen.insert(key, ()).is_some() {
+            if !faces_seen.insert(key) {
                 duplicate.push(face);
                 continue;
             }

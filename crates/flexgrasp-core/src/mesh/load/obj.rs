@@ -163,100 +163,22 @@ struct Scan {
     mtllib_lines: usize,
 }
 
-/// Checks the face lines (so `tobj` only sees valid indices) and the face cap.
+/// Checks the face lines (so `tobj` only sees valid indices) and the face cap, in one pass over
+/// the bytes. Positive indices may refer to vertices defined later, so they are checked against the
+/// total at the end (and the offending line found by a second pass only then).
 fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
-    // First pass: totals, since positive indices may refer to vertices defined later.
-    let mut total_vertices = 0usize;
-    let mut face_lines = 0usize;
-    for line in text.lines() {
-        let line = line.trim_start();
-        if line.starts_with("v ") || line.starts_with("v\t") {
-            total_vertices += 1;
-        } else if line.starts_with("f ") || line.starts_with("f\t") {
-            face_lines += 1;
-        }
-    }
-    if face_lines > options.max_faces {
-        return Err(MeshError::TooManyFaces {
-            format: Some(FORMAT),
-            faces: face_lines,
-            max: options.max_faces,
-        });
-    }
-
     let mut vertices_so_far = 0usize;
     let mut face = 0usize;
     let mut triangles = 0usize;
     let mut mtllib_lines = 0usize;
-    for (line_index, line) in text.lines().enumerate() {
-        let line_number = line_index + 1;
-        let mut words = line.split_whitespace();
-        match words.next() {
-            Some("v") => vertices_so_far += 1,
-            Some("mtllib") => mtllib_lines += 1,
-            Some("f") => {
-                let mut corners = 0usize;
-                for word in words {
-                    corners += 1;
-                    let index_text = word.split('/').next().unwrap_or_default();
-                    let index: i64 = index_text.parse().map_err(|_| MeshError::Parse {
-                        format: FORMAT,
-                        line: line_number,
-                        message: format!("face {face}: '{word}' is not a vertex index"),
-                    })?;
-                    let resolved = if index > 0 {
-                        Some(index - 1).filter(|&i| (i as usize) < total_vertices)
-                    } else if index < 0 {
-                        (vertices_so_far as i64)
-                            .checked_add(index)
-                            .filter(|&i| i >= 0)
-                    } else {
-                        None
-                    };
-                    if resolved.is_none() {
-                        return Err(MeshError::IndexOutOfRange {
-                            format: Some(FORMAT),
-                            line: Some(line_number),
-                            face,
-                            index: if index > 0 { index - 1 } else { index },
-                            vertex_count: total_vertices,
-                        });
-                    }
-                    // Texture and normal indices are not used, but tobj parses them too.
-                    for other in word.split('/').skip(1).filter(|s| !s.is_empty()) {
-                        if other
-                            .parse::<i64>()
-                            .map(|i| i.checked_abs().is_none())
-                            .unwrap_or(true)
-                        {
-                            return Err(MeshError::Parse {
-                                format: FORMAT,
-                                line: line_number,
-                                message: format!(
-                                    "face {face}: '{word}' has an invalid texture or normal index"
-                                ),
-                            });
-                        }
-                    }
-                    if word.split('/').count() > 3 {
-                        return Err(MeshError::Parse {
-                            format: FORMAT,
-                            line: line_number,
-                            message: format!(
-                                "face {face}: '{word}' has more than three '/'-separated indices"
-                            ),
-                        });
-                    }
-                }
-                if corners < 3 {
-                    return Err(MeshError::Parse {
-                        format: FORMAT,
-                        line: line_number,
-                        message: format!(
-                            "face {face} has {corners} corner(s); a face needs at least 3"
-                        ),
-                    });
-                }
+    let mut max_positive_index = 0i64;
+    for (line_index, line) in text.as_bytes().split(|&b| b == b'\n').enumerate() {
+        let line = trim_start(line);
+        match line {
+            [b'v', b' ' | b'\t', ..] => vertices_so_far += 1,
+            [b'f', b' ' | b'\t', rest @ ..] => {
+                let corners = check_face_line(rest, face, vertices_so_far, &mut max_positive_index)
+                    .map_err(|e| e.at_line(line_index + 1))?;
                 triangles += corners - 2;
                 if triangles > options.max_faces {
                     return Err(MeshError::TooManyFaces {
@@ -267,14 +189,142 @@ fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
                 }
                 face += 1;
             }
+            [b'f'] | [b'f', b'\r'] => {
+                return Err(MeshError::Parse {
+                    format: FORMAT,
+                    line: line_index + 1,
+                    message: format!("face {face} has 0 corner(s); a face needs at least 3"),
+                });
+            }
+            _ if line.starts_with(b"mtllib") => mtllib_lines += 1,
             _ => {}
         }
     }
+    if max_positive_index as usize > vertices_so_far {
+        return Err(first_face_beyond(text, vertices_so_far));
+    }
     Ok(Scan {
-        vertices: total_vertices,
+        vertices: vertices_so_far,
         faces: face,
         mtllib_lines,
     })
+}
+
+fn trim_start(line: &[u8]) -> &[u8] {
+    let start = line.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(line.len());
+    &line[start..]
+}
+
+/// A face-line problem before its line number is known.
+enum FaceLineError {
+    Parse(String),
+    Index { face: usize, index: i64, vertex_count: usize },
+}
+
+impl FaceLineError {
+    fn at_line(self, line: usize) -> MeshError {
+        match self {
+            FaceLineError::Parse(message) => MeshError::Parse {
+                format: FORMAT,
+                line,
+                message,
+            },
+            FaceLineError::Index {
+                face,
+                index,
+                vertex_count,
+            } => MeshError::IndexOutOfRange {
+                format: Some(FORMAT),
+                line: Some(line),
+                face,
+                index,
+                vertex_count,
+            },
+        }
+    }
+}
+
+/// Parses an optionally signed decimal integer that fits in an i64 with room to spare.
+fn parse_index(text: &[u8]) -> Option<i64> {
+    let (negative, digits) = match text {
+        [b'-', rest @ ..] => (true, rest),
+        [b'+', rest @ ..] => (false, rest),
+        _ => (false, text),
+    };
+    if digits.is_empty() || digits.len() > 15 || !digits.iter().all(u8::is_ascii_digit) {
+        return None;
+    }
+    let value = digits.iter().fold(0i64, |v, d| v * 10 + i64::from(d - b'0'));
+    Some(if negative { -value } else { value })
+}
+
+/// Checks the corners of one face line (after the `f`); returns the number of corners.
+fn check_face_line(
+    rest: &[u8],
+    face: usize,
+    vertices_so_far: usize,
+    max_positive_index: &mut i64,
+) -> Result<usize, FaceLineError> {
+    let mut corners = 0usize;
+    for word in rest.split(|b| b.is_ascii_whitespace()).filter(|w| !w.is_empty()) {
+        corners += 1;
+        let shown = || String::from_utf8_lossy(word).chars().take(40).collect::<String>();
+        let mut parts = word.split(|&b| b == b'/');
+        let index = parts
+            .next()
+            .and_then(parse_index)
+            .ok_or_else(|| FaceLineError::Parse(format!("face {face}: '{}' is not a vertex index", shown())))?;
+        let mut extra = 0;
+        for part in parts {
+            extra += 1;
+            if extra > 2 || (!part.is_empty() && parse_index(part).is_none()) {
+                return Err(FaceLineError::Parse(format!(
+                    "face {face}: '{}' is not a valid vertex/texture/normal index triple",
+                    shown()
+                )));
+            }
+        }
+        if index > 0 {
+            *max_positive_index = (*max_positive_index).max(index);
+        } else if index == 0 || (vertices_so_far as i64) + index < 0 {
+            return Err(FaceLineError::Index {
+                face,
+                index,
+                vertex_count: vertices_so_far,
+            });
+        }
+    }
+    if corners < 3 {
+        return Err(FaceLineError::Parse(format!(
+            "face {face} has {corners} corner(s); a face needs at least 3"
+        )));
+    }
+    Ok(corners)
+}
+
+/// The error for the first face line with a positive index beyond the `total` vertices.
+fn first_face_beyond(text: &str, total: usize) -> MeshError {
+    let mut face = 0usize;
+    for (line_index, line) in text.as_bytes().split(|&b| b == b'\n').enumerate() {
+        let line = trim_start(line);
+        if let [b'f', b' ' | b'\t', rest @ ..] = line {
+            let mut max = 0i64;
+            let _ = check_face_line(rest, face, usize::MAX / 4, &mut max);
+            if max as usize > total {
+                return MeshError::IndexOutOfRange {
+                    format: Some(FORMAT),
+                    line: Some(line_index + 1),
+                    face,
+                    index: max - 1,
+                    vertex_count: total,
+                };
+            }
+            face += 1;
+        }
+    }
+    MeshError::Invalid {
+        reason: "a face uses a vertex index beyond the vertex count".to_owned(),
+    }
 }
 
 /// Turns a `tobj` error into one naming the offending line, by finding the first line of the kind
@@ -489,7 +539,7 @@ mod tests {
             ),
             (
                 "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 -9223372036854775808 2\n",
-                "OBJ line 4: face 0 uses vertex index",
+                "OBJ line 4: face 0: '-9223372036854775808' is not a vertex index",
             ),
         ];
         for (text, expected) in cases {
