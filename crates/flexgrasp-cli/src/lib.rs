@@ -1,1 +1,49 @@
-//! cli
+//! The flexgrasp command-line tool: argument parsing and JSON output over `flexgrasp-core`.
+//!
+//! Each subcommand reads files, calls the core, and prints a human summary or, with `--json`,
+//! exactly one JSON object on stdout. Errors go to stderr with a non-zero exit code (see `main.rs`).
+
+mod bench;
+mod mesh_command;
+
+use std::ffi::OsString;
+use std::io::Write;
+
+use clap::{Parser, Subcommand};
+
+/// flexgrasp: robotic grasp planning, headless.
+#[derive(Debug, Parser)]
+#[command(name = "flexgrasp", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Load a mesh (OBJ + MTL, OFF, STL), optionally preprocess and export it, and summarise it.
+    Mesh(mesh_command::MeshArgs),
+    /// Run a benchmark and report timings.
+    Bench {
+        #[command(subcommand)]
+        which: bench::BenchCommand,
+    },
+}
+
+/// Runs the tool with `args` (the first being the program name), writing results to `out`.
+pub fn run<I, T>(args: I, out: &mut dyn Write) -> anyhow::Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = Cli::try_parse_from(args)?;
+    match cli.command {
+        Command::Mesh(args) => mesh_command::run(&args, out),
+        Command::Bench { which } => bench::run(&which, out),
+    }
+}
+
+/// Milliseconds since `start`, for timings in JSON.
+pub(crate) fn elapsed_ms(start: std::time::Instant) -> f64 {
+    start.elapsed().as_secs_f64() * 1e3
+}
