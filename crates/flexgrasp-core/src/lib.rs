@@ -3,8 +3,10 @@
 //! Everything here runs the same natively and in WebAssembly: no file system, no threads, no clocks.
 //! Callers hand in bytes and get typed results back; the web and CLI crates adapt it to their platform.
 
+pub mod hash;
 pub mod math;
 pub mod mesh;
+pub mod shapes;
 
 #[cfg(all(test, target_arch = "wasm32"))]
 wasm_bindgen_test::wasm_bindgen_test_configure!(run_in_browser);

@@ -66,7 +66,6 @@ pub fn load_obj(
         triangulate: true,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let (models, materials) = tobj::load_obj_buf(
         &mut Cursor::new(text.as_bytes()),
@@ -211,14 +210,21 @@ fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
 }
 
 fn trim_start(line: &[u8]) -> &[u8] {
-    let start = line.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(line.len());
+    let start = line
+        .iter()
+        .position(|b| !b.is_ascii_whitespace())
+        .unwrap_or(line.len());
     &line[start..]
 }
 
 /// A face-line problem before its line number is known.
 enum FaceLineError {
     Parse(String),
-    Index { face: usize, index: i64, vertex_count: usize },
+    Index {
+        face: usize,
+        index: i64,
+        vertex_count: usize,
+    },
 }
 
 impl FaceLineError {
@@ -254,7 +260,9 @@ fn parse_index(text: &[u8]) -> Option<i64> {
     if digits.is_empty() || digits.len() > 15 || !digits.iter().all(u8::is_ascii_digit) {
         return None;
     }
-    let value = digits.iter().fold(0i64, |v, d| v * 10 + i64::from(d - b'0'));
+    let value = digits
+        .iter()
+        .fold(0i64, |v, d| v * 10 + i64::from(d - b'0'));
     Some(if negative { -value } else { value })
 }
 
@@ -266,14 +274,21 @@ fn check_face_line(
     max_positive_index: &mut i64,
 ) -> Result<usize, FaceLineError> {
     let mut corners = 0usize;
-    for word in rest.split(|b| b.is_ascii_whitespace()).filter(|w| !w.is_empty()) {
+    for word in rest
+        .split(|b| b.is_ascii_whitespace())
+        .filter(|w| !w.is_empty())
+    {
         corners += 1;
-        let shown = || String::from_utf8_lossy(word).chars().take(40).collect::<String>();
+        let shown = || {
+            String::from_utf8_lossy(word)
+                .chars()
+                .take(40)
+                .collect::<String>()
+        };
         let mut parts = word.split(|&b| b == b'/');
-        let index = parts
-            .next()
-            .and_then(parse_index)
-            .ok_or_else(|| FaceLineError::Parse(format!("face {face}: '{}' is not a vertex index", shown())))?;
+        let index = parts.next().and_then(parse_index).ok_or_else(|| {
+            FaceLineError::Parse(format!("face {face}: '{}' is not a vertex index", shown()))
+        })?;
         let mut extra = 0;
         for part in parts {
             extra += 1;
@@ -349,20 +364,14 @@ fn diagnose(text: &str, error: tobj::LoadError) -> MeshError {
         E::MaterialParseError | E::InvalidObjectName => &["usemtl", "newmtl", "o", "g"],
         _ => &[],
     };
-    if matches!(error, E::PositionParseError | E::ColorParseError) {
-        if let Some(found) = first_bad_number_line(text, "v", 3) {
-            return found;
-        }
-    }
-    if matches!(error, E::NormalParseError) {
-        if let Some(found) = first_bad_number_line(text, "vn", 3) {
-            return found;
-        }
-    }
-    if matches!(error, E::TexcoordParseError) {
-        if let Some(found) = first_bad_number_line(text, "vt", 1) {
-            return found;
-        }
+    let bad_numbers = match error {
+        E::PositionParseError | E::ColorParseError => first_bad_number_line(text, "v", 3),
+        E::NormalParseError => first_bad_number_line(text, "vn", 3),
+        E::TexcoordParseError => first_bad_number_line(text, "vt", 1),
+        _ => None,
+    };
+    if let Some(found) = bad_numbers {
+        return found;
     }
     let line = text.lines().position(|l| {
         l.split_whitespace()

@@ -27,8 +27,7 @@ pub fn load_off(bytes: &[u8], options: &LoadOptions) -> Result<LoadedMesh, MeshE
     let (first_line, first) = lines.next().ok_or_else(|| not_off("the file is empty"))?;
     let mut words: Vec<&str> = first.split_whitespace().collect();
     let header = words.first().copied().unwrap_or_default();
-    let (vertex_colors, vertex_normals) = if header.ends_with("OFF") {
-        let prefix = &header[..header.len() - 3];
+    let (vertex_colors, vertex_normals) = if let Some(prefix) = header.strip_suffix("OFF") {
         if !prefix.chars().all(|c| matches!(c, 'C' | 'N' | 'S' | 'T')) {
             return Err(not_off(&format!("unsupported header '{header}'")));
         }
