@@ -4,10 +4,12 @@
 //! Useful for objects too complex for decimation: the hull has few, evenly spread faces. Points
 //! that cannot be on the hull are dropped first (Akl–Toussaint: everything strictly inside the
 //! polytope of the extreme points in 26 directions), then parry3d's quickhull runs on the rest.
-//! Each hull face takes the flag of the original face closest to its centroid.
+//! Quickhull runs on copies joggled by 1e-5 of the extent (qhull's `QJ`), so hull vertices lie
+//! within that of the original ones. Each hull face takes the flag of the original face closest
+//! to its centroid.
 
 use glam::Vec3;
-use parry3d::query::PointQueryWithLocation;
+use parry3d::query::{PointQuery, PointQueryWithLocation};
 use parry3d::shape::TriMesh;
 
 use super::{PreprocessError, TriangleMesh};
@@ -15,23 +17,41 @@ use super::{PreprocessError, TriangleMesh};
 /// Builds the convex hull of `mesh`, outward-facing, with inherited flags and colours.
 pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError> {
     let candidates = hull_candidates(mesh.positions());
-    let (vertices, mut triangles) = parry3d::transformation::try_convex_hull(&candidates)
-        .map_err(|e| PreprocessError::Hull {
-            reason: format!("{e:?} (the points may be coplanar or too few)"),
-        })?;
+    // Quickhull goes wrong on exactly coplanar points (subdivided or procedural meshes are full of
+    // them), so it runs on slightly joggled copies (as qhull's `QJ`). The
+    // joggled hull is checked for convexity against every candidate; a failed attempt is retried
+    // with another joggle, and the best of the attempts is kept.
+    let mut best: Option<(f32, Vec<Vec3>, Vec<Vec3>, Vec<[u32; 3]>)> = None;
+    for attempt in 0..HULL_ATTEMPTS {
+        let joggled = joggle(&candidates, attempt);
+        let (joggled_vertices, triangles) = parry3d::transformation::try_convex_hull(&joggled)
+            .map_err(|e| PreprocessError::Hull {
+                reason: format!("{e:?} (the points may be coplanar or too few)"),
+            })?;
+        let violation = max_violation(&joggled_vertices, &triangles, &joggled);
+        let better = best.as_ref().is_none_or(|(v, ..)| violation < *v);
+        if better {
+            best = Some((violation, joggled, joggled_vertices, triangles));
+        }
+        if violation <= CONVEXITY_TOLERANCE_RELATIVE * extent_of(&candidates) {
+            break;
+        }
+    }
+    let Some((_, _, joggled_vertices, mut triangles)) = best else {
+        return Err(PreprocessError::Hull {
+            reason: "no points".to_owned(),
+        });
+    };
+    // The hull keeps the joggled positions (within 1e-5 of the extent of the originals): mapping
+    // them back would fold thin faces over in exactly coplanar regions.
+    let vertices = joggled_vertices;
     if triangles.is_empty() {
         return Err(PreprocessError::Hull {
             reason: "the points are coplanar: a hull needs volume".to_owned(),
         });
     }
+    remove_slivers(&vertices, &mut triangles);
     let center = vertices.iter().copied().sum::<Vec3>() / vertices.len() as f32;
-    // parry's winding is outward already; make sure, per face, against the centroid of the hull.
-    for t in &mut triangles {
-        let [a, b, c] = t.map(|i| vertices[i as usize]);
-        if (b - a).cross(c - a).dot((a + b + c) / 3.0 - center) < 0.0 {
-            t.swap(1, 2);
-        }
-    }
     let hull_volume: f32 = triangles
         .iter()
         .map(|t| {
@@ -39,27 +59,164 @@ pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError>
             a.dot(b.cross(c)) / 6.0
         })
         .sum();
-    let extent = vertices.iter().fold(0.0f32, |m, p| m.max((*p - center).length()));
-    if hull_volume <= 1e-9 * extent.powi(3) {
+    let extent = vertices
+        .iter()
+        .fold(0.0f32, |m, p| m.max((*p - center).length()));
+    if hull_volume < 0.0 {
+        for t in &mut triangles {
+            t.swap(1, 2);
+        }
+    }
+    if hull_volume.abs() <= 1e-9 * extent.powi(3) {
         return Err(PreprocessError::Hull {
             reason: "the points are coplanar: a hull needs volume".to_owned(),
         });
     }
-    let original = TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec()).map_err(|e| {
-        PreprocessError::Hull {
-            reason: format!("could not index the original faces: {e:?}"),
+    let original =
+        TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec()).map_err(|e| {
+            PreprocessError::Hull {
+                reason: format!("could not index the original faces: {e:?}"),
+            }
+        })?;
+    // Faces around each vertex, to break ties between equally near faces (a hull face along an
+    // edge of the object is as near to both faces of that edge): among the faces sharing a vertex
+    // with the nearest one, take the nearest, preferring the one facing the same way.
+    let mut faces_of_vertex: Vec<Vec<u32>> = vec![Vec::new(); mesh.vertex_count()];
+    for (face, t) in mesh.triangles().iter().enumerate() {
+        for &v in t {
+            faces_of_vertex[v as usize].push(face as u32);
         }
-    })?;
+    }
+    let tie_m = 1e-3 * extent_of(mesh.positions());
     let mut colors = Vec::with_capacity(triangles.len());
     let mut forbidden = Vec::with_capacity(triangles.len());
     for t in &triangles {
-        let centroid = t.iter().map(|&i| vertices[i as usize]).sum::<Vec3>() / 3.0;
+        let [a, b, c] = t.map(|i| vertices[i as usize]);
+        let centroid = (a + b + c) / 3.0;
+        let hull_normal = (b - a).cross(c - a).normalize_or_zero();
         let (_, (face, _)) = original.project_local_point_and_get_location(centroid, false);
-        let nearest = (face as usize).min(mesh.face_count() - 1);
+        let face = (face as usize).min(mesh.face_count() - 1);
+        let score = |f: usize| {
+            let [p, q, r] = mesh.face_vertices(f);
+            let distance =
+                parry3d::shape::Triangle::new(p, q, r).distance_to_local_point(centroid, true);
+            let alignment = mesh.normals()[f].dot(hull_normal);
+            distance + tie_m * (1.0 - alignment)
+        };
+        let nearest = mesh.triangles()[face]
+            .iter()
+            .flat_map(|&v| faces_of_vertex[v as usize].iter().map(|&f| f as usize))
+            .min_by(|&f, &g| score(f).total_cmp(&score(g)))
+            .unwrap_or(face);
         colors.push(mesh.colors()[nearest]);
         forbidden.push(mesh.forbidden()[nearest]);
     }
-    Ok(TriangleMesh::from_clean_parts(vertices, triangles, colors, forbidden))
+    let raw = super::RawMesh {
+        positions: vertices,
+        triangles,
+        colors,
+    };
+    // Slivers the flips could not remove are dropped here rather than kept with a zero normal.
+    let (hull, _dropped) =
+        TriangleMesh::from_raw_with_flags(raw, forbidden).map_err(|e| PreprocessError::Hull {
+            reason: e.to_string(),
+        })?;
+    Ok(hull)
+}
+
+/// Whether a hull triangle has (almost) no area: quickhull leaves such slivers where points are
+/// collinear on a hull face.
+fn is_sliver(vertices: &[Vec3], t: [u32; 3]) -> bool {
+    let [a, b, c] = t.map(|i| vertices[i as usize]);
+    let longest = (b - a)
+        .length_squared()
+        .max((c - b).length_squared())
+        .max((a - c).length_squared());
+    (b - a).cross(c - a).length_squared() <= 1e-10 * longest * longest
+}
+
+/// Removes zero-area triangles by flipping their longest edge: a sliver (a, b, c) with c on the
+/// edge ab and its neighbour (b, a, d) become (c, a, d) and (b, c, d), which keeps the surface
+/// closed and consistently wound.
+fn remove_slivers(vertices: &[Vec3], triangles: &mut [[u32; 3]]) {
+    for _ in 0..triangles.len().min(10_000) {
+        let Some(sliver) = triangles.iter().position(|&t| is_sliver(vertices, t)) else {
+            return;
+        };
+        let t = triangles[sliver];
+        // Rotate so that (a, b) is the longest edge and c the vertex on it.
+        let length = |i: usize| {
+            (vertices[t[(i + 1) % 3] as usize] - vertices[t[i] as usize]).length_squared()
+        };
+        let start = (0..3)
+            .max_by(|&i, &j| length(i).total_cmp(&length(j)))
+            .unwrap_or(0);
+        let (a, b, c) = (t[start], t[(start + 1) % 3], t[(start + 2) % 3]);
+        let neighbour = triangles.iter().enumerate().find_map(|(i, n)| {
+            (0..3)
+                .find(|&k| n[k] == b && n[(k + 1) % 3] == a)
+                .map(|k| (i, n[(k + 2) % 3]))
+        });
+        let Some((other, d)) = neighbour else {
+            return;
+        };
+        if d == c {
+            return;
+        }
+        triangles[sliver] = [c, a, d];
+        triangles[other] = [b, c, d];
+    }
+}
+
+/// Relative size of the joggle: 1e-5 of the point cloud's extent (1 µm on a 10 cm object).
+const JOGGLE_RELATIVE: f32 = 1e-5;
+
+/// Quickhull attempts with different joggles before the best result is taken.
+const HULL_ATTEMPTS: u32 = 4;
+
+/// A joggled hull counts as convex when no candidate is further outside a face than this, relative
+/// to the extent.
+const CONVEXITY_TOLERANCE_RELATIVE: f32 = 1e-6;
+
+fn extent_of(points: &[Vec3]) -> f32 {
+    let (lo, hi) = points.iter().fold(
+        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    );
+    (hi - lo).max_element().max(f32::MIN_POSITIVE)
+}
+
+/// How far the furthest point lies outside any face of the hull (0 when convex and containing).
+fn max_violation(vertices: &[Vec3], triangles: &[[u32; 3]], points: &[Vec3]) -> f32 {
+    let mut worst = 0.0f32;
+    for t in triangles {
+        let [a, b, c] = t.map(|i| vertices[i as usize]);
+        let Some(normal) = (b - a).cross(c - a).try_normalize() else {
+            continue;
+        };
+        for p in points {
+            worst = worst.max(normal.dot(*p - a));
+        }
+    }
+    worst
+}
+
+/// Deterministic pseudo-random offsets of at most [`JOGGLE_RELATIVE`] × extent per coordinate;
+/// `attempt` picks another sequence.
+fn joggle(points: &[Vec3], attempt: u32) -> Vec<Vec3> {
+    let amplitude = JOGGLE_RELATIVE * extent_of(points);
+    points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let h = (i as u32)
+                .wrapping_add(1)
+                .wrapping_add(attempt.wrapping_mul(0x85eb_ca6b))
+                .wrapping_mul(0x9e37_79b9);
+            let unit = |k: u32| (h.rotate_left(k) % 2001) as f32 / 1000.0 - 1.0;
+            *p + Vec3::new(unit(0), unit(11), unit(22)) * amplitude
+        })
+        .collect()
 }
 
 /// The points that can lie on the hull: all but those strictly inside the polytope spanned by the
@@ -88,7 +245,8 @@ fn hull_candidates(points: &[Vec3]) -> Vec<Vec3> {
                 .unwrap_or(Vec3::ZERO)
         })
         .collect();
-    let Ok((inner_vertices, inner_triangles)) = parry3d::transformation::try_convex_hull(&extremes) else {
+    let Ok((inner_vertices, inner_triangles)) = parry3d::transformation::try_convex_hull(&extremes)
+    else {
         return points.to_vec();
     };
     if inner_triangles.len() < 4 {
@@ -140,18 +298,30 @@ mod tests {
         let dented = TriangleMesh::from_clean_parts(positions, triangles, colors, forbidden);
         let hull = convex_hull(&dented).expect("hull");
         assert!(edge_report(&hull).is_watertight());
-        assert!((hull.signed_volume() - 1.0).abs() < 1e-4, "volume {}", hull.signed_volume());
+        assert!(
+            (hull.signed_volume() - 1.0).abs() < 1e-4,
+            "volume {}",
+            hull.signed_volume()
+        );
         // Convex: every vertex of the original lies behind every hull face's plane.
         for (normal, centroid) in hull.normals().iter().zip(hull.centroids()) {
             for p in dented.positions() {
-                assert!(normal.dot(*p - *centroid) <= 1e-5);
+                assert!(
+                    normal.dot(*p - *centroid) <= 5e-5,
+                    "joggle is 1e-5 of the size"
+                );
             }
         }
-        // The red faces of the cube are on top (z = 1, where the dent is); the hull faces bridging
-        // the dent are red, and only those.
-        for (face, centroid) in hull.centroids().iter().enumerate() {
-            let on_red_side = centroid.z > 1.0 - 1e-5;
-            assert_eq!(hull.forbidden()[face], on_red_side, "face {face} at {centroid}");
+        // The red faces of the cube are on top (z = 1, where the dent is): hull faces facing up
+        // are red, side and bottom faces away from the top edge are not. (Faces right on an edge
+        // are as near to both sides; either flag is right there.)
+        let inside = |v: f32| v > 0.01 && v < 0.99;
+        for (face, (normal, centroid)) in hull.normals().iter().zip(hull.centroids()).enumerate() {
+            if normal.z > 0.9 && inside(centroid.x) && inside(centroid.y) {
+                assert!(hull.forbidden()[face], "top face {face} at {centroid}");
+            } else if centroid.z < 0.95 {
+                assert!(!hull.forbidden()[face], "face {face} at {centroid}");
+            }
         }
     }
 
@@ -164,6 +334,9 @@ mod tests {
             colors: vec![crate::mesh::DEFAULT_MESH_COLOR; 2],
         };
         let (flat, _) = TriangleMesh::from_raw(raw).expect("flat");
-        assert!(matches!(convex_hull(&flat), Err(PreprocessError::Hull { .. })));
+        assert!(matches!(
+            convex_hull(&flat),
+            Err(PreprocessError::Hull { .. })
+        ));
     }
 }
