@@ -21,7 +21,7 @@ pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError>
     // them), so it runs on slightly joggled copies (as qhull's `QJ`). The
     // joggled hull is checked for convexity against every candidate; a failed attempt is retried
     // with another joggle, and the best of the attempts is kept.
-    let mut best: Option<(f32, Vec<Vec3>, Vec<Vec3>, Vec<[u32; 3]>)> = None;
+    let mut best: Option<(f32, Vec<Vec3>, Vec<[u32; 3]>)> = None;
     for attempt in 0..HULL_ATTEMPTS {
         let joggled = joggle(&candidates, attempt);
         let (joggled_vertices, triangles) = parry3d::transformation::try_convex_hull(&joggled)
@@ -31,13 +31,13 @@ pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError>
         let violation = max_violation(&joggled_vertices, &triangles, &joggled);
         let better = best.as_ref().is_none_or(|(v, ..)| violation < *v);
         if better {
-            best = Some((violation, joggled, joggled_vertices, triangles));
+            best = Some((violation, joggled_vertices, triangles));
         }
         if violation <= CONVEXITY_TOLERANCE_RELATIVE * extent_of(&candidates) {
             break;
         }
     }
-    let Some((_, _, joggled_vertices, mut triangles)) = best else {
+    let Some((_, joggled_vertices, mut triangles)) = best else {
         return Err(PreprocessError::Hull {
             reason: "no points".to_owned(),
         });
