@@ -60,7 +60,11 @@ struct MeshCase {
 
 pub(crate) fn run(which: &BenchCommand, out: &mut dyn Write) -> anyhow::Result<()> {
     match which {
-        BenchCommand::Mesh { meshes, repeats, json } => {
+        BenchCommand::Mesh {
+            meshes,
+            repeats,
+            json,
+        } => {
             let folder = meshes.clone().unwrap_or_else(default_meshes_folder);
             let report = bench_mesh(&folder, (*repeats).max(1))?;
             if *json {
@@ -71,7 +75,13 @@ pub(crate) fn run(which: &BenchCommand, out: &mut dyn Write) -> anyhow::Result<(
                     writeln!(
                         out,
                         "{:>5} faces {:>7}: load+geometry {:7.2} ms | decimate 10% {:7.2} ms -> {} faces | hull {:6.2} ms -> {} faces",
-                        c.name, c.faces, c.load_geometry_ms, c.decimate_10pct_ms, c.decimated_faces, c.hull_ms, c.hull_faces
+                        c.name,
+                        c.faces,
+                        c.load_geometry_ms,
+                        c.decimate_10pct_ms,
+                        c.decimated_faces,
+                        c.hull_ms,
+                        c.hull_faces
                     )?;
                 }
             }

@@ -67,14 +67,16 @@ pub(crate) fn load_file(
     options: &LoadOptions,
 ) -> anyhow::Result<(flexgrasp_core::mesh::LoadedMesh, f64)> {
     let name = file.display().to_string();
-    let format = MeshFormat::from_file_name(&name)
-        .with_context(|| format!("{name}: unknown mesh format: expected a .obj, .off or .stl file"))?;
+    let format = MeshFormat::from_file_name(&name).with_context(|| {
+        format!("{name}: unknown mesh format: expected a .obj, .off or .stl file")
+    })?;
     let bytes = std::fs::read(file).with_context(|| format!("{name}: cannot read the file"))?;
     let mut mtl_files: Vec<(String, Vec<u8>)> = Vec::new();
     if format == MeshFormat::Obj {
         match mtl {
             Some(path) => {
-                let data = std::fs::read(path).with_context(|| format!("{}: cannot read the MTL file", path.display()))?;
+                let data = std::fs::read(path)
+                    .with_context(|| format!("{}: cannot read the MTL file", path.display()))?;
                 mtl_files.push((path.display().to_string(), data));
             }
             None => {
@@ -164,15 +166,26 @@ fn write_obj(mesh: &TriangleMesh, path: &Path) -> anyhow::Result<()> {
     };
     let mtl_name = format!("{stem}.mtl");
     let exported = export::to_obj_mtl(mesh, &mtl_name);
-    std::fs::write(path, exported.obj).with_context(|| format!("{}: cannot write", path.display()))?;
+    std::fs::write(path, exported.obj)
+        .with_context(|| format!("{}: cannot write", path.display()))?;
     let mtl_path = path.with_file_name(&mtl_name);
-    std::fs::write(&mtl_path, exported.mtl).with_context(|| format!("{}: cannot write", mtl_path.display()))?;
+    std::fs::write(&mtl_path, exported.mtl)
+        .with_context(|| format!("{}: cannot write", mtl_path.display()))?;
     Ok(())
 }
 
-fn print_summary(file: &Path, s: &MeshSummary, written: Option<&Path>, out: &mut dyn Write) -> anyhow::Result<()> {
+fn print_summary(
+    file: &Path,
+    s: &MeshSummary,
+    written: Option<&Path>,
+    out: &mut dyn Write,
+) -> anyhow::Result<()> {
     writeln!(out, "{}", file.display())?;
-    writeln!(out, "  faces:      {} ({} forbidden)", s.faces, s.forbidden_faces)?;
+    writeln!(
+        out,
+        "  faces:      {} ({} forbidden)",
+        s.faces, s.forbidden_faces
+    )?;
     writeln!(out, "  vertices:   {}", s.vertices)?;
     writeln!(
         out,
@@ -180,7 +193,11 @@ fn print_summary(file: &Path, s: &MeshSummary, written: Option<&Path>, out: &mut
         s.bbox_m[0], s.bbox_m[1], s.bbox_m[2]
     )?;
     writeln!(out, "  area:       {:.6} m²", s.area_m2)?;
-    writeln!(out, "  watertight: {}", if s.watertight { "yes" } else { "no" })?;
+    writeln!(
+        out,
+        "  watertight: {}",
+        if s.watertight { "yes" } else { "no" }
+    )?;
     writeln!(
         out,
         "  time:       load {:.1} ms, preprocess {:.1} ms",

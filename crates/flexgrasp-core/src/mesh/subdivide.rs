@@ -9,18 +9,26 @@ use glam::Vec3;
 use super::{PreprocessError, TriangleMesh};
 
 /// Subdivides `levels` times (0 returns a copy). Refuses results over `max_faces` faces.
-pub fn subdivide(mesh: &TriangleMesh, levels: u32, max_faces: usize) -> Result<TriangleMesh, PreprocessError> {
+pub fn subdivide(
+    mesh: &TriangleMesh,
+    levels: u32,
+    max_faces: usize,
+) -> Result<TriangleMesh, PreprocessError> {
     let factor = 4usize.checked_pow(levels).unwrap_or(usize::MAX);
     let faces = mesh.face_count().saturating_mul(factor);
     if faces > max_faces {
-        return Err(PreprocessError::TooManyFaces { faces, max: max_faces });
+        return Err(PreprocessError::TooManyFaces {
+            faces,
+            max: max_faces,
+        });
     }
     let mut positions = mesh.positions().to_vec();
     let mut triangles = mesh.triangles().to_vec();
     let mut colors = mesh.colors().to_vec();
     let mut forbidden = mesh.forbidden().to_vec();
     for _ in 0..levels {
-        let mut midpoints: crate::hash::FastHashMap<(u32, u32), u32> = crate::hash::map_with_capacity(triangles.len() * 3 / 2);
+        let mut midpoints: crate::hash::FastHashMap<(u32, u32), u32> =
+            crate::hash::map_with_capacity(triangles.len() * 3 / 2);
         let mut midpoint = |a: u32, b: u32, positions: &mut Vec<Vec3>| {
             let key = (a.min(b), a.max(b));
             *midpoints.entry(key).or_insert_with(|| {
@@ -43,7 +51,9 @@ pub fn subdivide(mesh: &TriangleMesh, levels: u32, max_faces: usize) -> Result<T
         colors = next_colors;
         forbidden = next_forbidden;
     }
-    Ok(TriangleMesh::from_clean_parts(positions, triangles, colors, forbidden))
+    Ok(TriangleMesh::from_clean_parts(
+        positions, triangles, colors, forbidden,
+    ))
 }
 
 #[cfg(test)]

@@ -23,7 +23,10 @@ pub struct EdgeReport {
 impl EdgeReport {
     /// Every edge is shared by exactly two consistently oriented faces.
     pub fn is_watertight(&self) -> bool {
-        self.edges > 0 && self.boundary_edges == 0 && self.nonmanifold_edges == 0 && self.inconsistent_edges == 0
+        self.edges > 0
+            && self.boundary_edges == 0
+            && self.nonmanifold_edges == 0
+            && self.inconsistent_edges == 0
     }
 }
 
