@@ -53,7 +53,9 @@ pub fn load_off(bytes: &[u8], options: &LoadOptions) -> Result<LoadedMesh, MeshE
     let parse_count = |i: usize, what: &str| -> Result<usize, MeshError> {
         counts
             .get(i)
-            .and_then(|w| w.parse::<usize>().ok())
+            .and_then(|w| w.parse::<u64>().ok())
+            // Saturate (wasm's usize is 32 bits): a huge count then fails the cap or size check.
+            .map(|n| usize::try_from(n).unwrap_or(usize::MAX))
             .ok_or_else(|| MeshError::Parse {
                 format: FORMAT,
                 line: counts_line,
