@@ -3,8 +3,9 @@
 //! `tobj` does the parsing (objects and groups merged, polygons fan-triangulated, `usemtl` per
 //! face group, `v x y z r g b` vertex colours). Before handing it the text we check every face
 //! line ourselves — vertex count, index syntax and range — so a bad file gets an error naming its
-//! line and face, and `tobj` never sees an index it could overflow on.
+//! line and face, and `tobj` never sees an index it could overflow on. Polylines (`l`) are skipped.
 
+use std::borrow::Cow;
 use std::cell::RefCell;
 use std::io::Cursor;
 
@@ -53,7 +54,9 @@ pub fn load_obj(
                 None
             });
         let result = match found {
-            Some(mtl) => tobj::load_mtl_buf(&mut Cursor::new(mtl.bytes)).map_err(|e| e.to_string()),
+            Some(mtl) => check_mtl(mtl.bytes).and_then(|()| {
+                tobj::load_mtl_buf(&mut Cursor::new(mtl.bytes)).map_err(|e| e.to_string())
+            }),
             None => Err("not supplied (select the MTL file together with the OBJ)".to_owned()),
         };
         requested
@@ -67,8 +70,19 @@ pub fn load_obj(
         ignore_points: true,
         ignore_lines: true,
     };
+    // Polylines are not surfaces; `tobj` would read an `l` line of 3 or more points as a face, so
+    // its keyword becomes a comment (same length, so line numbers and offsets stay).
+    let tobj_text = if scan.polylines.is_empty() {
+        Cow::Borrowed(text.as_ref())
+    } else {
+        let mut hidden = text.to_string();
+        for &at in &scan.polylines {
+            hidden.replace_range(at..at + 1, "#");
+        }
+        Cow::Owned(hidden)
+    };
     let (models, materials) = tobj::load_obj_buf(
-        &mut Cursor::new(text.as_bytes()),
+        &mut Cursor::new(tobj_text.as_bytes()),
         &tobj_options,
         material_loader,
     )
@@ -140,6 +154,25 @@ pub fn load_obj(
     Ok(LoadedMesh { mesh, warnings })
 }
 
+/// Rejects MTL text `tobj` would panic on: a colour line (`Ka`, `Kd`, `Ks`, `Ke`) with fewer than
+/// three values (`tobj` collects them into a `[f32; 3]` with `unwrap`). Lines are split as `tobj`
+/// splits them.
+fn check_mtl(bytes: &[u8]) -> Result<(), String> {
+    for (index, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let line = String::from_utf8_lossy(line);
+        let mut words = line.split_whitespace();
+        if let Some(keyword @ ("Ka" | "Kd" | "Ks" | "Ke")) = words.next()
+            && words.take(3).count() < 3
+        {
+            return Err(format!(
+                "line {}: '{keyword}' needs three numbers (r g b)",
+                index + 1
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn file_name(path: &str) -> &str {
     path.rsplit(['/', '\\']).next().unwrap_or(path)
 }
@@ -160,23 +193,45 @@ struct Scan {
     vertices: usize,
     faces: usize,
     mtllib_lines: usize,
+    /// Byte offsets of the `l` keyword of polyline lines, which are not surfaces: they are hidden
+    /// from `tobj` (which would turn an `l` line of 3 or more points into a face).
+    polylines: Vec<usize>,
+}
+
+/// One kind of indexed data a face corner refers to: `v` (0), `vt` (1) or `vn` (2).
+#[derive(Default)]
+struct Indexed {
+    /// Elements defined so far (all of them at the end of the scan).
+    count: usize,
+    /// The largest positive (1-based) index used, with its line and face.
+    max_positive: (i64, usize, usize),
+    /// The first zero index or relative index reaching before the first element:
+    /// (index, line, face, elements defined at that line).
+    first_bad: Option<(i64, usize, usize, usize)>,
 }
 
 /// Checks the face lines (so `tobj` only sees valid indices) and the face cap, in one pass over
-/// the bytes. Positive indices may refer to vertices defined later, so they are checked against the
-/// total at the end (and the offending line found by a second pass only then).
+/// the text. Lines are split into words exactly as `tobj` does (`\n`, then Unicode whitespace), so
+/// every line `tobj` reads as a face is checked here. Positive indices may refer to vertices
+/// defined later, so they are checked against the total at the end (and the offending line found
+/// by a second pass only then).
 fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
-    let mut vertices_so_far = 0usize;
+    let mut indexed: [Indexed; 3] = Default::default();
     let mut face = 0usize;
     let mut triangles = 0usize;
     let mut mtllib_lines = 0usize;
-    let mut max_positive_index = 0i64;
-    for (line_index, line) in text.as_bytes().split(|&b| b == b'\n').enumerate() {
-        let line = trim_start(line);
-        match line {
-            [b'v', b' ' | b'\t', ..] => vertices_so_far += 1,
-            [b'f', b' ' | b'\t', rest @ ..] => {
-                let corners = check_face_line(rest, face, vertices_so_far, &mut max_positive_index)
+    let mut polylines = Vec::new();
+    let mut line_start = 0usize;
+    for (line_index, line) in text.split('\n').enumerate() {
+        let keyword_at = line_start + (line.len() - line.trim_start().len());
+        line_start += line.len() + 1;
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => indexed[0].count += 1,
+            Some("vt") => indexed[1].count += 1,
+            Some("vn") => indexed[2].count += 1,
+            Some("f") => {
+                let corners = check_face_line(words, face, line_index + 1, &mut indexed)
                     .map_err(|e| e.at_line(line_index + 1))?;
                 triangles += corners - 2;
                 if triangles > options.max_faces {
@@ -188,33 +243,44 @@ fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
                 }
                 face += 1;
             }
-            [b'f'] | [b'f', b'\r'] => {
-                return Err(MeshError::Parse {
-                    format: FORMAT,
-                    line: line_index + 1,
-                    message: format!("face {face} has 0 corner(s); a face needs at least 3"),
-                });
-            }
-            _ if line.starts_with(b"mtllib") => mtllib_lines += 1,
+            Some("l") => polylines.push(keyword_at),
+            Some("mtllib") => mtllib_lines += 1,
             _ => {}
         }
     }
-    if max_positive_index as usize > vertices_so_far {
-        return Err(first_face_beyond(text, vertices_so_far));
+    let [vertices, texcoords, normals] = &indexed;
+    if vertices.max_positive.0 > vertices.count as i64 {
+        return Err(first_face_beyond(text, vertices.count));
+    }
+    // `tobj` ignores texture and normal indices when the file has no `vt` / `vn` at all.
+    for (data, what, keyword) in [
+        (texcoords, "texture coordinate", "vt"),
+        (normals, "normal", "vn"),
+    ] {
+        if data.count == 0 {
+            continue;
+        }
+        let bad = data.first_bad.or_else(|| {
+            let (index, line, face) = data.max_positive;
+            (index > data.count as i64).then_some((index, line, face, data.count))
+        });
+        if let Some((index, line, face, count)) = bad {
+            return Err(MeshError::Parse {
+                format: FORMAT,
+                line,
+                message: format!(
+                    "face {face} uses {what} index {index}, but there are {count} '{keyword}' lines \
+                     (indices start at 1, negative ones count back from the last)"
+                ),
+            });
+        }
     }
     Ok(Scan {
-        vertices: vertices_so_far,
+        vertices: vertices.count,
         faces: face,
         mtllib_lines,
+        polylines,
     })
-}
-
-fn trim_start(line: &[u8]) -> &[u8] {
-    let start = line
-        .iter()
-        .position(|b| !b.is_ascii_whitespace())
-        .unwrap_or(line.len());
-    &line[start..]
 }
 
 /// A face-line problem before its line number is known.
@@ -251,7 +317,8 @@ impl FaceLineError {
 }
 
 /// Parses an optionally signed decimal integer that fits in an i64 with room to spare.
-fn parse_index(text: &[u8]) -> Option<i64> {
+fn parse_index(text: &str) -> Option<i64> {
+    let text = text.as_bytes();
     let (negative, digits) = match text {
         [b'-', rest @ ..] => (true, rest),
         [b'+', rest @ ..] => (false, rest),
@@ -266,47 +333,54 @@ fn parse_index(text: &[u8]) -> Option<i64> {
     Some(if negative { -value } else { value })
 }
 
-/// Checks the corners of one face line (after the `f`); returns the number of corners.
+/// Checks the corners of one face line (the words after the `f`); returns the number of corners.
+/// Vertex indices that are zero or reach before the first vertex are errors right away; texture
+/// and normal ones are recorded in `indexed` and judged at the end of the scan.
 fn check_face_line(
-    rest: &[u8],
+    words: std::str::SplitWhitespace<'_>,
     face: usize,
-    vertices_so_far: usize,
-    max_positive_index: &mut i64,
+    line: usize,
+    indexed: &mut [Indexed; 3],
 ) -> Result<usize, FaceLineError> {
     let mut corners = 0usize;
-    for word in rest
-        .split(|b| b.is_ascii_whitespace())
-        .filter(|w| !w.is_empty())
-    {
+    for word in words {
         corners += 1;
-        let shown = || {
-            String::from_utf8_lossy(word)
-                .chars()
-                .take(40)
-                .collect::<String>()
-        };
-        let mut parts = word.split(|&b| b == b'/');
+        let shown = || word.chars().take(40).collect::<String>();
+        let mut parts = word.split('/');
         let index = parts.next().and_then(parse_index).ok_or_else(|| {
             FaceLineError::Parse(format!("face {face}: '{}' is not a vertex index", shown()))
         })?;
-        let mut extra = 0;
-        for part in parts {
-            extra += 1;
-            if extra > 2 || (!part.is_empty() && parse_index(part).is_none()) {
-                return Err(FaceLineError::Parse(format!(
-                    "face {face}: '{}' is not a valid vertex/texture/normal index triple",
-                    shown()
-                )));
-            }
-        }
+        let vertices = &mut indexed[0];
         if index > 0 {
-            *max_positive_index = (*max_positive_index).max(index);
-        } else if index == 0 || (vertices_so_far as i64) + index < 0 {
+            if index > vertices.max_positive.0 {
+                vertices.max_positive = (index, line, face);
+            }
+        } else if index == 0 || (vertices.count as i64) + index < 0 {
             return Err(FaceLineError::Index {
                 face,
                 index,
-                vertex_count: vertices_so_far,
+                vertex_count: vertices.count,
             });
+        }
+        for (kind, part) in parts.enumerate() {
+            let not_a_triple = || {
+                FaceLineError::Parse(format!(
+                    "face {face}: '{}' is not a valid vertex/texture/normal index triple",
+                    shown()
+                ))
+            };
+            let data = indexed.get_mut(kind + 1).ok_or_else(not_a_triple)?;
+            if part.is_empty() {
+                continue;
+            }
+            let index = parse_index(part).ok_or_else(not_a_triple)?;
+            if index > 0 {
+                if index > data.max_positive.0 {
+                    data.max_positive = (index, line, face);
+                }
+            } else if (index == 0 || (data.count as i64) + index < 0) && data.first_bad.is_none() {
+                data.first_bad = Some((index, line, face, data.count));
+            }
         }
     }
     if corners < 3 {
@@ -320,12 +394,14 @@ fn check_face_line(
 /// The error for the first face line with a positive index beyond the `total` vertices.
 fn first_face_beyond(text: &str, total: usize) -> MeshError {
     let mut face = 0usize;
-    for (line_index, line) in text.as_bytes().split(|&b| b == b'\n').enumerate() {
-        let line = trim_start(line);
-        if let [b'f', b' ' | b'\t', rest @ ..] = line {
-            let mut max = 0i64;
-            let _ = check_face_line(rest, face, usize::MAX / 4, &mut max);
-            if max as usize > total {
+    for (line_index, line) in text.split('\n').enumerate() {
+        let mut words = line.split_whitespace();
+        if words.next() == Some("f") {
+            let mut indexed: [Indexed; 3] = Default::default();
+            indexed[0].count = usize::MAX / 4;
+            let _ = check_face_line(words, face, line_index + 1, &mut indexed);
+            let max = indexed[0].max_positive.0;
+            if max > total as i64 {
                 return MeshError::IndexOutOfRange {
                     format: Some(FORMAT),
                     line: Some(line_index + 1),
@@ -569,5 +645,87 @@ mod tests {
             matches!(error, MeshError::TooManyFaces { max: 1, .. }),
             "{error}"
         );
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn mtl_colour_line_with_too_few_values_is_a_warning_not_a_panic() {
+        // Fuzz find (load_obj, minimised): `tobj` unwraps `Ke` / `Kd` values into a [f32; 3].
+        let mtl = [MtlFile {
+            name: "x.mtl",
+            bytes: b"Ke",
+        }];
+        let error = load_obj(
+            b"mtllib\nv \nf 2 3 3\nv \nv ",
+            &mtl,
+            &LoadOptions::default(),
+        )
+        .expect_err("'v' lines without numbers");
+        assert!(matches!(error, MeshError::Parse { line: 2, .. }), "{error}");
+
+        let mtl = [MtlFile {
+            name: "quads.mtl",
+            bytes: b"newmtl body\nKd 0.2 0.4\n",
+        }];
+        let loaded = load_obj(QUADS.as_bytes(), &mtl, &LoadOptions::default()).expect("loads");
+        assert_eq!(loaded.mesh.face_count(), 4);
+        assert!(
+            loaded.warnings.iter().any(|w| matches!(
+                w,
+                MeshWarning::MaterialLibraryUnreadable { reason, .. }
+                    if reason.contains("line 2: 'Kd' needs three numbers")
+            )),
+            "{:?}",
+            loaded.warnings
+        );
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn texture_and_normal_indices_are_checked_before_tobj() {
+        // `tobj` turns a relative index before the first element into a huge usize and overflows
+        // multiplying it (a panic with overflow checks).
+        const TRIANGLE: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n";
+        let cases: &[(&str, &str)] = &[
+            (
+                "f 1//-5 2//1 3//1\n",
+                "OBJ line 6: face 0 uses normal index -5, but there are 1 'vn' lines",
+            ),
+            (
+                "f 1/-2 2/1 3/1\n",
+                "OBJ line 6: face 0 uses texture coordinate index -2, but there are 1 'vt' lines",
+            ),
+            (
+                "f 1 2 3\nf 1/1 2/9 3/1\n",
+                "OBJ line 7: face 1 uses texture coordinate index 9",
+            ),
+            // Keywords separated by whitespace other than space or tab are still face lines.
+            (
+                "f 1 2 3\n\u{b}f\u{c}1/-5 2 3\n",
+                "OBJ line 7: face 1 uses texture coordinate index -5",
+            ),
+        ];
+        for (faces, expected) in cases {
+            let text = format!("{TRIANGLE}{faces}");
+            let error = load(&text).expect_err(&text).to_string();
+            assert!(
+                error.contains(expected),
+                "for {text:?}: got '{error}', expected '{expected}'"
+            );
+        }
+        // Without any `vt` / `vn`, `tobj` ignores those indices, and so do we.
+        let loaded = load("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/-5/0 2/7/7 3\n").expect("loads");
+        assert_eq!(loaded.mesh.face_count(), 1);
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn polylines_are_not_faces() {
+        // `tobj` reads `l` lines of 3+ points as faces, and their indices were not checked.
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nf 1 2 3\nl 1 2 4\nl 1/-5 2 3\n";
+        let loaded = load(text).expect("loads");
+        assert_eq!(loaded.mesh.face_count(), 1);
+        let error = load("v 0 0 0\nv 1 0 0\nv 0 1 0\nl 1 2 3\n").expect_err("no faces");
+        assert!(matches!(error, MeshError::Empty { .. }), "{error}");
     }
 }

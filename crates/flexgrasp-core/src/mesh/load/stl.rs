@@ -163,6 +163,12 @@ fn read_ascii(bytes: &[u8], options: &LoadOptions) -> Result<RawMesh, MeshError>
                 raw.positions.push(p);
             }
             Some("endfacet") => {
+                if !in_facet {
+                    return Err(parse_error(
+                        line_number,
+                        "'endfacet' without a 'facet' before it",
+                    ));
+                }
                 if corners_in_facet != 3 {
                     return Err(MeshError::Parse {
                         format: FORMAT,
@@ -308,6 +314,11 @@ mod tests {
             .expect_err("bad number")
             .to_string();
         assert!(error.contains("STL line 5"), "{error}");
+        let text = "solid x\nendfacet\nendsolid\n";
+        let error = load_stl(text.as_bytes(), &LoadOptions::default())
+            .expect_err("stray endfacet")
+            .to_string();
+        assert!(error.contains("STL line 2: 'endfacet' without"), "{error}");
         let error = load_stl(b"solid empty\nendsolid\n", &LoadOptions::default())
             .expect_err("empty")
             .to_string();
