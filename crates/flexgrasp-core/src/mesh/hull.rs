@@ -5,39 +5,44 @@
 //! that cannot be on the hull are dropped first (Akl–Toussaint: everything strictly inside the
 //! polytope of the extreme points in 26 directions), then parry3d's quickhull runs on the rest.
 //! Quickhull runs on copies joggled by 1e-5 of the extent (qhull's `QJ`), so hull vertices lie
-//! within that of the original ones. Each hull face takes the flag of the original face closest
-//! to its centroid.
+//! within that of the original ones. Each hull face takes the flag and colour of the original face
+//! nearest to its centroid among the faces around its corners (which are original vertices).
 
 use glam::Vec3;
-use parry3d::query::{PointQuery, PointQueryWithLocation};
-use parry3d::shape::TriMesh;
+use parry3d::query::PointQuery;
 
 use super::{PreprocessError, TriangleMesh};
 
 /// Builds the convex hull of `mesh`, outward-facing, with inherited flags and colours.
+///
+/// Fails when the mesh has no volume (all points coplanar) or quickhull fails.
 pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError> {
-    let candidates = hull_candidates(mesh.positions());
+    let candidate_indices = hull_candidates(mesh.positions());
+    let candidates: Vec<Vec3> = candidate_indices
+        .iter()
+        .map(|&i| mesh.positions()[i as usize])
+        .collect();
     // Quickhull goes wrong on exactly coplanar points (subdivided or procedural meshes are full of
-    // them), so it runs on slightly joggled copies (as qhull's `QJ`). The
-    // joggled hull is checked for convexity against every candidate; a failed attempt is retried
-    // with another joggle, and the best of the attempts is kept.
-    let mut best: Option<(f32, Vec<Vec3>, Vec<[u32; 3]>)> = None;
+    // them), so it runs on slightly joggled copies (as qhull's `QJ`). The joggled hull is checked
+    // to be closed and locally convex at every edge (which makes a closed surface convex); a
+    // failed attempt is retried with another joggle, and the best of the attempts is kept.
+    let mut best: Option<(u32, f32, Vec<Vec3>, Vec<[u32; 3]>)> = None;
     for attempt in 0..HULL_ATTEMPTS {
         let joggled = joggle(&candidates, attempt);
         let (joggled_vertices, triangles) = parry3d::transformation::try_convex_hull(&joggled)
             .map_err(|e| PreprocessError::Hull {
                 reason: format!("{e:?} (the points may be coplanar or too few)"),
             })?;
-        let violation = max_violation(&joggled_vertices, &triangles, &joggled);
-        let better = best.as_ref().is_none_or(|(v, ..)| violation < *v);
+        let violation = max_fold(&joggled_vertices, &triangles);
+        let better = best.as_ref().is_none_or(|(_, v, ..)| violation < *v);
         if better {
-            best = Some((violation, joggled_vertices, triangles));
+            best = Some((attempt, violation, joggled_vertices, triangles));
         }
         if violation <= CONVEXITY_TOLERANCE_RELATIVE * extent_of(&candidates) {
             break;
         }
     }
-    let Some((_, joggled_vertices, mut triangles)) = best else {
+    let Some((attempt, _, joggled_vertices, mut triangles)) = best else {
         return Err(PreprocessError::Hull {
             reason: "no points".to_owned(),
         });
@@ -72,21 +77,37 @@ pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError>
             reason: "the points are coplanar: a hull needs volume".to_owned(),
         });
     }
-    let original =
-        TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec()).map_err(|e| {
-            PreprocessError::Hull {
-                reason: format!("could not index the original faces: {e:?}"),
-            }
-        })?;
-    // Faces around each vertex, to break ties between equally near faces (a hull face along an
-    // edge of the object is as near to both faces of that edge): among the faces sharing a vertex
-    // with the nearest one, take the nearest, preferring the one facing the same way.
-    let mut faces_of_vertex: Vec<Vec<u32>> = vec![Vec::new(); mesh.vertex_count()];
-    for (face, t) in mesh.triangles().iter().enumerate() {
+    // Each hull vertex is a joggled original vertex: find which.
+    let original_of: crate::hash::FastHashMap<[u32; 3], u32> = joggle(&candidates, attempt)
+        .iter()
+        .zip(&candidate_indices)
+        .map(|(j, &i)| (j.to_array().map(f32::to_bits), i))
+        .collect();
+    let corner_original: Vec<Option<u32>> = vertices
+        .iter()
+        .map(|v| original_of.get(&v.to_array().map(f32::to_bits)).copied())
+        .collect();
+    // Faces around each original vertex (compressed rows).
+    let mut row_start = vec![0u32; mesh.vertex_count() + 1];
+    for t in mesh.triangles() {
         for &v in t {
-            faces_of_vertex[v as usize].push(face as u32);
+            row_start[v as usize + 1] += 1;
         }
     }
+    for v in 0..mesh.vertex_count() {
+        row_start[v + 1] += row_start[v];
+    }
+    let mut fill = row_start.clone();
+    let mut faces_of_vertex = vec![0u32; mesh.face_count() * 3];
+    for (face, t) in mesh.triangles().iter().enumerate() {
+        for &v in t {
+            faces_of_vertex[fill[v as usize] as usize] = face as u32;
+            fill[v as usize] += 1;
+        }
+    }
+    // Each hull face inherits from the nearest of the original faces at its corners; ties (a hull
+    // face along an edge of the object is as near to both faces of that edge) go to the face
+    // facing the same way.
     let tie_m = 1e-3 * extent_of(mesh.positions());
     let mut colors = Vec::with_capacity(triangles.len());
     let mut forbidden = Vec::with_capacity(triangles.len());
@@ -94,8 +115,6 @@ pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError>
         let [a, b, c] = t.map(|i| vertices[i as usize]);
         let centroid = (a + b + c) / 3.0;
         let hull_normal = (b - a).cross(c - a).normalize_or_zero();
-        let (_, (face, _)) = original.project_local_point_and_get_location(centroid, false);
-        let face = (face as usize).min(mesh.face_count() - 1);
         let score = |f: usize| {
             let [p, q, r] = mesh.face_vertices(f);
             let distance =
@@ -103,11 +122,19 @@ pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError>
             let alignment = mesh.normals()[f].dot(hull_normal);
             distance + tie_m * (1.0 - alignment)
         };
-        let nearest = mesh.triangles()[face]
+        let nearest = t
             .iter()
-            .flat_map(|&v| faces_of_vertex[v as usize].iter().map(|&f| f as usize))
-            .min_by(|&f, &g| score(f).total_cmp(&score(g)))
-            .unwrap_or(face);
+            .filter_map(|&corner| corner_original[corner as usize])
+            .flat_map(|v| {
+                let (start, end) = (
+                    row_start[v as usize] as usize,
+                    row_start[v as usize + 1] as usize,
+                );
+                faces_of_vertex[start..end].iter().map(|&f| f as usize)
+            })
+            .map(|f| (score(f), f))
+            .min_by(|x, y| x.0.total_cmp(&y.0))
+            .map_or(0, |(_, f)| f);
         colors.push(mesh.colors()[nearest]);
         forbidden.push(mesh.forbidden()[nearest]);
     }
@@ -174,8 +201,8 @@ const JOGGLE_RELATIVE: f32 = 1e-5;
 /// Quickhull attempts with different joggles before the best result is taken.
 const HULL_ATTEMPTS: u32 = 4;
 
-/// A joggled hull counts as convex when no candidate is further outside a face than this, relative
-/// to the extent.
+/// A joggled hull counts as convex when no edge folds outwards by more than this, relative to the
+/// extent (far below the joggle itself).
 const CONVEXITY_TOLERANCE_RELATIVE: f32 = 1e-6;
 
 fn extent_of(points: &[Vec3]) -> f32 {
@@ -186,17 +213,41 @@ fn extent_of(points: &[Vec3]) -> f32 {
     (hi - lo).max_element().max(f32::MIN_POSITIVE)
 }
 
-/// How far the furthest point lies outside any face of the hull (0 when convex and containing).
-fn max_violation(vertices: &[Vec3], triangles: &[[u32; 3]], points: &[Vec3]) -> f32 {
-    let mut worst = 0.0f32;
-    for t in triangles {
-        let [a, b, c] = t.map(|i| vertices[i as usize]);
-        let Some(normal) = (b - a).cross(c - a).try_normalize() else {
-            continue;
-        };
-        for p in points {
-            worst = worst.max(normal.dot(*p - a));
+/// How far the surface folds outwards at its worst edge: for every edge, how far the far corner
+/// of one neighbouring face lies above the plane of the other (0 or less when locally convex;
+/// infinite when an edge is not shared by exactly two faces).
+fn max_fold(vertices: &[Vec3], triangles: &[[u32; 3]]) -> f32 {
+    // (edge key, face, corner opposite the edge), sorted so both faces of an edge are adjacent.
+    let mut edges: Vec<(u64, u32, u32)> = Vec::with_capacity(triangles.len() * 3);
+    for (face, t) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b, opposite) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+            let key = (u64::from(a.min(b)) << 32) | u64::from(a.max(b));
+            edges.push((key, face as u32, opposite));
         }
+    }
+    edges.sort_unstable_by_key(|e| e.0);
+    let plane = |face: u32| {
+        let [a, b, c] = triangles[face as usize].map(|i| vertices[i as usize]);
+        ((b - a).cross(c - a).normalize_or_zero(), a)
+    };
+    let mut worst = 0.0f32;
+    let mut i = 0;
+    while i < edges.len() {
+        if i + 1 >= edges.len()
+            || edges[i + 1].0 != edges[i].0
+            || edges.get(i + 2).is_some_and(|e| e.0 == edges[i].0)
+        {
+            return f32::INFINITY;
+        }
+        let (_, f1, d1) = edges[i];
+        let (_, f2, d2) = edges[i + 1];
+        let (n1, p1) = plane(f1);
+        let (n2, p2) = plane(f2);
+        worst = worst
+            .max(n1.dot(vertices[d2 as usize] - p1))
+            .max(n2.dot(vertices[d1 as usize] - p2));
+        i += 2;
     }
     worst
 }
@@ -221,39 +272,43 @@ fn joggle(points: &[Vec3], attempt: u32) -> Vec<Vec3> {
 
 /// The points that can lie on the hull: all but those strictly inside the polytope spanned by the
 /// extreme points in 26 directions.
-fn hull_candidates(points: &[Vec3]) -> Vec<Vec3> {
+fn hull_candidates(points: &[Vec3]) -> Vec<u32> {
+    let all = || (0..points.len() as u32).collect();
     if points.len() < 64 {
-        return points.to_vec();
+        return all();
     }
-    let mut directions = Vec::with_capacity(26);
+    let mut directions = [Vec3::ZERO; 26];
+    let mut k = 0;
     for x in -1..=1 {
         for y in -1..=1 {
             for z in -1..=1 {
                 if (x, y, z) != (0, 0, 0) {
-                    directions.push(Vec3::new(x as f32, y as f32, z as f32).normalize());
+                    directions[k] = Vec3::new(x as f32, y as f32, z as f32).normalize();
+                    k += 1;
                 }
             }
         }
     }
-    let extremes: Vec<Vec3> = directions
-        .iter()
-        .map(|d| {
-            points
-                .iter()
-                .copied()
-                .max_by(|a, b| a.dot(*d).total_cmp(&b.dot(*d)))
-                .unwrap_or(Vec3::ZERO)
-        })
-        .collect();
+    // One pass: the extreme point in each direction.
+    let mut best = [(f32::NEG_INFINITY, Vec3::ZERO); 26];
+    for &p in points {
+        for (d, b) in directions.iter().zip(best.iter_mut()) {
+            let along = d.dot(p);
+            if along > b.0 {
+                *b = (along, p);
+            }
+        }
+    }
+    let extremes: Vec<Vec3> = best.iter().map(|b| b.1).collect();
     let Ok((inner_vertices, inner_triangles)) = parry3d::transformation::try_convex_hull(&extremes)
     else {
-        return points.to_vec();
+        return all();
     };
     if inner_triangles.len() < 4 {
-        return points.to_vec();
+        return all();
     }
     let center = inner_vertices.iter().copied().sum::<Vec3>() / inner_vertices.len() as f32;
-    // Inward-facing planes (normal, offset) of the inner polytope, shrunk a little for safety.
+    // Outward planes (normal, offset) of the inner polytope.
     let planes: Vec<(Vec3, f32)> = inner_triangles
         .iter()
         .filter_map(|t| {
@@ -268,11 +323,13 @@ fn hull_candidates(points: &[Vec3]) -> Vec<Vec3> {
     let size = extremes
         .iter()
         .fold(0.0f32, |m, p| m.max((*p - center).length()));
+    // Points within this margin of the inner polytope's surface are kept, to be safe.
     let margin = 1e-4 * size.max(1e-9);
-    points
-        .iter()
-        .copied()
-        .filter(|p| planes.iter().any(|(n, d)| n.dot(*p) >= d - margin))
+    (0..points.len() as u32)
+        .filter(|&i| {
+            let p = points[i as usize];
+            planes.iter().any(|(n, d)| n.dot(p) >= d - margin)
+        })
         .collect()
 }
 
