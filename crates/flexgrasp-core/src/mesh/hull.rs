@@ -26,7 +26,7 @@ pub fn convex_hull(mesh: &TriangleMesh) -> Result<TriangleMesh, PreprocessError>
     // them), so it runs on slightly joggled copies (as qhull's `QJ`). The joggled hull is checked
     // to be closed and locally convex at every edge (which makes a closed surface convex); a
     // failed attempt is retried with another joggle, and the best of the attempts is kept.
-    let mut best: Option<(u32, f32, Vec<Vec3>, Vec<[u32; 3]>)> = None;
+    let mut best: Option<HullAttempt> = None;
     for attempt in 0..HULL_ATTEMPTS {
         let joggled = joggle(&candidates, attempt);
         let (joggled_vertices, triangles) = parry3d::transformation::try_convex_hull(&joggled)
@@ -197,6 +197,9 @@ fn remove_slivers(vertices: &[Vec3], triangles: &mut [[u32; 3]]) {
 
 /// Relative size of the joggle: 1e-5 of the point cloud's extent (1 µm on a 10 cm object).
 const JOGGLE_RELATIVE: f32 = 1e-5;
+
+/// One quickhull run: (attempt number, worst fold, vertices, triangles).
+type HullAttempt = (u32, f32, Vec<Vec3>, Vec<[u32; 3]>);
 
 /// Quickhull attempts with different joggles before the best result is taken.
 const HULL_ATTEMPTS: u32 = 4;
