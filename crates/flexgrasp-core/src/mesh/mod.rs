@@ -213,7 +213,8 @@ impl TriangleMesh {
         // Weld identical positions (bitwise, with -0.0 folded into 0.0).
         let mut remap = Vec::with_capacity(vertex_count);
         let mut welded: Vec<Vec3> = Vec::with_capacity(vertex_count);
-        let mut seen: crate::hash::FastHashMap<[u32; 3], u32> = crate::hash::map_with_capacity(vertex_count);
+        let mut seen: crate::hash::FastHashMap<[u32; 3], u32> =
+            crate::hash::map_with_capacity(vertex_count);
         for p in &positions {
             let key = [p.x, p.y, p.z].map(|c| (c + 0.0).to_bits());
             let next = welded.len() as u32;
