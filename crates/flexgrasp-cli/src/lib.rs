@@ -5,6 +5,7 @@
 
 mod bench;
 mod mesh_command;
+mod robot_commands;
 
 use std::ffi::OsString;
 use std::io::Write;
@@ -23,6 +24,10 @@ pub struct Cli {
 enum Command {
     /// Load a mesh (OBJ + MTL, OFF, STL), optionally preprocess and export it, and summarise it.
     Mesh(mesh_command::MeshArgs),
+    /// Forward kinematics: the pose of a robot frame for a joint configuration.
+    Fk(robot_commands::FkArgs),
+    /// Inverse kinematics: configurations for a file of target poses of one frame.
+    Ik(robot_commands::IkArgs),
     /// Run a benchmark and report timings.
     Bench {
         #[command(subcommand)]
@@ -39,6 +44,8 @@ where
     let cli = Cli::try_parse_from(args)?;
     match cli.command {
         Command::Mesh(args) => mesh_command::run(&args, out),
+        Command::Fk(args) => robot_commands::run_fk(&args, out),
+        Command::Ik(args) => robot_commands::run_ik(&args, out),
         Command::Bench { which } => bench::run(&which, out),
     }
 }

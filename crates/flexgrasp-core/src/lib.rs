@@ -4,8 +4,10 @@
 //! Callers hand in bytes and get typed results back; the web and CLI crates adapt it to their platform.
 
 pub mod hash;
+pub mod ik;
 pub mod math;
 pub mod mesh;
+pub mod robot;
 pub mod shapes;
 
 #[cfg(all(test, target_arch = "wasm32"))]
