@@ -65,6 +65,20 @@ pub struct LoadOptions {
     pub max_faces: usize,
 }
 
+impl LoadOptions {
+    /// Fails with [`MeshError::TooManyFaces`] when `faces` exceeds [`LoadOptions::max_faces`].
+    pub fn check_face_count(&self, format: MeshFormat, faces: usize) -> Result<(), MeshError> {
+        if faces > self.max_faces {
+            return Err(MeshError::TooManyFaces {
+                format: Some(format),
+                faces,
+                max: self.max_faces,
+            });
+        }
+        Ok(())
+    }
+}
+
 impl Default for LoadOptions {
     fn default() -> Self {
         Self {

@@ -138,13 +138,7 @@ pub fn load_obj(
             raw.colors.push(color);
         }
     }
-    if raw.triangles.len() > options.max_faces {
-        return Err(MeshError::TooManyFaces {
-            format: Some(FORMAT),
-            faces: raw.triangles.len(),
-            max: options.max_faces,
-        });
-    }
+    options.check_face_count(FORMAT, raw.triangles.len())?;
     if raw.positions.iter().any(|p| !p.is_finite()) {
         return Err(first_non_finite_vertex(&text));
     }
@@ -234,13 +228,7 @@ fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
                 let corners = check_face_line(words, face, line_index + 1, &mut indexed)
                     .map_err(|e| e.at_line(line_index + 1))?;
                 triangles += corners - 2;
-                if triangles > options.max_faces {
-                    return Err(MeshError::TooManyFaces {
-                        format: Some(FORMAT),
-                        faces: triangles,
-                        max: options.max_faces,
-                    });
-                }
+                options.check_face_count(FORMAT, triangles)?;
                 face += 1;
             }
             Some("l") => polylines.push(keyword_at),

@@ -64,13 +64,7 @@ pub fn load_off(bytes: &[u8], options: &LoadOptions) -> Result<LoadedMesh, MeshE
     };
     let vertex_count = parse_count(0, "vertex")?;
     let face_count = parse_count(1, "face")?;
-    if face_count > options.max_faces {
-        return Err(MeshError::TooManyFaces {
-            format: Some(FORMAT),
-            faces: face_count,
-            max: options.max_faces,
-        });
-    }
+    options.check_face_count(FORMAT, face_count)?;
     // Each vertex needs at least 6 bytes ("0 0 0\n"), each face 8 ("3 0 1 2\n").
     if vertex_count
         .saturating_mul(6)
@@ -188,13 +182,7 @@ pub fn load_off(bytes: &[u8], options: &LoadOptions) -> Result<LoadedMesh, MeshE
             raw.triangles.push(triangle);
             raw.colors.push(color);
         }
-        if raw.triangles.len() > options.max_faces {
-            return Err(MeshError::TooManyFaces {
-                format: Some(FORMAT),
-                faces: raw.triangles.len(),
-                max: options.max_faces,
-            });
-        }
+        options.check_face_count(FORMAT, raw.triangles.len())?;
     }
     let (mesh, warnings) = TriangleMesh::from_raw(raw).map_err(|e| e.with_format(FORMAT))?;
     Ok(LoadedMesh { mesh, warnings })

@@ -53,13 +53,7 @@ fn binary_triangle_count(bytes: &[u8]) -> Option<usize> {
 
 fn read_binary(bytes: &[u8], options: &LoadOptions) -> Result<RawMesh, MeshError> {
     let count = binary_triangle_count(bytes).unwrap_or(0);
-    if count > options.max_faces {
-        return Err(MeshError::TooManyFaces {
-            format: Some(FORMAT),
-            faces: count,
-            max: options.max_faces,
-        });
-    }
+    options.check_face_count(FORMAT, count)?;
     let body = &bytes[HEADER_BYTES + 4..];
     let available = body.len() / TRIANGLE_BYTES;
     if available < count {
@@ -183,13 +177,7 @@ fn read_ascii(bytes: &[u8], options: &LoadOptions) -> Result<RawMesh, MeshError>
                 raw.triangles.push([base, base + 1, base + 2]);
                 raw.colors.push(DEFAULT_MESH_COLOR);
                 in_facet = false;
-                if raw.triangles.len() > options.max_faces {
-                    return Err(MeshError::TooManyFaces {
-                        format: Some(FORMAT),
-                        faces: raw.triangles.len(),
-                        max: options.max_faces,
-                    });
-                }
+                options.check_face_count(FORMAT, raw.triangles.len())?;
             }
             _ => {}
         }
