@@ -5,6 +5,7 @@
 
 mod bench;
 mod mesh_command;
+mod render_command;
 mod robot_commands;
 
 use std::ffi::OsString;
@@ -28,6 +29,8 @@ enum Command {
     Fk(robot_commands::FkArgs),
     /// Inverse kinematics: configurations for a file of target poses of one frame.
     Ik(robot_commands::IkArgs),
+    /// Render a mesh off screen (grid, axes, red forbidden faces) into a PNG.
+    Render(render_command::RenderArgs),
     /// Run a benchmark and report timings.
     Bench {
         #[command(subcommand)]
@@ -46,6 +49,7 @@ where
         Command::Mesh(args) => mesh_command::run(&args, out),
         Command::Fk(args) => robot_commands::run_fk(&args, out),
         Command::Ik(args) => robot_commands::run_ik(&args, out),
+        Command::Render(args) => render_command::run(&args, out),
         Command::Bench { which } => bench::run(&which, out),
     }
 }
