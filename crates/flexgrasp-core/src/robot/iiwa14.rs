@@ -77,6 +77,12 @@ pub fn model() -> RobotModel {
     }
 }
 
+/// Collision and visual shapes of the iiwa 14's links (see
+/// [`iiwa14_geometry`](super::geometry::iiwa14_geometry) for the sizes and their source).
+pub fn geometry() -> super::geometry::RobotGeometry {
+    super::geometry::iiwa14_geometry()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,7 +7,9 @@
 //! generator used for sampling configurations and IK restarts.
 
 pub mod chain;
+pub mod geometry;
 pub mod iiwa14;
+pub mod urdf;
 
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 
