@@ -781,7 +781,12 @@ mod tests {
                 .length()
                 < 1e-15
         );
-        assert!(geometry.links.iter().all(|l| l.collision.len() == 1 && l.visual.len() == 1));
+        assert!(
+            geometry
+                .links
+                .iter()
+                .all(|l| l.collision.len() == 1 && l.visual.len() == 1)
+        );
         assert!(matches!(
             geometry.links[5].visual[0].geometry,
             Geometry::Cylinder { radius, .. } if (radius - 0.08).abs() < 1e-12
