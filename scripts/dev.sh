@@ -18,6 +18,9 @@ CARGO_BIN="${CARGO_HOME:-$HOME/.cargo}/bin"
 export PATH="$CARGO_BIN:$PATH"
 export DEBIAN_FRONTEND=noninteractive
 export TRUNK_SKIP_VERSION_CHECK=true
+# Headless Chromium and native wgpu look for a Wayland/XDG runtime directory; without one libwayland
+# prints a harmless but noisy warning.
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 # Chromium flags for the wasm-bindgen-test browser tests (wasm-pack test).
 export WASM_BINDGEN_TEST_WEBDRIVER_JSON="$ROOT/scripts/webdriver.json"
 # wasm-pack test waits this long (s) for the browser tests; the default 20 s is short on CI.

@@ -8,6 +8,7 @@ pub mod hash;
 pub mod ik;
 pub mod math;
 pub mod mesh;
+pub mod paint;
 pub mod robot;
 pub mod shapes;
 

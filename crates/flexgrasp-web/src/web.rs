@@ -1,107 +1,962 @@
-//! Browser glue: the one [`WebHandle`], the start function and the page's status elements.
+//! Browser glue: the one [`WebHandle`] (`window.flexgrasp`), the page's start-up, its controls
+//! and the canvas input, all feeding the platform-free [`App`].
 //!
-//! The page has an element `#status` (`role="status"`) for the one-line state and an element
-//! `#error` (`role="alert"`, hidden until needed) for errors, including panics.
+//! JavaScript stays a thin loader: the wasm module's start function finds the page's elements by
+//! id (see `web/index.html`), wires their events, starts the [`Viewer`] on the canvas and
+//! publishes the handle. After every event the glue refreshes the controls if the app says they
+//! changed and schedules one `requestAnimationFrame` if a redraw is needed, so an idle page does
+//! no work. The canvas is sized to its CSS box × `devicePixelRatio` on every frame (a
+//! `ResizeObserver` asks for one when the box changes).
+//!
+//! The renderer is chosen once: WebGPU where the browser has it, WebGL2 otherwise, or what the
+//! URL's `?renderer=webgpu|webgl` asks for.
 
-use std::cell::RefCell;
-use std::rc::Rc;
+use std::cell::{Cell, RefCell};
+use std::rc::{Rc, Weak};
 
+use flexgrasp_render::BackendPreference;
+use glam::Vec2;
 use serde::Serialize;
+use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
+use web_sys::{
+    Document, Element, Event, HtmlAnchorElement, HtmlButtonElement, HtmlCanvasElement, HtmlElement,
+    HtmlInputElement, HtmlOptionElement, HtmlSelectElement, KeyboardEvent, PointerEvent,
+    WheelEvent,
+};
 
-use crate::app::{App, BUILTIN_CUBE};
+use crate::app::{App, DisplayInfo, RendererKind};
+use crate::controls::{Modifiers, PointerInput, Tool};
+use crate::objects::{SourceFile, Units};
+use crate::viewer::Viewer;
 
-/// Id of the page element that shows the one-line status.
+/// Id of the page element that shows the one-line status (`role="status"`).
 pub const STATUS_ELEMENT_ID: &str = "status";
 /// Id of the page element (`role="alert"`) that shows errors.
 pub const ERROR_ELEMENT_ID: &str = "error";
+/// Id of the canvas of the 3D view.
+pub const CANVAS_ELEMENT_ID: &str = "viewport";
 /// Name of the global the handle is published as (`window.flexgrasp`).
 pub const GLOBAL_NAME: &str = "flexgrasp";
 
-/// The page's handle on the application: owns the [`App`] and is what JavaScript sees as
-/// `window.flexgrasp`.
-///
-/// The state sits behind `Rc<RefCell<_>>` so that event callbacks added later (canvas, upload
-/// controls) can share it with the handle.
+/// The page's handle on the application, published as `window.flexgrasp`: the test and console
+/// API. Every method is cheap and leaves the page as it was, except the reset of pick timings.
 #[wasm_bindgen]
 pub struct WebHandle {
-    app: Rc<RefCell<App>>,
-}
-
-impl Default for WebHandle {
-    fn default() -> Self {
-        Self::new()
-    }
+    page: Rc<Page>,
 }
 
 #[wasm_bindgen]
 impl WebHandle {
-    /// Starts the application on the built-in cube (parsed by `flexgrasp-core`).
-    #[wasm_bindgen(constructor)]
-    pub fn new() -> WebHandle {
-        WebHandle {
-            app: Rc::new(RefCell::new(App::start(&BUILTIN_CUBE))),
-        }
-    }
-
-    /// The application state as a plain JS object:
-    /// `{ ready, faces, forbidden_faces, object_name }`.
+    /// The application state as a plain object
+    /// `{ ready, renderer: "webgpu"|"webgl"|null, faces, forbidden_faces, object_name, tool }`.
     pub fn state(&self) -> Result<JsValue, JsValue> {
-        let serializer = serde_wasm_bindgen::Serializer::new().serialize_maps_as_objects(true);
-        Ok(self.app.borrow().state().serialize(&serializer)?)
+        to_js(&self.page.app.borrow().state())
     }
 
-    /// Why the application is not ready, if it failed (`undefined` otherwise).
+    /// More about the page (objects, units, size, undo steps, pick timings, display): a plain
+    /// object, see `AppInfo` in the Rust docs.
+    pub fn info(&self) -> Result<JsValue, JsValue> {
+        to_js(&self.page.app.borrow().info())
+    }
+
+    /// The error shown, if any (`undefined` otherwise).
     pub fn error(&self) -> Option<String> {
-        self.app.borrow().error().map(str::to_owned)
+        self.page.app.borrow().error().map(str::to_owned)
     }
 
-    /// The one-line status the page shows, e.g. `Ready — Cube: 12 faces, 0 forbidden`.
+    /// The one-line status the page shows.
     #[wasm_bindgen(js_name = statusText)]
     pub fn status_text(&self) -> String {
-        self.app.borrow().status_text()
+        self.page.app.borrow().status_text()
     }
 
-    /// Writes the status into `#status` and any error into `#error` (shown) of the current
-    /// document. Fails when the page has no `#status` element.
-    #[wasm_bindgen(js_name = renderStatus)]
-    pub fn render_status(&self) -> Result<(), JsValue> {
-        let document = document()?;
-        let status = document
-            .get_element_by_id(STATUS_ELEMENT_ID)
-            .ok_or_else(|| JsError::new("the page has no #status element"))?;
-        status.set_text_content(Some(&self.status_text()));
-        status.set_attribute("data-ready", &self.app.borrow().state().ready.to_string())?;
-        if let Some(error) = self.error() {
-            show_error(&error);
+    /// Where face `face`'s centroid appears: `{ x, y }` in CSS pixels from the canvas's top-left
+    /// corner, or `null` when it is behind the eye or not a face.
+    #[wasm_bindgen(js_name = projectFace)]
+    pub fn project_face(&self, face: usize) -> Result<JsValue, JsValue> {
+        match self.page.app.borrow().project_face(face) {
+            Some(pixel) => to_js(&Pixel {
+                x: pixel.x,
+                y: pixel.y,
+            }),
+            None => Ok(JsValue::NULL),
         }
-        Ok(())
     }
+
+    /// The face under canvas point (`x`, `y`) (CSS px), or `undefined`.
+    #[wasm_bindgen(js_name = faceAt)]
+    pub fn face_at(&self, x: f32, y: f32) -> Option<usize> {
+        self.page.app.borrow().face_at(Vec2::new(x, y))
+    }
+
+    /// Whether face `face`'s centroid is visible (facing the eye, nothing in front of it).
+    #[wasm_bindgen(js_name = faceVisible)]
+    pub fn face_visible(&self, face: usize) -> bool {
+        self.page.app.borrow().face_visible(face)
+    }
+
+    /// How long the last brush pick took (ms, `performance.now()` around the pick).
+    #[wasm_bindgen(js_name = pickTimeMs)]
+    pub fn pick_time_ms(&self) -> f64 {
+        self.page.app.borrow().pick_stats().last_ms
+    }
+
+    /// Brush pick timings: `{ count, last_ms, max_ms, total_ms }`.
+    #[wasm_bindgen(js_name = pickStats)]
+    pub fn pick_stats(&self) -> Result<JsValue, JsValue> {
+        to_js(&self.page.app.borrow().pick_stats())
+    }
+
+    /// The most recent brush pick times (ms, oldest first, up to 4096), as a `Float64Array`.
+    #[wasm_bindgen(js_name = pickTimes)]
+    pub fn pick_times(&self) -> js_sys::Float64Array {
+        let times: Vec<f64> = self.page.app.borrow().pick_times().collect();
+        js_sys::Float64Array::from(times.as_slice())
+    }
+
+    /// Forgets the brush pick timings.
+    #[wasm_bindgen(js_name = resetPickStats)]
+    pub fn reset_pick_stats(&self) {
+        self.page.app.borrow_mut().reset_pick_stats();
+    }
+
+    /// Frames drawn so far (the view redraws only when something changed).
+    #[wasm_bindgen(js_name = framesDrawn)]
+    pub fn frames_drawn(&self) -> f64 {
+        self.page.app.borrow().info().frames_drawn as f64
+    }
+}
+
+#[derive(Serialize)]
+struct Pixel {
+    x: f32,
+    y: f32,
+}
+
+fn to_js(value: &impl Serialize) -> Result<JsValue, JsValue> {
+    let serializer = serde_wasm_bindgen::Serializer::new().serialize_maps_as_objects(true);
+    Ok(value.serialize(&serializer)?)
 }
 
 /// The page's entry point, run by the wasm-bindgen loader once the module is instantiated:
-/// installs the panic hook, creates the [`WebHandle`], shows its status and publishes it as
-/// `window.flexgrasp`.
+/// installs the panic hook, wires the page, publishes `window.flexgrasp` and starts the view.
 #[wasm_bindgen(start)]
 pub fn start() -> Result<(), JsValue> {
     install_panic_hook();
-    let handle = WebHandle::new();
-    handle.render_status()?;
-    if let Some(error) = handle.error() {
-        web_sys::console::error_1(&JsValue::from_str(&error));
-    }
-    let window = web_sys::window().ok_or_else(|| JsError::new("no window"))?;
+    let page = Page::new()?;
+    page.wire_controls()?;
+    page.refresh_ui();
+    let window = window()?;
     js_sys::Reflect::set(
         &window,
         &JsValue::from_str(GLOBAL_NAME),
-        &JsValue::from(handle),
+        &JsValue::from(WebHandle { page: page.clone() }),
     )?;
+    wasm_bindgen_futures::spawn_local(async move {
+        if let Err(error) = page.start_viewer().await {
+            let message = describe_js_error(&error);
+            page.app.borrow_mut().renderer_failed(&message);
+            page.after_event(UiRefresh::Now);
+        }
+    });
     Ok(())
 }
 
-fn document() -> Result<web_sys::Document, JsValue> {
+/// The page's elements.
+struct Dom {
+    document: Document,
+    status: Element,
+    error: HtmlElement,
+    renderer: Element,
+    object: HtmlSelectElement,
+    upload: HtmlInputElement,
+    units: HtmlSelectElement,
+    units_note: Element,
+    faces: Element,
+    forbidden: Element,
+    size: Element,
+    tools: Vec<(Tool, HtmlButtonElement)>,
+    brush_size: HtmlInputElement,
+    brush_size_value: Element,
+    fill_angle: HtmlInputElement,
+    fill_angle_value: Element,
+    undo: HtmlButtonElement,
+    redo: HtmlButtonElement,
+    clear_paint: HtmlButtonElement,
+    decimate_ratio: HtmlInputElement,
+    decimate: HtmlButtonElement,
+    subdivide_levels: HtmlInputElement,
+    subdivide: HtmlButtonElement,
+    convex_hull: HtmlButtonElement,
+    preprocess_result: Element,
+    export: HtmlButtonElement,
+    view: HtmlElement,
+    brush_cursor: HtmlElement,
+    drop_hint: HtmlElement,
+}
+
+impl Dom {
+    fn find() -> Result<Dom, JsValue> {
+        let document = document()?;
+        let element = |id: &str| -> Result<Element, JsValue> {
+            document
+                .get_element_by_id(id)
+                .ok_or_else(|| JsError::new(&format!("the page has no #{id} element")).into())
+        };
+        fn cast<T: JsCast>(element: Element, id: &str) -> Result<T, JsValue> {
+            element
+                .dyn_into::<T>()
+                .map_err(|_| JsError::new(&format!("#{id} is not the expected element")).into())
+        }
+        let tools = Tool::ALL
+            .iter()
+            .map(|&tool| {
+                let id = format!("tool-{}", tool.name());
+                Ok((tool, cast(element(&id)?, &id)?))
+            })
+            .collect::<Result<Vec<_>, JsValue>>()?;
+        Ok(Dom {
+            status: element(STATUS_ELEMENT_ID)?,
+            error: cast(element(ERROR_ELEMENT_ID)?, ERROR_ELEMENT_ID)?,
+            renderer: element("renderer")?,
+            object: cast(element("object")?, "object")?,
+            upload: cast(element("upload")?, "upload")?,
+            units: cast(element("units")?, "units")?,
+            units_note: element("units-note")?,
+            faces: element("faces")?,
+            forbidden: element("forbidden")?,
+            size: element("size")?,
+            tools,
+            brush_size: cast(element("brush-size")?, "brush-size")?,
+            brush_size_value: element("brush-size-value")?,
+            fill_angle: cast(element("fill-angle")?, "fill-angle")?,
+            fill_angle_value: element("fill-angle-value")?,
+            undo: cast(element("undo")?, "undo")?,
+            redo: cast(element("redo")?, "redo")?,
+            clear_paint: cast(element("clear-paint")?, "clear-paint")?,
+            decimate_ratio: cast(element("decimate-ratio")?, "decimate-ratio")?,
+            decimate: cast(element("decimate")?, "decimate")?,
+            subdivide_levels: cast(element("subdivide-levels")?, "subdivide-levels")?,
+            subdivide: cast(element("subdivide")?, "subdivide")?,
+            convex_hull: cast(element("convex-hull")?, "convex-hull")?,
+            preprocess_result: element("preprocess-result")?,
+            export: cast(element("export")?, "export")?,
+            view: cast(element("view")?, "view")?,
+            brush_cursor: cast(element("brush-cursor")?, "brush-cursor")?,
+            drop_hint: cast(element("drop-hint")?, "drop-hint")?,
+            document,
+        })
+    }
+}
+
+/// The `requestAnimationFrame` callback, made once.
+type FrameCallback = Closure<dyn FnMut(f64)>;
+
+/// The page: the app, the view and the elements, shared by every event handler.
+struct Page {
+    app: RefCell<App>,
+    viewer: RefCell<Option<Viewer>>,
+    dom: Dom,
+    canvas: RefCell<HtmlCanvasElement>,
+    frame_scheduled: Cell<bool>,
+    frame_callback: RefCell<Option<FrameCallback>>,
+    shown_objects_version: Cell<Option<u64>>,
+    pointer_over_canvas: Cell<bool>,
+    /// The controls need a refresh at the next frame.
+    ui_pending: Cell<bool>,
+}
+
+/// When an event's changes reach the page's controls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum UiRefresh {
+    /// Right after the event (clicks, keys, loads: tests and people read the page next).
+    Now,
+    /// With the next frame (pointer moves and the wheel, which come many per frame).
+    NextFrame,
+}
+
+impl Page {
+    fn new() -> Result<Rc<Page>, JsValue> {
+        let dom = Dom::find()?;
+        let canvas = dom
+            .document
+            .get_element_by_id(CANVAS_ELEMENT_ID)
+            .ok_or_else(|| JsError::new("the page has no #viewport canvas"))?
+            .dyn_into::<HtmlCanvasElement>()
+            .map_err(|_| JsError::new("#viewport is not a canvas"))?;
+        let mut app = App::new();
+        app.set_clock(now_ms);
+        let page = Rc::new(Page {
+            app: RefCell::new(app),
+            viewer: RefCell::new(None),
+            dom,
+            canvas: RefCell::new(canvas),
+            frame_scheduled: Cell::new(false),
+            frame_callback: RefCell::new(None),
+            shown_objects_version: Cell::new(None),
+            pointer_over_canvas: Cell::new(false),
+            ui_pending: Cell::new(false),
+        });
+        let weak = Rc::downgrade(&page);
+        *page.frame_callback.borrow_mut() = Some(Closure::new(move |_time: f64| {
+            if let Some(page) = weak.upgrade() {
+                page.frame();
+            }
+        }));
+        Ok(page)
+    }
+
+    /// Starts the view (see the module documentation for the choice of backend).
+    async fn start_viewer(self: &Rc<Self>) -> Result<(), JsValue> {
+        let preference = requested_renderer();
+        let (width, height) = self.canvas_device_size();
+        let canvas = self.canvas.borrow().clone();
+        let viewer = match Viewer::start(&canvas, preference, width, height).await {
+            Ok(viewer) => viewer,
+            Err(first) if preference == BackendPreference::Auto => {
+                // The canvas may hold a WebGPU context now: WebGL2 needs a fresh one.
+                let fresh = canvas
+                    .clone_node()?
+                    .dyn_into::<HtmlCanvasElement>()
+                    .map_err(|_| JsError::new("cannot copy the canvas"))?;
+                canvas.replace_with_with_node_1(&fresh)?;
+                *self.canvas.borrow_mut() = fresh.clone();
+                Viewer::start(&fresh, BackendPreference::WebGl, width, height)
+                    .await
+                    .map_err(|second| JsError::new(&format!("WebGPU: {first}; WebGL2: {second}")))?
+            }
+            Err(error) => return Err(JsError::new(&error.to_string()).into()),
+        };
+        let kind = viewer.kind();
+        let adapter = viewer.describe();
+        *self.viewer.borrow_mut() = Some(viewer);
+        {
+            let mut app = self.app.borrow_mut();
+            app.renderer_started(kind);
+            app.set_display_info(DisplayInfo {
+                adapter,
+                ..DisplayInfo::default()
+            });
+        }
+        self.wire_canvas()?;
+        self.after_event(UiRefresh::Now);
+        Ok(())
+    }
+
+    /// The canvas's CSS box in device pixels (at least 1 × 1).
+    fn canvas_device_size(&self) -> (u32, u32) {
+        let canvas = self.canvas.borrow();
+        let ratio = web_sys::window().map_or(1.0, |w| w.device_pixel_ratio());
+        let scale = |css: i32| ((f64::from(css.max(1)) * ratio).round() as u32).max(1);
+        (scale(canvas.client_width()), scale(canvas.client_height()))
+    }
+
+    /// Draws a frame if one was asked for and refreshes the controls if that was deferred (run
+    /// by `requestAnimationFrame`).
+    fn frame(self: &Rc<Self>) {
+        self.frame_scheduled.set(false);
+        // Without a view nothing can be drawn; starting one asks for a frame again.
+        let redraw = self.app.borrow_mut().take_redraw();
+        let mut viewer = self.viewer.borrow_mut();
+        if let Some(viewer) = viewer.as_mut()
+            && redraw
+        {
+            let mut app = self.app.borrow_mut();
+            let canvas = self.canvas.borrow();
+            let (width, height) = self.canvas_device_size();
+            if canvas.width() != width || canvas.height() != height {
+                canvas.set_width(width);
+                canvas.set_height(height);
+            }
+            let ratio = web_sys::window().map_or(1.0, |w| w.device_pixel_ratio());
+            let display = app.display_info();
+            if display.canvas_px != [width, height] || display.device_pixel_ratio != ratio {
+                viewer.set_pixel_ratio(ratio);
+                let mut display = display.clone();
+                display.canvas_px = [width, height];
+                display.device_pixel_ratio = ratio;
+                app.set_display_info(display);
+            }
+            viewer.resize(width, height);
+            app.set_viewport(Vec2::new(
+                canvas.client_width().max(1) as f32,
+                canvas.client_height().max(1) as f32,
+            ));
+            match viewer.draw(&mut app) {
+                Ok(true) => {
+                    app.frame_drawn();
+                    if app.display_info().first_frame_ms.is_none() {
+                        let mut display = app.display_info().clone();
+                        display.first_frame_ms = Some(now_ms());
+                        app.set_display_info(display);
+                    }
+                }
+                Ok(false) => app.request_redraw(),
+                Err(error) => app.renderer_failed(&error.to_string()),
+            }
+        }
+        drop(viewer);
+        if self.ui_pending.replace(false) {
+            self.refresh_ui();
+        }
+        self.after_event(UiRefresh::Now);
+    }
+
+    /// After any change: refreshes the controls if needed (now, or with the next frame for
+    /// pointer moves, so that a stroke does not rewrite the page at every event) and schedules a
+    /// frame if a redraw is needed.
+    fn after_event(self: &Rc<Self>, refresh: UiRefresh) {
+        let (ui, redraw) = {
+            let mut app = self.app.borrow_mut();
+            (app.take_ui_changed(), app.redraw_requested())
+        };
+        if ui {
+            match refresh {
+                UiRefresh::Now => {
+                    self.ui_pending.set(false);
+                    self.refresh_ui();
+                }
+                UiRefresh::NextFrame => self.ui_pending.set(true),
+            }
+        }
+        if redraw || self.ui_pending.get() {
+            self.schedule_frame();
+        }
+    }
+
+    fn schedule_frame(&self) {
+        if self.frame_scheduled.get() {
+            return;
+        }
+        let callback = self.frame_callback.borrow();
+        let (Some(callback), Some(window)) = (callback.as_ref(), web_sys::window()) else {
+            return;
+        };
+        if window
+            .request_animation_frame(callback.as_ref().unchecked_ref())
+            .is_ok()
+        {
+            self.frame_scheduled.set(true);
+        }
+    }
+
+    /// Writes the app's state into the page's controls and texts.
+    fn refresh_ui(&self) {
+        let app = self.app.borrow();
+        let dom = &self.dom;
+        set_text(&dom.status, &app.status_text());
+        let _ = dom
+            .status
+            .set_attribute("data-ready", if app.ready() { "true" } else { "false" });
+        match app.error() {
+            Some(error) => {
+                set_text(&dom.error, error);
+                dom.error.set_hidden(false);
+            }
+            None => {
+                dom.error.set_hidden(true);
+                set_text(&dom.error, "");
+            }
+        }
+        let state = app.state();
+        set_text(
+            &dom.renderer,
+            state.renderer.map_or("starting…", RendererKind::label),
+        );
+        if self.shown_objects_version.get() != Some(app.objects_version()) {
+            self.shown_objects_version.set(Some(app.objects_version()));
+            dom.object.set_inner_html("");
+            for (index, name) in app.object_names().enumerate() {
+                if let Ok(option) =
+                    HtmlOptionElement::new_with_text_and_value(name, &index.to_string())
+                {
+                    let _ = dom.object.append_child(&option);
+                }
+            }
+        }
+        if let Some(index) = app.current_object() {
+            dom.object
+                .set_selected_index(i32::try_from(index).unwrap_or(-1));
+        }
+        let info = app.info();
+        match app.units() {
+            Some((units, guessed)) => {
+                dom.units.set_value(units.symbol());
+                set_text(
+                    &dom.units_note,
+                    if guessed { "guessed from the size" } else { "" },
+                );
+            }
+            None => set_text(&dom.units_note, ""),
+        }
+        set_text(&dom.faces, &crate::objects::thousands(info.faces));
+        set_text(
+            &dom.forbidden,
+            &crate::objects::thousands(info.forbidden_faces),
+        );
+        set_text(&dom.size, &app.size_text());
+        for (tool, button) in &dom.tools {
+            let pressed = *tool == app.tool();
+            let _ = button.set_attribute("aria-pressed", if pressed { "true" } else { "false" });
+        }
+        let _ = self
+            .canvas
+            .borrow()
+            .set_attribute("data-tool", app.tool().name());
+        let radius = app.brush_radius_px();
+        set_text(&dom.brush_size_value, &format!("{radius:.0} px"));
+        set_text(
+            &dom.fill_angle_value,
+            &format!("{:.0}°", app.fill_angle_deg()),
+        );
+        dom.undo.set_disabled(!app.can_undo());
+        dom.redo.set_disabled(!app.can_redo());
+        dom.clear_paint.set_disabled(info.forbidden_faces == 0);
+        set_text(&dom.preprocess_result, app.preprocess_report());
+        let diameter = format!("{}px", 2.0 * radius);
+        let style = dom.brush_cursor.style();
+        let _ = style.set_property("width", &diameter);
+        let _ = style.set_property("height", &diameter);
+        let brush_tool = matches!(app.tool(), Tool::Paint | Tool::Erase);
+        dom.brush_cursor
+            .set_hidden(!(brush_tool && self.pointer_over_canvas.get()));
+    }
+
+    /// Wires the controls (everything but the canvas, which may still be replaced).
+    fn wire_controls(self: &Rc<Self>) -> Result<(), JsValue> {
+        let dom = &self.dom;
+        listen(self, &dom.object, "change", |page, _: Event| {
+            let value = page.dom.object.value();
+            if let Ok(index) = value.parse::<usize>() {
+                page.app.borrow_mut().select_object(index);
+            }
+        })?;
+        listen(self, &dom.upload, "change", |page, _: Event| {
+            let files = page.dom.upload.files();
+            page.load_file_list(files);
+            // Choosing the same files again must fire `change` again.
+            page.dom.upload.set_value("");
+        })?;
+        listen(self, &dom.units, "change", |page, _: Event| {
+            if let Some(units) = Units::from_symbol(&page.dom.units.value()) {
+                page.app.borrow_mut().set_units(units);
+            }
+        })?;
+        for (tool, button) in &dom.tools {
+            let tool = *tool;
+            listen(self, button, "click", move |page, _: Event| {
+                page.app.borrow_mut().set_tool(tool);
+            })?;
+        }
+        listen(self, &dom.brush_size, "input", |page, _: Event| {
+            let radius = page.dom.brush_size.value_as_number() as f32;
+            page.app.borrow_mut().set_brush_radius(radius);
+        })?;
+        listen(self, &dom.fill_angle, "input", |page, _: Event| {
+            let degrees = page.dom.fill_angle.value_as_number() as f32;
+            page.app.borrow_mut().set_fill_angle(degrees);
+        })?;
+        listen(self, &dom.undo, "click", |page, _: Event| {
+            page.app.borrow_mut().undo();
+        })?;
+        listen(self, &dom.redo, "click", |page, _: Event| {
+            page.app.borrow_mut().redo();
+        })?;
+        listen(self, &dom.clear_paint, "click", |page, _: Event| {
+            page.app.borrow_mut().clear_paint();
+        })?;
+        listen(self, &dom.decimate, "click", |page, _: Event| {
+            let ratio = page.dom.decimate_ratio.value_as_number() as f32;
+            page.run_later("Decimating…", move |app| app.decimate(ratio));
+        })?;
+        listen(self, &dom.subdivide, "click", |page, _: Event| {
+            let levels = page.dom.subdivide_levels.value_as_number();
+            let levels = if levels.is_finite() {
+                levels.clamp(0.0, 8.0) as u32
+            } else {
+                1
+            };
+            page.run_later("Subdividing…", move |app| app.subdivide(levels));
+        })?;
+        listen(self, &dom.convex_hull, "click", |page, _: Event| {
+            page.run_later("Building the convex hull…", App::convex_hull);
+        })?;
+        listen(self, &dom.export, "click", |page, _: Event| {
+            let export = page.app.borrow_mut().export();
+            if let Some(export) = export
+                && let Err(error) = download(&page.dom.document, &export.obj_name, &export.obj)
+                    .and_then(|()| download(&page.dom.document, &export.mtl_name, &export.mtl))
+            {
+                web_sys::console::warn_1(&error);
+            }
+        })?;
+        let window = window()?;
+        listen(self, &window, "keydown", |page, event: KeyboardEvent| {
+            if typing_into_a_field(&event) {
+                return;
+            }
+            let ctrl = event.ctrl_key() || event.meta_key();
+            let used =
+                page.app
+                    .borrow_mut()
+                    .key(&event.key(), ctrl, event.shift_key(), event.alt_key());
+            if used {
+                event.prevent_default();
+            }
+        })?;
+        listen(self, &window, "resize", |page, _: Event| {
+            page.app.borrow_mut().request_redraw();
+        })?;
+        // Drag and drop onto the view.
+        let view = &dom.view;
+        for name in ["dragenter", "dragover"] {
+            listen(self, view, name, |page, event: web_sys::DragEvent| {
+                event.prevent_default();
+                if let Some(transfer) = event.data_transfer() {
+                    transfer.set_drop_effect("copy");
+                }
+                page.dom.drop_hint.set_hidden(false);
+            })?;
+        }
+        listen(
+            self,
+            view,
+            "dragleave",
+            |page, event: web_sys::DragEvent| {
+                // Leaving for a child of the view is not leaving the view.
+                let inside = event
+                    .related_target()
+                    .and_then(|target| target.dyn_into::<web_sys::Node>().ok())
+                    .is_some_and(|node| page.dom.view.contains(Some(&node)));
+                if !inside {
+                    page.dom.drop_hint.set_hidden(true);
+                }
+            },
+        )?;
+        listen(self, view, "drop", |page, event: web_sys::DragEvent| {
+            event.prevent_default();
+            page.dom.drop_hint.set_hidden(true);
+            let files = event.data_transfer().and_then(|transfer| transfer.files());
+            page.load_file_list(files);
+        })?;
+        Ok(())
+    }
+
+    /// Wires the canvas input and the resize observer (after the view started, since starting may
+    /// replace the canvas).
+    fn wire_canvas(self: &Rc<Self>) -> Result<(), JsValue> {
+        let canvas = self.canvas.borrow().clone();
+        listen(self, &canvas, "pointerdown", |page, event: PointerEvent| {
+            let input = PointerInput {
+                id: event.pointer_id(),
+                position_px: event_position(&event),
+                button: event.button(),
+                modifiers: Modifiers {
+                    shift: event.shift_key(),
+                    ctrl: event.ctrl_key() || event.meta_key(),
+                    alt: event.alt_key(),
+                },
+                touch: event.pointer_type() == "touch",
+            };
+            let capture = page.app.borrow_mut().pointer_down(&input);
+            if capture {
+                let canvas = page.canvas.borrow();
+                // Synthetic events (tests) have no active pointer to capture: nothing to do.
+                let _ = canvas.set_pointer_capture(input.id);
+                let _ = canvas.focus();
+                event.prevent_default();
+            }
+        })?;
+        let options = web_sys::AddEventListenerOptions::new();
+        listen_often(
+            self,
+            &canvas,
+            "pointermove",
+            &options,
+            |page, event: PointerEvent| {
+                let position = event_position(&event);
+                page.app
+                    .borrow_mut()
+                    .pointer_move(event.pointer_id(), position);
+                page.move_brush_cursor(position);
+            },
+        )?;
+        for name in ["pointerup", "pointercancel"] {
+            listen(self, &canvas, name, |page, event: PointerEvent| {
+                page.app
+                    .borrow_mut()
+                    .pointer_up(event.pointer_id(), event_position(&event));
+                let _ = page
+                    .canvas
+                    .borrow()
+                    .release_pointer_capture(event.pointer_id());
+            })?;
+        }
+        listen(
+            self,
+            &canvas,
+            "pointerenter",
+            |page, event: PointerEvent| {
+                page.pointer_over_canvas.set(true);
+                page.move_brush_cursor(event_position(&event));
+                page.app.borrow_mut().request_ui_refresh();
+            },
+        )?;
+        listen(self, &canvas, "pointerleave", |page, _: PointerEvent| {
+            page.pointer_over_canvas.set(false);
+            page.app.borrow_mut().request_ui_refresh();
+        })?;
+        listen(self, &canvas, "dblclick", |page, event: Event| {
+            event.prevent_default();
+            page.app.borrow_mut().double_click();
+        })?;
+        listen(self, &canvas, "contextmenu", |_, event: Event| {
+            event.prevent_default();
+        })?;
+        let wheel_options = web_sys::AddEventListenerOptions::new();
+        wheel_options.set_passive(false);
+        listen_often(
+            self,
+            &canvas,
+            "wheel",
+            &wheel_options,
+            |page, event: WheelEvent| {
+                event.prevent_default();
+                let scale = match event.delta_mode() {
+                    WheelEvent::DOM_DELTA_LINE => 16.0,
+                    WheelEvent::DOM_DELTA_PAGE => f64::from(page.app.borrow().viewport_px().y),
+                    _ => 1.0,
+                };
+                page.app
+                    .borrow_mut()
+                    .wheel((event.delta_y() * scale) as f32);
+            },
+        )?;
+        let weak = Rc::downgrade(self);
+        let on_resize = Closure::<dyn FnMut()>::new(move || {
+            if let Some(page) = weak.upgrade() {
+                page.app.borrow_mut().request_redraw();
+                page.after_event(UiRefresh::Now);
+            }
+        });
+        let observer = web_sys::ResizeObserver::new(on_resize.as_ref().unchecked_ref())?;
+        observer.observe(&canvas);
+        // Both live as long as the page.
+        on_resize.forget();
+        std::mem::forget(observer);
+        Ok(())
+    }
+
+    fn move_brush_cursor(&self, position: Vec2) {
+        let radius = self.app.borrow().brush_radius_px();
+        let style = self.dom.brush_cursor.style();
+        let _ = style.set_property(
+            "transform",
+            &format!(
+                "translate({}px, {}px)",
+                position.x - radius,
+                position.y - radius
+            ),
+        );
+    }
+
+    /// Reads the files of a file input or a drop and loads them.
+    fn load_file_list(self: &Rc<Self>, files: Option<web_sys::FileList>) {
+        let Some(files) = files else {
+            return;
+        };
+        let files: Vec<web_sys::File> = (0..files.length()).filter_map(|i| files.get(i)).collect();
+        if files.is_empty() {
+            return;
+        }
+        self.app.borrow_mut().note("Reading the files…");
+        self.after_event(UiRefresh::Now);
+        let page = self.clone();
+        wasm_bindgen_futures::spawn_local(async move {
+            let mut sources = Vec::with_capacity(files.len());
+            for file in files {
+                match wasm_bindgen_futures::JsFuture::from(file.array_buffer()).await {
+                    Ok(buffer) => sources.push(SourceFile {
+                        name: file.name(),
+                        bytes: js_sys::Uint8Array::new(&buffer).to_vec(),
+                    }),
+                    Err(error) => page.app.borrow_mut().note(&format!(
+                        "Could not read {}: {}",
+                        file.name(),
+                        describe_js_error(&error)
+                    )),
+                }
+            }
+            page.app.borrow_mut().load_files(&sources);
+            page.after_event(UiRefresh::Now);
+        });
+    }
+
+    /// Shows `message`, lets the browser paint it, then runs a slow step.
+    fn run_later(self: &Rc<Self>, message: &str, step: impl FnOnce(&mut App) + 'static) {
+        self.app.borrow_mut().note(message);
+        self.after_event(UiRefresh::Now);
+        let page = self.clone();
+        wasm_bindgen_futures::spawn_local(async move {
+            next_paint().await;
+            step(&mut page.app.borrow_mut());
+            page.after_event(UiRefresh::Now);
+        });
+    }
+}
+
+/// Adds an event listener for the page's lifetime that runs `handler` with the page and the
+/// event (cast to `E`), then [`Page::after_event`].
+fn listen<E: JsCast + 'static>(
+    page: &Rc<Page>,
+    target: &web_sys::EventTarget,
+    name: &str,
+    handler: impl Fn(&Rc<Page>, E) + 'static,
+) -> Result<(), JsValue> {
+    let options = web_sys::AddEventListenerOptions::new();
+    listen_with_options(page, target, name, &options, UiRefresh::Now, handler)
+}
+
+/// Like [`listen`], for events that come many per frame: the controls refresh with the frame.
+fn listen_often<E: JsCast + 'static>(
+    page: &Rc<Page>,
+    target: &web_sys::EventTarget,
+    name: &str,
+    options: &web_sys::AddEventListenerOptions,
+    handler: impl Fn(&Rc<Page>, E) + 'static,
+) -> Result<(), JsValue> {
+    listen_with_options(page, target, name, options, UiRefresh::NextFrame, handler)
+}
+
+fn listen_with_options<E: JsCast + 'static>(
+    page: &Rc<Page>,
+    target: &web_sys::EventTarget,
+    name: &str,
+    options: &web_sys::AddEventListenerOptions,
+    refresh: UiRefresh,
+    handler: impl Fn(&Rc<Page>, E) + 'static,
+) -> Result<(), JsValue> {
+    let weak: Weak<Page> = Rc::downgrade(page);
+    let closure = Closure::<dyn FnMut(Event)>::new(move |event: Event| {
+        let (Some(page), Ok(event)) = (weak.upgrade(), event.dyn_into::<E>()) else {
+            return;
+        };
+        handler(&page, event);
+        page.after_event(refresh);
+    });
+    target.add_event_listener_with_callback_and_add_event_listener_options(
+        name,
+        closure.as_ref().unchecked_ref(),
+        options,
+    )?;
+    // Listeners live as long as the page.
+    closure.forget();
+    Ok(())
+}
+
+/// The pointer's position in its target (the canvas), CSS px.
+fn event_position(event: &PointerEvent) -> Vec2 {
+    Vec2::new(event.offset_x() as f32, event.offset_y() as f32)
+}
+
+/// Whether a key press is typing into a form field (then it is not a shortcut).
+fn typing_into_a_field(event: &KeyboardEvent) -> bool {
+    let Some(element) = event
+        .target()
+        .and_then(|target| target.dyn_into::<Element>().ok())
+    else {
+        return false;
+    };
+    match element.tag_name().as_str() {
+        "SELECT" | "TEXTAREA" => true,
+        "INPUT" => element
+            .dyn_ref::<HtmlInputElement>()
+            .is_some_and(|input| !matches!(input.type_().as_str(), "range" | "button" | "file")),
+        _ => element
+            .dyn_ref::<HtmlElement>()
+            .is_some_and(HtmlElement::is_content_editable),
+    }
+}
+
+/// `?renderer=webgpu|webgl` (anything else: automatic).
+fn requested_renderer() -> BackendPreference {
     web_sys::window()
-        .and_then(|window| window.document())
+        .and_then(|window| window.location().search().ok())
+        .and_then(|search| web_sys::UrlSearchParams::new_with_str(&search).ok())
+        .and_then(|params| params.get("renderer"))
+        .and_then(|name| BackendPreference::from_name(&name))
+        .unwrap_or_default()
+}
+
+/// Saves `text` as a download named `name` (a Blob behind an object URL, revoked later).
+fn download(document: &Document, name: &str, text: &str) -> Result<(), JsValue> {
+    let parts = js_sys::Array::of1(&JsValue::from_str(text));
+    let options = web_sys::BlobPropertyBag::new();
+    options.set_type("text/plain");
+    let blob = web_sys::Blob::new_with_str_sequence_and_options(&parts, &options)?;
+    let url = web_sys::Url::create_object_url_with_blob(&blob)?;
+    let anchor: HtmlAnchorElement = document
+        .create_element("a")?
+        .dyn_into()
+        .map_err(|_| JsError::new("cannot create a link"))?;
+    anchor.set_href(&url);
+    anchor.set_download(name);
+    anchor.set_hidden(true);
+    let body = document.body().ok_or_else(|| JsError::new("no body"))?;
+    body.append_child(&anchor)?;
+    anchor.click();
+    anchor.remove();
+    // Revoking right away can cancel the download: give the browser a minute.
+    let revoke = Closure::once_into_js(move || {
+        let _ = web_sys::Url::revoke_object_url(&url);
+    });
+    window()?
+        .set_timeout_with_callback_and_timeout_and_arguments_0(revoke.unchecked_ref(), 60_000)?;
+    Ok(())
+}
+
+/// Resolves after the browser painted the next frame (two animation frames), so a message shown
+/// before a slow step is on screen.
+async fn next_paint() {
+    for _ in 0..2 {
+        let promise = js_sys::Promise::new(&mut |resolve, _| {
+            if let Some(window) = web_sys::window() {
+                let _ = window.request_animation_frame(&resolve);
+            }
+        });
+        let _ = wasm_bindgen_futures::JsFuture::from(promise).await;
+    }
+}
+
+fn set_text(element: &Element, text: &str) {
+    if element.text_content().as_deref() != Some(text) {
+        element.set_text_content(Some(text));
+    }
+}
+
+/// `performance.now()` (ms since the page started loading); 0 without a window.
+fn now_ms() -> f64 {
+    web_sys::window()
+        .and_then(|window| window.performance())
+        .map_or(0.0, |performance| performance.now())
+}
+
+fn describe_js_error(error: &JsValue) -> String {
+    error
+        .dyn_ref::<js_sys::Error>()
+        .map(|error| String::from(error.message()))
+        .or_else(|| error.as_string())
+        .unwrap_or_else(|| format!("{error:?}"))
+}
+
+fn window() -> Result<web_sys::Window, JsValue> {
+    web_sys::window().ok_or_else(|| JsError::new("no window").into())
+}
+
+fn document() -> Result<Document, JsValue> {
+    window()?
+        .document()
         .ok_or_else(|| JsError::new("no document").into())
 }
 
