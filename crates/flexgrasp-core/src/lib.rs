@@ -3,6 +3,7 @@
 //! Everything here runs the same natively and in WebAssembly: no file system, no threads, no clocks.
 //! Callers hand in bytes and get typed results back; the web and CLI crates adapt it to their platform.
 
+pub mod collision;
 pub mod gripper;
 pub mod hash;
 pub mod ik;
@@ -10,6 +11,7 @@ pub mod math;
 pub mod mesh;
 pub mod paint;
 pub mod robot;
+pub mod scene;
 pub mod shapes;
 
 #[cfg(all(test, target_arch = "wasm32"))]
