@@ -11,13 +11,15 @@
 //! budget is counted in iterations and restarts (the core has no clock); everything runs in f64
 //! on stack buffers, and the iteration loop does not allocate.
 
+use std::borrow::Cow;
+
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 use serde::Serialize;
 use thiserror::Error;
 
 use crate::math::Pose;
 use crate::robot::chain::FkStep;
-use crate::robot::{JointKind, RobotModel, SplitMix64, affine_from_pose};
+use crate::robot::{JointKind, ReachSphere, RobotError, RobotModel, SplitMix64, affine_from_pose};
 
 /// The largest number of configuration variables the solver handles (its stack buffers' size).
 pub const MAX_DOF: usize = 16;
@@ -417,8 +419,9 @@ struct Residual {
     rotation_error: f64,
     /// World points (Points: each; Pose: the frame origin) or, for Axis, the world axis in [0].
     points: [DVec3; 3],
-    /// Rotation-vector error (Pose, Orientation).
+    /// Rotation-vector error (Pose, Orientation) and cot(|rotation|/2).
     rotation: DVec3,
+    half_cot: f64,
 }
 
 const EMPTY_RESIDUAL: Residual = Residual {
@@ -428,6 +431,7 @@ const EMPTY_RESIDUAL: Residual = Residual {
     rotation_error: 0.0,
     points: [DVec3::ZERO; 3],
     rotation: DVec3::ZERO,
+    half_cot: 0.0,
 };
 
 #[derive(Debug, Clone, Copy)]
@@ -445,17 +449,10 @@ struct Outcome {
     blocked: u32,
 }
 
-/// Link frames (`world_from_link`) and constraint residuals at one configuration.
-#[derive(Debug, Clone, Default)]
-struct State {
-    frames: Vec<DAffine3>,
-    residuals: Vec<Residual>,
-}
-
 struct Solver<'a> {
     robot: &'a RobotModel,
     options: &'a IkOptions,
-    steps: Vec<FkStep>,
+    steps: Cow<'a, [FkStep]>,
     constraints: Vec<PreparedConstraint>,
     n: usize,
     /// Variables that move some constrained link.
@@ -466,33 +463,75 @@ struct Solver<'a> {
     var_axis: [DVec3; MAX_DOF],
     prismatic: u32,
     start: Vector,
-    /// Link frames and residuals at the current configuration, and at a trial one.
-    current: State,
-    trial: State,
+    link_count: usize,
+    /// Link frames (`world_from_link`) at two configurations, the current one and a trial one:
+    /// two halves of `link_count` frames; `current` (0 or 1) says which half is current.
+    frames: Vec<DAffine3>,
+    /// Constraint residuals at the same two configurations (two halves, as `frames`).
+    residuals: Vec<Residual>,
+    current: usize,
     h: Matrix,
     g: Vector,
-    /// Scratch for the Cholesky factor.
+    /// Scratch for the factorisation.
     scratch: Matrix,
 }
 
+#[cold]
+#[inline(never)]
 fn invalid(detail: impl Into<String>) -> IkError {
     IkError::InvalidProblem(detail.into())
+}
+
+// Error messages are built out of line, so that the checks stay small (WebAssembly engines
+// compile what a function contains, cold branches included).
+
+/// "constraint {index}: {what} {problem}".
+#[cold]
+#[inline(never)]
+fn constraint_error(index: usize, what: &str, problem: &str) -> IkError {
+    invalid(format!("constraint {index}: {what} {problem}"))
+}
+
+#[cold]
+#[inline(never)]
+fn link_out_of_range(index: usize, link: usize, link_count: usize) -> IkError {
+    invalid(format!(
+        "constraint {index}: link index {link} out of range ({link_count} links)"
+    ))
+}
+
+#[cold]
+#[inline(never)]
+fn too_many_joints(n: usize) -> IkError {
+    invalid(format!(
+        "the robot has {n} joints; the solver handles up to {MAX_DOF}"
+    ))
+}
+
+#[cold]
+#[inline(never)]
+fn bad_start(error: RobotError) -> IkError {
+    invalid(format!("start configuration: {error}"))
+}
+
+#[cold]
+#[inline(never)]
+fn robot_error(error: RobotError) -> IkError {
+    invalid(error.to_string())
 }
 
 fn finite_vec(v: DVec3, what: &str, index: usize) -> Result<DVec3, IkError> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(invalid(format!("constraint {index}: {what} is not finite")))
+        Err(constraint_error(index, what, "is not finite"))
     }
 }
 
 fn unit_vec(v: DVec3, what: &str, index: usize) -> Result<DVec3, IkError> {
     let length = finite_vec(v, what, index)?.length();
     if length < 1e-12 {
-        return Err(invalid(format!(
-            "constraint {index}: {what} has zero length"
-        )));
+        return Err(constraint_error(index, what, "has zero length"));
     }
     Ok(v / length)
 }
@@ -500,9 +539,11 @@ fn unit_vec(v: DVec3, what: &str, index: usize) -> Result<DVec3, IkError> {
 fn unit_quat(q: DQuat, what: &str, index: usize) -> Result<DMat3, IkError> {
     let length = q.length();
     if !length.is_finite() || length < 1e-12 {
-        return Err(invalid(format!(
-            "constraint {index}: {what} is not a non-zero finite quaternion"
-        )));
+        return Err(constraint_error(
+            index,
+            what,
+            "is not a non-zero finite quaternion",
+        ));
     }
     Ok(DMat3::from_quat(q / length))
 }
@@ -513,9 +554,11 @@ fn rigid(t: &DAffine3, what: &str, index: usize) -> Result<(), IkError> {
         || !(m.transpose() * m).abs_diff_eq(DMat3::IDENTITY, 1e-6)
         || m.determinant() < 0.0
     {
-        return Err(invalid(format!(
-            "constraint {index}: {what} is not a finite rigid transform"
-        )));
+        return Err(constraint_error(
+            index,
+            what,
+            "is not a finite rigid transform",
+        ));
     }
     Ok(())
 }
@@ -549,6 +592,13 @@ fn check_distances(
     Ok(())
 }
 
+/// `a.max(b)` (the other one if either is NaN) by comparison: in WebAssembly `f64::max` is a
+/// call into compiler-builtins.
+#[inline(always)]
+fn max(a: f64, b: f64) -> f64 {
+    if b > a || a.is_nan() { b } else { a }
+}
+
 fn bits(mut mask: u32) -> impl Iterator<Item = usize> {
     std::iter::from_fn(move || {
         if mask == 0 {
@@ -562,6 +612,12 @@ fn bits(mut mask: u32) -> impl Iterator<Item = usize> {
 
 /// The rotation vector `e` with `exp([e]×) = m` (|e| ≤ π).
 fn rotation_log(m: &DMat3) -> DVec3 {
+    rotation_log_and_half_cot(m).0
+}
+
+/// [`rotation_log`] and cot(|e|/2), which [`left_jacobian_inverse`] needs (from the quaternion's
+/// parts, so without further trigonometry; 0 when |e| is tiny, where it is not used).
+fn rotation_log_and_half_cot(m: &DMat3) -> (DVec3, f64) {
     let q = DQuat::from_mat3(m);
     let (v, w) = if q.w < 0.0 {
         (-DVec3::new(q.x, q.y, q.z), -q.w)
@@ -570,13 +626,14 @@ fn rotation_log(m: &DMat3) -> DVec3 {
     };
     let s = v.length();
     if s < 1e-12 {
-        return 2.0 * v;
+        return (2.0 * v, 0.0);
     }
-    v * (2.0 * s.atan2(w) / s)
+    (v * (2.0 * s.atan2(w) / s), w / s)
 }
 
-/// Inverse of the left Jacobian of SO(3) at `e`: d log(exp([ω]×) exp([e]×)) / dω at ω = 0.
-fn left_jacobian_inverse(e: DVec3) -> DMat3 {
+/// Inverse of the left Jacobian of SO(3) at `e`: d log(exp([ω]×) exp([e]×)) / dω at ω = 0;
+/// `half_cot` is cot(|e|/2) (see [`rotation_log_and_half_cot`]).
+fn left_jacobian_inverse(e: DVec3, half_cot: f64) -> DMat3 {
     let theta2 = e.length_squared();
     let k = DMat3::from_cols(
         DVec3::new(0.0, e.z, -e.y),
@@ -586,14 +643,196 @@ fn left_jacobian_inverse(e: DVec3) -> DMat3 {
     let c = if theta2 < 1e-8 {
         1.0 / 12.0 + theta2 / 720.0
     } else {
-        let theta = theta2.sqrt();
-        let half = 0.5 * theta;
-        1.0 / theta2 - half.cos() / (half.sin() * 2.0 * theta)
+        // 1/θ² − cos(θ/2) / (2θ sin(θ/2)).
+        1.0 / theta2 - half_cot / (2.0 * theta2.sqrt())
     };
     DMat3::IDENTITY - k * 0.5 + (k * k) * c
 }
 
+/// Checks constraint `index` and turns it into the solver's form (targets, scales, the
+/// variables that move its link, root first).
+#[inline(never)]
+fn prepare(
+    robot: &RobotModel,
+    c: &Constraint,
+    index: usize,
+    options: &IkOptions,
+) -> Result<PreparedConstraint, IkError> {
+    let link_count = robot.links().len();
+    if c.link >= link_count {
+        return Err(link_out_of_range(index, c.link, link_count));
+    }
+    if !c.weight.is_finite() || c.weight <= 0.0 {
+        return Err(constraint_error(
+            index,
+            "weight",
+            "must be a positive finite number",
+        ));
+    }
+    let sphere = robot
+        .reach_sphere(c.link, DVec3::ZERO)
+        .map_err(robot_error)?;
+    let reach = Reach {
+        sphere,
+        tolerance: options.position_tolerance_m,
+        index,
+    };
+    // One function per kind: only the kinds in use get compiled (in WebAssembly, lazily).
+    let kind = match &c.kind {
+        ConstraintKind::Point {
+            point_in_link,
+            target_in_world,
+        } => prepare_points(&[*point_in_link], &[*target_in_world], &reach)?,
+        ConstraintKind::TwoPoints {
+            points_in_link,
+            targets_in_world,
+        } => prepare_points(points_in_link, targets_in_world, &reach)?,
+        ConstraintKind::ThreePoints {
+            points_in_link,
+            targets_in_world,
+        } => prepare_three_points(points_in_link, targets_in_world, &reach)?,
+        ConstraintKind::Pose {
+            link_from_frame,
+            world_from_target,
+        } => prepare_pose(link_from_frame, world_from_target, &reach)?,
+        ConstraintKind::Orientation {
+            link_from_frame,
+            world_from_target,
+        } => prepare_orientation(*link_from_frame, *world_from_target, index)?,
+        ConstraintKind::AxisDirection {
+            axis_in_link,
+            direction_in_world,
+        } => prepare_axis(*axis_in_link, *direction_in_world, index)?,
+    };
+    // The variables from the link up to the root, then reversed: root first.
+    let mut vars = [0; MAX_DOF];
+    let mut var_count = 0;
+    let mut link = c.link;
+    while let Some(j) = robot.parent_joint(link) {
+        if let Some(v) = robot.joint_variable(j) {
+            if var_count == MAX_DOF {
+                return Err(invalid("inconsistent robot model"));
+            }
+            vars[var_count] = v;
+            var_count += 1;
+        }
+        link = robot.joints()[j].parent;
+    }
+    vars[..var_count].reverse();
+    let position_scale = c.weight.sqrt();
+    Ok(PreparedConstraint {
+        link: c.link,
+        vars,
+        var_count,
+        position_scale,
+        rotation_scale: position_scale * options.rotation_scale_m,
+        kind,
+    })
+}
+
+/// The reach test of one constraint's link.
+struct Reach {
+    sphere: ReachSphere,
+    tolerance: f64,
+    index: usize,
+}
+
+impl Reach {
+    /// Whether the point `local` of the link can reach `target`.
+    fn check(&self, local: DVec3, target: DVec3) -> Result<(), IkError> {
+        let distance_m = (target - self.sphere.center).length();
+        let reach_m = self.sphere.radius + local.length();
+        if distance_m > reach_m + self.tolerance {
+            return Err(IkError::Unreachable {
+                constraint: self.index,
+                reason: UnreachableReason::OutOfReach {
+                    distance_m,
+                    reach_m,
+                },
+            });
+        }
+        Ok(())
+    }
+}
+
+#[inline(never)]
+fn prepare_points(local: &[DVec3], target: &[DVec3], reach: &Reach) -> Result<Prepared, IkError> {
+    let index = reach.index;
+    let mut l = [DVec3::ZERO; 3];
+    let mut t = [DVec3::ZERO; 3];
+    for (k, (&p, &q)) in local.iter().zip(target).enumerate() {
+        l[k] = finite_vec(p, "point", index)?;
+        t[k] = finite_vec(q, "target", index)?;
+        reach.check(p, q)?;
+    }
+    check_distances(local, target, reach.tolerance, index)?;
+    Ok(Prepared::Points {
+        count: local.len(),
+        local: l,
+        target: t,
+    })
+}
+
+#[inline(never)]
+fn prepare_three_points(
+    local: &[DVec3; 3],
+    target: &[DVec3; 3],
+    reach: &Reach,
+) -> Result<Prepared, IkError> {
+    let [a, b, p] = *local;
+    if (b - a).cross(p - a).length() < 1e-9 {
+        return Err(constraint_error(
+            reach.index,
+            "the three link points",
+            "are collinear",
+        ));
+    }
+    prepare_points(local, target, reach)
+}
+
+#[inline(never)]
+fn prepare_axis(
+    axis_in_link: DVec3,
+    direction_in_world: DVec3,
+    index: usize,
+) -> Result<Prepared, IkError> {
+    Ok(Prepared::Axis {
+        local: unit_vec(axis_in_link, "axis_in_link", index)?,
+        target: unit_vec(direction_in_world, "direction_in_world", index)?,
+    })
+}
+
+#[inline(never)]
+fn prepare_pose(
+    link_from_frame: &DAffine3,
+    world_from_target: &DAffine3,
+    reach: &Reach,
+) -> Result<Prepared, IkError> {
+    rigid(link_from_frame, "link_from_frame", reach.index)?;
+    rigid(world_from_target, "world_from_target", reach.index)?;
+    reach.check(link_from_frame.translation, world_from_target.translation)?;
+    Ok(Prepared::Pose {
+        local: link_from_frame.translation,
+        link_rotation: non_identity(link_from_frame.matrix3),
+        target: world_from_target.translation,
+        target_rotation_t: world_from_target.matrix3.transpose(),
+    })
+}
+
+#[inline(never)]
+fn prepare_orientation(
+    link_from_frame: DQuat,
+    world_from_target: DQuat,
+    index: usize,
+) -> Result<Prepared, IkError> {
+    Ok(Prepared::Orientation {
+        link_rotation: non_identity(unit_quat(link_from_frame, "link_from_frame", index)?),
+        target_rotation_t: unit_quat(world_from_target, "world_from_target", index)?.transpose(),
+    })
+}
+
 impl<'a> Solver<'a> {
+    #[inline(never)]
     fn new(
         robot: &'a RobotModel,
         constraints: &[Constraint],
@@ -602,13 +841,9 @@ impl<'a> Solver<'a> {
     ) -> Result<Self, IkError> {
         let n = robot.dof();
         if n > MAX_DOF {
-            return Err(invalid(format!(
-                "the robot has {n} joints; the solver handles up to {MAX_DOF}"
-            )));
+            return Err(too_many_joints(n));
         }
-        robot
-            .check_configuration(start)
-            .map_err(|e| invalid(format!("start configuration: {e}")))?;
+        robot.check_configuration(start).map_err(bad_start)?;
         let tolerances_ok = options.position_tolerance_m.is_finite()
             && options.position_tolerance_m > 0.0
             && options.rotation_tolerance_rad.is_finite()
@@ -643,133 +878,20 @@ impl<'a> Solver<'a> {
         }
 
         let link_count = robot.links().len();
-        let pos_tol = options.position_tolerance_m;
         let mut prepared = Vec::with_capacity(constraints.len());
         let mut active = 0u32;
         for (index, c) in constraints.iter().enumerate() {
-            if c.link >= link_count {
-                return Err(invalid(format!(
-                    "constraint {index}: link index {} out of range ({link_count} links)",
-                    c.link
-                )));
+            let p = prepare(robot, c, index, options)?;
+            for &v in &p.vars[..p.var_count] {
+                active |= 1 << v;
             }
-            if !c.weight.is_finite() || c.weight <= 0.0 {
-                return Err(invalid(format!(
-                    "constraint {index}: weight must be a positive finite number"
-                )));
-            }
-            let sphere = robot
-                .reach_sphere(c.link, DVec3::ZERO)
-                .map_err(|e| invalid(e.to_string()))?;
-            let reach = |local: DVec3, target: DVec3| -> Result<(), IkError> {
-                let distance_m = (target - sphere.center).length();
-                let reach_m = sphere.radius + local.length();
-                if distance_m > reach_m + pos_tol {
-                    return Err(IkError::Unreachable {
-                        constraint: index,
-                        reason: UnreachableReason::OutOfReach {
-                            distance_m,
-                            reach_m,
-                        },
-                    });
-                }
-                Ok(())
-            };
-            let points = |local: &[DVec3], target: &[DVec3]| -> Result<Prepared, IkError> {
-                let mut l = [DVec3::ZERO; 3];
-                let mut t = [DVec3::ZERO; 3];
-                for (k, (&p, &q)) in local.iter().zip(target).enumerate() {
-                    l[k] = finite_vec(p, "point", index)?;
-                    t[k] = finite_vec(q, "target", index)?;
-                    reach(p, q)?;
-                }
-                check_distances(local, target, pos_tol, index)?;
-                Ok(Prepared::Points {
-                    count: local.len(),
-                    local: l,
-                    target: t,
-                })
-            };
-            let kind = match &c.kind {
-                ConstraintKind::Point {
-                    point_in_link,
-                    target_in_world,
-                } => points(&[*point_in_link], &[*target_in_world])?,
-                ConstraintKind::TwoPoints {
-                    points_in_link,
-                    targets_in_world,
-                } => points(points_in_link, targets_in_world)?,
-                ConstraintKind::ThreePoints {
-                    points_in_link,
-                    targets_in_world,
-                } => {
-                    let [a, b, p] = *points_in_link;
-                    if (b - a).cross(p - a).length() < 1e-9 {
-                        return Err(invalid(format!(
-                            "constraint {index}: the three link points are collinear"
-                        )));
-                    }
-                    points(points_in_link, targets_in_world)?
-                }
-                ConstraintKind::Pose {
-                    link_from_frame,
-                    world_from_target,
-                } => {
-                    rigid(link_from_frame, "link_from_frame", index)?;
-                    rigid(world_from_target, "world_from_target", index)?;
-                    reach(link_from_frame.translation, world_from_target.translation)?;
-                    Prepared::Pose {
-                        local: link_from_frame.translation,
-                        link_rotation: non_identity(link_from_frame.matrix3),
-                        target: world_from_target.translation,
-                        target_rotation_t: world_from_target.matrix3.transpose(),
-                    }
-                }
-                ConstraintKind::Orientation {
-                    link_from_frame,
-                    world_from_target,
-                } => Prepared::Orientation {
-                    link_rotation: non_identity(unit_quat(
-                        *link_from_frame,
-                        "link_from_frame",
-                        index,
-                    )?),
-                    target_rotation_t: unit_quat(*world_from_target, "world_from_target", index)?
-                        .transpose(),
-                },
-                ConstraintKind::AxisDirection {
-                    axis_in_link,
-                    direction_in_world,
-                } => Prepared::Axis {
-                    local: unit_vec(*axis_in_link, "axis_in_link", index)?,
-                    target: unit_vec(*direction_in_world, "direction_in_world", index)?,
-                },
-            };
-            let mut vars = [0; MAX_DOF];
-            let mut var_count = 0;
-            for j in robot.chain_joints(c.link) {
-                if let Some(v) = robot.joint_variable(j) {
-                    vars[var_count] = v;
-                    var_count += 1;
-                    active |= 1 << v;
-                }
-            }
-            let position_scale = c.weight.sqrt();
-            prepared.push(PreparedConstraint {
-                link: c.link,
-                vars,
-                var_count,
-                position_scale,
-                rotation_scale: position_scale * options.rotation_scale_m,
-                kind,
-            });
+            prepared.push(p);
         }
-        let links: Vec<usize> = prepared.iter().map(|c| c.link).collect();
+        let steps = robot.steps_for_links(prepared.iter().map(|c| c.link));
         Ok(Self {
             robot,
             options,
-            steps: robot.steps_for_links(&links),
-            constraints: prepared,
+            steps,
             n,
             active,
             lower,
@@ -778,14 +900,11 @@ impl<'a> Solver<'a> {
             var_axis,
             prismatic,
             start: start_q,
-            current: State {
-                frames: vec![DAffine3::IDENTITY; link_count],
-                residuals: vec![EMPTY_RESIDUAL; constraints.len()],
-            },
-            trial: State {
-                frames: vec![DAffine3::IDENTITY; link_count],
-                residuals: vec![EMPTY_RESIDUAL; constraints.len()],
-            },
+            link_count,
+            frames: vec![DAffine3::IDENTITY; 2 * link_count],
+            residuals: vec![EMPTY_RESIDUAL; 2 * prepared.len()],
+            constraints: prepared,
+            current: 0,
             h: [[0.0; MAX_DOF]; MAX_DOF],
             g: [0.0; MAX_DOF],
             scratch: [[0.0; MAX_DOF]; MAX_DOF],
@@ -832,14 +951,26 @@ impl<'a> Solver<'a> {
             return Err(invalid("no descent ran"));
         };
         // Every restart was used.
-        let best = Box::new(self.solution(&q, &outcome.eval, iterations, attempts - 1));
+        Err(self.failure(&q, &outcome, iterations, attempts - 1))
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn failure(
+        &self,
+        q: &Vector,
+        outcome: &Outcome,
+        iterations: usize,
+        restarts: usize,
+    ) -> IkError {
+        let best = Box::new(self.solution(q, &outcome.eval, iterations, restarts));
         if outcome.blocked != 0 {
-            Err(IkError::JointLimits {
+            IkError::JointLimits {
                 best,
                 variables: bits(outcome.blocked).collect(),
-            })
+            }
         } else {
-            Err(IkError::NotConverged { best })
+            IkError::NotConverged { best }
         }
     }
 
@@ -854,6 +985,7 @@ impl<'a> Solver<'a> {
     }
 
     /// The start of restart `attempt` (≥ 1): random within the limits, or near the start.
+    #[inline(never)]
     fn restart_configuration(&self, attempt: usize, rng: &mut SplitMix64) -> Vector {
         let mut q = self.start;
         for v in bits(self.active) {
@@ -870,21 +1002,22 @@ impl<'a> Solver<'a> {
         q
     }
 
-    /// Frames, residuals and errors at `q`, into `state`.
-    fn evaluate(&self, q: &Vector, state: &mut State) -> Eval {
-        let frames = &mut state.frames;
+    /// Frames, residuals and errors at `q`, into half `slot` of the buffers.
+    fn evaluate(&mut self, q: &Vector, slot: usize) -> Eval {
+        let (links, count) = (self.link_count, self.constraints.len());
+        let frames = &mut self.frames[slot * links..(slot + 1) * links];
         self.robot.fk_steps(&self.steps, &q[..self.n], frames);
+        let residuals = &mut self.residuals[slot * count..(slot + 1) * count];
         let mut eval = Eval {
             cost: 0.0,
             position_error: 0.0,
             rotation_error: 0.0,
             converged: false,
         };
-        for (c, res) in self.constraints.iter().zip(state.residuals.iter_mut()) {
-            *res = residual(c, &frames[c.link]);
-            eval.cost += res.r[..res.rows].iter().map(|x| x * x).sum::<f64>();
-            eval.position_error = eval.position_error.max(res.position_error);
-            eval.rotation_error = eval.rotation_error.max(res.rotation_error);
+        for (c, res) in self.constraints.iter().zip(residuals.iter_mut()) {
+            eval.cost += residual(c, &frames[c.link], res);
+            eval.position_error = max(eval.position_error, res.position_error);
+            eval.rotation_error = max(eval.rotation_error, res.rotation_error);
         }
         eval.converged = eval.position_error <= self.options.position_tolerance_m
             && eval.rotation_error <= self.options.rotation_tolerance_rad;
@@ -898,81 +1031,48 @@ impl<'a> Solver<'a> {
             row[..n].fill(0.0);
         }
         self.g[..n].fill(0.0);
-        let mut axes = [DVec3::ZERO; MAX_DOF];
-        let mut origins = [DVec3::ZERO; MAX_DOF];
+        let (links, count) = (self.link_count, self.constraints.len());
+        let slot = self.current;
+        let frames = &self.frames[slot * links..(slot + 1) * links];
+        let residuals = &self.residuals[slot * count..(slot + 1) * count];
+        let mut joints = Joints {
+            axes: [DVec3::ZERO; MAX_DOF],
+            origins: [DVec3::ZERO; MAX_DOF],
+            prismatic: self.prismatic,
+        };
         for v in bits(self.active) {
-            let frame = &self.current.frames[self.var_child[v]];
-            axes[v] = frame.matrix3 * self.var_axis[v];
-            origins[v] = frame.translation;
+            let frame = &frames[self.var_child[v]];
+            let axis = self.var_axis[v];
+            // The usual ±z joint axis picks a column (the same value as the product).
+            joints.axes[v] = if axis == DVec3::Z {
+                frame.matrix3.z_axis
+            } else if axis == DVec3::NEG_Z {
+                -frame.matrix3.z_axis
+            } else {
+                frame.matrix3 * axis
+            };
+            joints.origins[v] = frame.translation;
         }
         let mut block = [[0.0; MAX_ROWS]; MAX_DOF];
-        for (c, res) in self.constraints.iter().zip(&self.current.residuals) {
+        for (c, res) in self.constraints.iter().zip(residuals) {
             let vars = &c.vars[..c.var_count];
-            let ps = c.position_scale;
-            let rs = c.rotation_scale;
-            let rotation_rows = |e: DVec3| left_jacobian_inverse(e) * rs;
             match c.kind {
                 Prepared::Points { count, .. } => {
-                    for &v in vars {
-                        let prismatic = self.prismatic & (1 << v) != 0;
-                        for k in 0..count {
-                            let col = if prismatic {
-                                axes[v]
-                            } else {
-                                axes[v].cross(res.points[k] - origins[v])
-                            } * ps;
-                            block[v][3 * k..3 * k + 3].copy_from_slice(&col.to_array());
-                        }
-                    }
+                    points_block(&joints, vars, res, count, c.position_scale, &mut block);
                 }
-                Prepared::Pose { .. } => {
-                    let jinv = rotation_rows(res.rotation);
-                    for &v in vars {
-                        let (linear, angular) = if self.prismatic & (1 << v) != 0 {
-                            (axes[v], DVec3::ZERO)
-                        } else {
-                            (axes[v].cross(res.points[0] - origins[v]), jinv * axes[v])
-                        };
-                        block[v][..3].copy_from_slice(&(linear * ps).to_array());
-                        block[v][3..6].copy_from_slice(&angular.to_array());
-                    }
-                }
+                Prepared::Pose { .. } => pose_block(&joints, vars, res, c, &mut block),
                 Prepared::Orientation { .. } => {
-                    let jinv = rotation_rows(res.rotation);
-                    for &v in vars {
-                        let angular = if self.prismatic & (1 << v) != 0 {
-                            DVec3::ZERO
-                        } else {
-                            jinv * axes[v]
-                        };
-                        block[v][..3].copy_from_slice(&angular.to_array());
-                    }
+                    orientation_block(&joints, vars, res, c.rotation_scale, &mut block);
                 }
                 Prepared::Axis { .. } => {
-                    for &v in vars {
-                        let col = if self.prismatic & (1 << v) != 0 {
-                            DVec3::ZERO
-                        } else {
-                            axes[v].cross(res.points[0]) * rs
-                        };
-                        block[v][..3].copy_from_slice(&col.to_array());
-                    }
+                    axis_block(&joints, vars, res, c.rotation_scale, &mut block);
                 }
             }
-            let rows = res.rows;
-            let dot = |x: &[f64; MAX_ROWS], y: &[f64; MAX_ROWS]| -> f64 {
-                x[..rows].iter().zip(&y[..rows]).map(|(x, y)| x * y).sum()
-            };
-            for (a, &v) in vars.iter().enumerate() {
-                let bv = &block[v];
-                self.g[v] += dot(bv, &res.r);
-                for &u in &vars[..=a] {
-                    let s = dot(bv, &block[u]);
-                    self.h[v][u] += s;
-                    if u != v {
-                        self.h[u][v] += s;
-                    }
-                }
+            let (h, g) = (&mut self.h, &mut self.g);
+            match res.rows {
+                3 => accumulate_normal_equations::<3>(h, g, vars, &block, &res.r),
+                6 => accumulate_normal_equations::<6>(h, g, vars, &block, &res.r),
+                _ => accumulate_normal_equations::<9>(h, g, vars, &block, &res.r),
             }
         }
     }
@@ -993,24 +1093,47 @@ impl<'a> Solver<'a> {
 
     /// Solves `(H + λI) x = rhs` over the active, unblocked variables (others get 0).
     fn damped_step(&mut self, lambda: f64, blocked: u32, rhs: &Vector) -> Option<Vector> {
-        let mut free = [0usize; MAX_DOF];
+        let free = self.active & !blocked;
+        let m = free.count_ones() as usize;
+        if free == (1 << m) - 1 {
+            // Variables 0..m (the usual case): H's leading block, no index mapping.
+            let a = &mut self.scratch;
+            for (row, h) in a.iter_mut().zip(&self.h).take(m) {
+                row.copy_from_slice(h);
+            }
+            for (i, row) in a.iter_mut().enumerate().take(m) {
+                row[i] += lambda;
+            }
+            let mut b: Vector = [0.0; MAX_DOF];
+            b[..m].copy_from_slice(&rhs[..m]);
+            // Entries past m stay 0.
+            return ldlt_solve(a, &mut b, m).then_some(b);
+        }
+        self.damped_step_on(free, lambda, rhs)
+    }
+
+    /// [`damped_step`](Self::damped_step) over the variables in the mask `free`.
+    #[inline(never)]
+    fn damped_step_on(&mut self, free: u32, lambda: f64, rhs: &Vector) -> Option<Vector> {
+        let mut free_list = [0usize; MAX_DOF];
         let mut m = 0;
-        for v in bits(self.active & !blocked) {
-            free[m] = v;
+        for v in bits(free) {
+            free_list[m] = v;
             m += 1;
         }
-        let free = &free[..m];
+        let free = &free_list[..m];
         let a = &mut self.scratch;
         let mut b: Vector = [0.0; MAX_DOF];
         for (i, &vi) in free.iter().enumerate() {
             let row = &self.h[vi];
-            for (entry, &vj) in a[i].iter_mut().zip(free) {
+            // The lower triangle is all the factorisation reads.
+            for (entry, &vj) in a[i][..=i].iter_mut().zip(free) {
                 *entry = row[vj];
             }
             a[i][i] += lambda;
             b[i] = rhs[vi];
         }
-        if !cholesky_solve(a, &mut b, m) {
+        if !ldlt_solve(a, &mut b, m) {
             return None;
         }
         let mut step = [0.0; MAX_DOF];
@@ -1021,7 +1144,7 @@ impl<'a> Solver<'a> {
     }
 
     fn max_diagonal(&self) -> f64 {
-        bits(self.active).map(|v| self.h[v][v]).fold(0.0, f64::max)
+        bits(self.active).map(|v| self.h[v][v]).fold(0.0, max)
     }
 
     /// `g·d` and `dᵀ H d` for a step `d` over the active variables.
@@ -1048,12 +1171,18 @@ impl<'a> Solver<'a> {
         out
     }
 
+    /// `q` moved by `scale · step` and projected onto the limits, evaluated into the trial half.
+    #[inline(never)]
+    fn try_step(&mut self, q: &Vector, step: &Vector, scale: f64) -> (Vector, Eval) {
+        let q_try = self.project(q, step, scale);
+        let eval = self.evaluate(&q_try, 1 - self.current);
+        (q_try, eval)
+    }
+
     /// One Levenberg–Marquardt descent from `q` (updated in place) with at most `budget`
-    /// iterations; ends converged, stalled or out of budget. Leaves `self.current` at `q`.
+    /// iterations; ends converged, stalled or out of budget. Leaves the current state at `q`.
     fn descend(&mut self, q: &mut Vector, budget: usize, iterations: &mut usize) -> Outcome {
-        let mut state = std::mem::take(&mut self.current);
-        let mut eval = self.evaluate(q, &mut state);
-        self.current = state;
+        let mut eval = self.evaluate(q, self.current);
         if eval.converged || budget == 0 {
             return Outcome {
                 eval,
@@ -1062,7 +1191,7 @@ impl<'a> Solver<'a> {
             };
         }
         self.linearize();
-        let mut lambda = (DAMPING_INIT * self.max_diagonal()).max(DAMPING_MIN);
+        let mut lambda = max(DAMPING_INIT * self.max_diagonal(), DAMPING_MIN);
         let mut nu = 2.0;
         let mut mark_cost = eval.cost;
         let mut mark_iteration = 0;
@@ -1077,7 +1206,7 @@ impl<'a> Solver<'a> {
                 lambda *= 10.0;
                 continue;
             };
-            let longest = bits(self.active).map(|v| step[v].abs()).fold(0.0, f64::max);
+            let longest = bits(self.active).map(|v| step[v].abs()).fold(0.0, max);
             let max_step = match self.options.mode {
                 IkMode::Global => MAX_STEP,
                 IkMode::Nearby => MAX_STEP_NEARBY,
@@ -1091,26 +1220,26 @@ impl<'a> Solver<'a> {
             let mut accepted = false;
             // Full step, then half of it (a backtracking line search along the projected path).
             for scale in [1.0, 0.5] {
-                let q_try = self.project(q, &step, scale);
-                let mut d = [0.0; MAX_DOF];
-                for v in bits(self.active) {
-                    d[v] = q_try[v] - q[v];
-                }
-                let (gd, dhd) = self.model_terms(&d);
-                let predicted = -(2.0 * gd + dhd);
-                let mut trial = std::mem::take(&mut self.trial);
-                let eval_try = self.evaluate(&q_try, &mut trial);
-                self.trial = trial;
+                let (q_try, eval_try) = self.try_step(q, &step, scale);
                 if eval_try.cost < eval.cost {
-                    if scale == 1.0 && predicted > 0.0 {
-                        let rho = (eval.cost - eval_try.cost) / predicted;
-                        lambda *= (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3));
-                        lambda = lambda.max(DAMPING_MIN);
+                    if scale == 1.0 {
+                        let mut d = [0.0; MAX_DOF];
+                        for v in bits(self.active) {
+                            d[v] = q_try[v] - q[v];
+                        }
+                        let (gd, dhd) = self.model_terms(&d);
+                        let predicted = -(2.0 * gd + dhd);
+                        if predicted > 0.0 {
+                            let rho = (eval.cost - eval_try.cost) / predicted;
+                            let t = 2.0 * rho - 1.0;
+                            lambda *= max(1.0 / 3.0, 1.0 - t * t * t);
+                            lambda = max(lambda, DAMPING_MIN);
+                        }
                     }
                     nu = 2.0;
                     *q = q_try;
                     eval = eval_try;
-                    std::mem::swap(&mut self.current, &mut self.trial);
+                    self.current = 1 - self.current;
                     accepted = true;
                     break;
                 }
@@ -1147,6 +1276,7 @@ impl<'a> Solver<'a> {
 
     /// Nearby mode: moves a converged `q` towards the start along the constraints' null space,
     /// keeping only moves that stay converged and get closer.
+    #[inline(never)]
     fn polish(&mut self, q: &mut Vector, eval: &mut Eval, iterations: &mut usize) {
         let active = self.active;
         let distance = |a: &Vector, start: &Vector| -> f64 {
@@ -1159,9 +1289,7 @@ impl<'a> Solver<'a> {
             if current < 1e-12 {
                 break;
             }
-            let mut state = std::mem::take(&mut self.current);
-            self.evaluate(q, &mut state);
-            self.current = state;
+            self.evaluate(q, self.current);
             self.linearize();
             // z: towards the start; its null-space part is z - (H + εI)⁻¹ H z.
             let mut z = [0.0; MAX_DOF];
@@ -1205,9 +1333,151 @@ impl<'a> Solver<'a> {
     }
 }
 
-/// The residual rows and errors of `c` with the link at `world_from_link`.
-fn residual(c: &PreparedConstraint, world_from_link: &DAffine3) -> Residual {
-    let mut out = EMPTY_RESIDUAL;
+/// World axes and origins of the joints of the configuration variables, at the current state.
+struct Joints {
+    axes: [DVec3; MAX_DOF],
+    origins: [DVec3; MAX_DOF],
+    prismatic: u32,
+}
+
+impl Joints {
+    fn is_prismatic(&self, v: usize) -> bool {
+        self.prismatic & (1 << v) != 0
+    }
+}
+
+/// Jacobian columns (one per variable in `vars`, into `block[v]`) of `count` link points.
+#[inline(never)]
+fn points_block(
+    joints: &Joints,
+    vars: &[usize],
+    res: &Residual,
+    count: usize,
+    ps: f64,
+    block: &mut [[f64; MAX_ROWS]; MAX_DOF],
+) {
+    for &v in vars {
+        let axis = joints.axes[v];
+        for k in 0..count {
+            let col = if joints.is_prismatic(v) {
+                axis
+            } else {
+                axis.cross(res.points[k] - joints.origins[v])
+            } * ps;
+            block[v][3 * k..3 * k + 3].copy_from_slice(&col.to_array());
+        }
+    }
+}
+
+/// Jacobian columns of a pose: the frame origin's velocity, then the rotation error's rate.
+#[inline(never)]
+fn pose_block(
+    joints: &Joints,
+    vars: &[usize],
+    res: &Residual,
+    c: &PreparedConstraint,
+    block: &mut [[f64; MAX_ROWS]; MAX_DOF],
+) {
+    let ps = c.position_scale;
+    let jinv = left_jacobian_inverse(res.rotation, res.half_cot) * c.rotation_scale;
+    for &v in vars {
+        let axis = joints.axes[v];
+        let (linear, angular) = if joints.is_prismatic(v) {
+            (axis, DVec3::ZERO)
+        } else {
+            (axis.cross(res.points[0] - joints.origins[v]), jinv * axis)
+        };
+        block[v][..3].copy_from_slice(&(linear * ps).to_array());
+        block[v][3..6].copy_from_slice(&angular.to_array());
+    }
+}
+
+/// Jacobian columns of an orientation's rotation error.
+#[inline(never)]
+fn orientation_block(
+    joints: &Joints,
+    vars: &[usize],
+    res: &Residual,
+    rs: f64,
+    block: &mut [[f64; MAX_ROWS]; MAX_DOF],
+) {
+    let jinv = left_jacobian_inverse(res.rotation, res.half_cot) * rs;
+    for &v in vars {
+        let angular = if joints.is_prismatic(v) {
+            DVec3::ZERO
+        } else {
+            jinv * joints.axes[v]
+        };
+        block[v][..3].copy_from_slice(&angular.to_array());
+    }
+}
+
+/// Jacobian columns of a world axis direction.
+#[inline(never)]
+fn axis_block(
+    joints: &Joints,
+    vars: &[usize],
+    res: &Residual,
+    rs: f64,
+    block: &mut [[f64; MAX_ROWS]; MAX_DOF],
+) {
+    for &v in vars {
+        let col = if joints.is_prismatic(v) {
+            DVec3::ZERO
+        } else {
+            joints.axes[v].cross(res.points[0]) * rs
+        };
+        block[v][..3].copy_from_slice(&col.to_array());
+    }
+}
+
+/// `Σ x[i]²` over the first `R` entries, summed in order.
+#[inline(always)]
+fn sum_of_squares<const R: usize>(x: &[f64; MAX_ROWS]) -> f64 {
+    let mut s = -0.0;
+    for x in &x[..R] {
+        s += x * x;
+    }
+    s
+}
+
+/// `Σ x[i]·y[i]` over the first `R` entries, summed in order.
+#[inline(always)]
+fn dot_rows<const R: usize>(x: &[f64; MAX_ROWS], y: &[f64; MAX_ROWS]) -> f64 {
+    let mut s = -0.0;
+    for (x, y) in x[..R].iter().zip(&y[..R]) {
+        s += x * y;
+    }
+    s
+}
+
+/// Adds `Bᵀ B` and `Bᵀ r` of one constraint's Jacobian block `B` (rows `R`, columns `vars`) to
+/// `h` and `g`.
+#[inline(never)]
+fn accumulate_normal_equations<const R: usize>(
+    h: &mut Matrix,
+    g: &mut Vector,
+    vars: &[usize],
+    block: &[[f64; MAX_ROWS]; MAX_DOF],
+    r: &[f64; MAX_ROWS],
+) {
+    for (a, &v) in vars.iter().enumerate() {
+        let bv = &block[v];
+        g[v] += dot_rows::<R>(bv, r);
+        for &u in &vars[..=a] {
+            let s = dot_rows::<R>(bv, &block[u]);
+            h[v][u] += s;
+            if u != v {
+                h[u][v] += s;
+            }
+        }
+    }
+}
+
+/// The residual rows and errors of `c` with the link at `world_from_link`, into `out` (whose
+/// rows past the constraint's stay zero); returns the sum of the squared rows.
+#[inline]
+fn residual(c: &PreparedConstraint, world_from_link: &DAffine3, out: &mut Residual) -> f64 {
     let ps = c.position_scale;
     let rs = c.rotation_scale;
     match &c.kind {
@@ -1215,95 +1485,173 @@ fn residual(c: &PreparedConstraint, world_from_link: &DAffine3) -> Residual {
             count,
             local,
             target,
-        } => {
-            for (k, (l, t)) in local.iter().zip(target).take(*count).enumerate() {
-                let p = world_from_link.transform_point3(*l);
-                let d = p - *t;
-                out.points[k] = p;
-                out.r[3 * k..3 * k + 3].copy_from_slice(&(d * ps).to_array());
-                out.position_error = out.position_error.max(d.length());
-            }
-            out.rows = 3 * count;
-        }
+        } => points_residual(&local[..*count], target, ps, world_from_link, out),
         Prepared::Pose {
             local,
             link_rotation,
             target,
             target_rotation_t,
-        } => {
-            let p = world_from_link.transform_point3(*local);
-            let d = p - *target;
-            let rotation = match link_rotation {
-                Some(m) => world_from_link.matrix3 * *m,
-                None => world_from_link.matrix3,
-            };
-            let e = rotation_log(&(rotation * *target_rotation_t));
-            out.points[0] = p;
-            out.rotation = e;
-            out.r[..3].copy_from_slice(&(d * ps).to_array());
-            out.r[3..6].copy_from_slice(&(e * rs).to_array());
-            out.rows = 6;
-            out.position_error = d.length();
-            out.rotation_error = e.length();
-        }
+        } => pose_residual(
+            *local,
+            link_rotation.as_ref(),
+            *target,
+            target_rotation_t,
+            (ps, rs),
+            world_from_link,
+            out,
+        ),
         Prepared::Orientation {
             link_rotation,
             target_rotation_t,
-        } => {
-            let rotation = match link_rotation {
-                Some(m) => world_from_link.matrix3 * *m,
-                None => world_from_link.matrix3,
-            };
-            let e = rotation_log(&(rotation * *target_rotation_t));
-            out.rotation = e;
-            out.r[..3].copy_from_slice(&(e * rs).to_array());
-            out.rows = 3;
-            out.rotation_error = e.length();
-        }
+        } => orientation_residual(
+            link_rotation.as_ref(),
+            target_rotation_t,
+            rs,
+            world_from_link,
+            out,
+        ),
         Prepared::Axis { local, target } => {
-            let a = world_from_link.matrix3 * *local;
-            out.points[0] = a;
-            out.r[..3].copy_from_slice(&((a - *target) * rs).to_array());
-            out.rows = 3;
-            out.rotation_error = a.cross(*target).length().atan2(a.dot(*target));
+            axis_residual(*local, *target, rs, world_from_link, out)
         }
     }
-    out
+}
+
+#[inline(never)]
+fn axis_residual(
+    local: DVec3,
+    target: DVec3,
+    rs: f64,
+    world_from_link: &DAffine3,
+    out: &mut Residual,
+) -> f64 {
+    let a = world_from_link.matrix3 * local;
+    out.points[0] = a;
+    out.r[..3].copy_from_slice(&((a - target) * rs).to_array());
+    out.rows = 3;
+    out.rotation_error = a.cross(target).length().atan2(a.dot(target));
+    sum_of_squares::<3>(&out.r)
+}
+
+#[inline(never)]
+fn points_residual(
+    local: &[DVec3],
+    target: &[DVec3; 3],
+    ps: f64,
+    world_from_link: &DAffine3,
+    out: &mut Residual,
+) -> f64 {
+    out.position_error = 0.0;
+    for (k, (l, t)) in local.iter().zip(target).enumerate() {
+        let p = world_from_link.transform_point3(*l);
+        let d = p - *t;
+        out.points[k] = p;
+        out.r[3 * k..3 * k + 3].copy_from_slice(&(d * ps).to_array());
+        out.position_error = max(out.position_error, d.length());
+    }
+    out.rows = 3 * local.len();
+    match out.rows {
+        3 => sum_of_squares::<3>(&out.r),
+        6 => sum_of_squares::<6>(&out.r),
+        _ => sum_of_squares::<9>(&out.r),
+    }
+}
+
+#[inline(never)]
+fn pose_residual(
+    local: DVec3,
+    link_rotation: Option<&DMat3>,
+    target: DVec3,
+    target_rotation_t: &DMat3,
+    (ps, rs): (f64, f64),
+    world_from_link: &DAffine3,
+    out: &mut Residual,
+) -> f64 {
+    let p = world_from_link.transform_point3(local);
+    let d = p - target;
+    let rotation = match link_rotation {
+        Some(m) => world_from_link.matrix3 * *m,
+        None => world_from_link.matrix3,
+    };
+    let (e, half_cot) = rotation_log_and_half_cot(&(rotation * *target_rotation_t));
+    out.points[0] = p;
+    out.rotation = e;
+    out.half_cot = half_cot;
+    out.r[..3].copy_from_slice(&(d * ps).to_array());
+    out.r[3..6].copy_from_slice(&(e * rs).to_array());
+    out.rows = 6;
+    out.position_error = d.length();
+    out.rotation_error = e.length();
+    sum_of_squares::<6>(&out.r)
+}
+
+#[inline(never)]
+fn orientation_residual(
+    link_rotation: Option<&DMat3>,
+    target_rotation_t: &DMat3,
+    rs: f64,
+    world_from_link: &DAffine3,
+    out: &mut Residual,
+) -> f64 {
+    let rotation = match link_rotation {
+        Some(m) => world_from_link.matrix3 * *m,
+        None => world_from_link.matrix3,
+    };
+    let (e, half_cot) = rotation_log_and_half_cot(&(rotation * *target_rotation_t));
+    out.rotation = e;
+    out.half_cot = half_cot;
+    out.r[..3].copy_from_slice(&(e * rs).to_array());
+    out.rows = 3;
+    out.rotation_error = e.length();
+    sum_of_squares::<3>(&out.r)
 }
 
 /// Solves `A x = b` for the symmetric positive definite leading `n`×`n` block of `a` (lower
-/// triangle read, overwritten by its Cholesky factor L); `b` becomes `x`. False if not definite.
-fn cholesky_solve(a: &mut Matrix, b: &mut Vector, n: usize) -> bool {
-    fn dot(x: &[f64], y: &[f64]) -> f64 {
-        x.iter().zip(y).map(|(x, y)| x * y).sum()
-    }
-    // 1 / L[k][k], to multiply instead of divide.
-    let mut inverse_diagonal = [0.0; MAX_DOF];
+/// triangle read, overwritten by the unit lower factor of `A = L D Lᵀ`); `b` becomes `x`. False
+/// if not definite (a pivot of `D`, the squares of Cholesky's diagonal, not positive and finite).
+/// No square roots; row by row, with dot products accumulated in registers.
+fn ldlt_solve(a: &mut Matrix, b: &mut Vector, n: usize) -> bool {
+    let n = n.min(MAX_DOF);
+    let mut inverse_pivot = [0.0; MAX_DOF];
     for j in 0..n {
         let (done, rest) = a.split_at_mut(j);
-        let row_j = &mut rest[0];
-        // Row j of L: entries k < j from the rows above, then the diagonal.
+        let row = &mut rest[0];
+        // Entries k < j of row j: first u_k = L[j][k] D[k], ...
         for (k, row_k) in done.iter().enumerate() {
-            row_j[k] = (row_j[k] - dot(&row_j[..k], &row_k[..k])) * inverse_diagonal[k];
+            let mut s = row[k];
+            for (u, l) in row[..k].iter().zip(&row_k[..k]) {
+                s -= u * l;
+            }
+            row[k] = s;
         }
-        let d = row_j[j] - dot(&row_j[..j], &row_j[..j]);
+        // ... then L[j][k], and the pivot D[j].
+        let mut d = row[j];
+        for (entry, inverse) in row[..j].iter_mut().zip(&inverse_pivot) {
+            let u = *entry;
+            let l = u * inverse;
+            d -= u * l;
+            *entry = l;
+        }
         if !d.is_finite() || d <= 0.0 {
             return false;
         }
-        let d = d.sqrt();
-        row_j[j] = d;
-        inverse_diagonal[j] = 1.0 / d;
+        inverse_pivot[j] = 1.0 / d;
     }
-    // L y = b, then Lᵀ x = y.
+    // L y = b, D z = y, Lᵀ x = z.
     for i in 0..n {
-        b[i] = (b[i] - dot(&a[i][..i], &b[..i])) * inverse_diagonal[i];
-    }
-    for i in (0..n).rev() {
         let mut s = b[i];
-        for k in i + 1..n {
-            s -= a[k][i] * b[k];
+        for (l, y) in a[i][..i].iter().zip(&b[..i]) {
+            s -= l * y;
         }
-        b[i] = s * inverse_diagonal[i];
+        b[i] = s;
+    }
+    for (x, inverse) in b[..n].iter_mut().zip(&inverse_pivot) {
+        *x *= inverse;
+    }
+    for k in (0..n).rev() {
+        let x = b[k];
+        for (entry, &l) in b[..k].iter_mut().zip(&a[k][..k]) {
+            *entry -= l * x;
+        }
     }
     true
 }
@@ -1346,7 +1694,9 @@ mod tests {
         assert!((rotation_log(&m) - e).length() < 1e-12);
         assert!(rotation_log(&DMat3::IDENTITY).length() < 1e-15);
         // d log(exp(ω) M)/dω ≈ J_l⁻¹(e) by central differences.
-        let jinv = left_jacobian_inverse(e);
+        let (_, half_cot) = rotation_log_and_half_cot(&m);
+        assert!((half_cot - 1.0 / (0.5 * e.length()).tan()).abs() < 1e-12);
+        let jinv = left_jacobian_inverse(e, half_cot);
         let h = 1e-6;
         for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
             let plus = rotation_log(&(DMat3::from_axis_angle(axis, h) * m));

@@ -3,7 +3,9 @@
 //!
 //! A benchmark, not a timed test: it prints the mean time per solve (the browser's
 //! `performance.now()` is too coarse to time single microsecond solves, so the batch is timed) and
-//! asserts only the success rate. Compare with `flexgrasp bench ik --n 2000 --seed 1 --json`
+//! asserts only the success rate. Like criterion and `flexgrasp ik`, it warms up first: one untimed
+//! pass over the targets (the browser compiles the wasm lazily in tiers during its first second),
+//! then the timed pass. Compare with `flexgrasp bench ik --n 2000 --seed 1 --json`
 //! (`time_us_mean`).
 #![cfg(target_arch = "wasm32")]
 

@@ -8,6 +8,8 @@
 //! frame), and the child link's frame is the joint frame after the motion. Link geometry
 //! (collision shapes, grippers) is meant to live next to the model, indexed by link.
 
+use std::borrow::Cow;
+
 use glam::{DAffine3, DMat3, DVec3};
 use thiserror::Error;
 
@@ -292,6 +294,83 @@ pub(crate) enum Motion {
     },
 }
 
+/// The rotation of a joint origin, as forward kinematics applies it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum OriginRotation {
+    /// Column `j` is exactly `sign · e_axis` for `[(axis, sign); 3][j]` (URDF rpy in multiples
+    /// of π/2, which [`rotation_from_rpy`](super::rotation_from_rpy) snaps): composing with it
+    /// picks and negates columns, giving the very values of the full product without its
+    /// arithmetic.
+    Permutation([(usize, f64); 3]),
+    General,
+}
+
+impl OriginRotation {
+    fn of(m: &DMat3) -> Self {
+        let mut columns = [(0, 0.0); 3];
+        let mut used = [false; 3];
+        for (column, out) in m.to_cols_array_2d().iter().zip(&mut columns) {
+            let Some(axis) = column.iter().position(|x| x.abs() == 1.0) else {
+                return Self::General;
+            };
+            let unit = (0..3).all(|i| i == axis || column[i] == 0.0);
+            if !unit || used[axis] {
+                return Self::General;
+            }
+            used[axis] = true;
+            *out = (axis, column[axis]);
+        }
+        Self::Permutation(columns)
+    }
+}
+
+/// The translation of a joint origin: often zero or along one axis (then its product with the
+/// parent rotation is one column times a number, the same value as the full product).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum OriginOffset {
+    Zero,
+    Axis(usize, f64),
+    General(DVec3),
+}
+
+impl OriginOffset {
+    fn of(t: DVec3) -> Self {
+        let mut nonzero = (0..3).filter(|&i| t[i] != 0.0);
+        match (nonzero.next(), nonzero.next()) {
+            (None, _) => Self::Zero,
+            (Some(axis), None) => Self::Axis(axis, t[axis]),
+            _ => Self::General(t),
+        }
+    }
+
+    /// `world_from_parent.transform_point3(offset)`.
+    #[inline(always)]
+    fn placed(&self, world_from_parent: &DAffine3) -> DVec3 {
+        match *self {
+            Self::Zero => world_from_parent.translation,
+            Self::Axis(axis, d) => {
+                column(&world_from_parent.matrix3, axis) * d + world_from_parent.translation
+            }
+            Self::General(t) => world_from_parent.transform_point3(t),
+        }
+    }
+}
+
+#[inline(always)]
+fn column(m: &DMat3, axis: usize) -> DVec3 {
+    match axis {
+        0 => m.x_axis,
+        1 => m.y_axis,
+        _ => m.z_axis,
+    }
+}
+
+/// `m * origin_rotation` for a permutation origin.
+#[inline(always)]
+fn permuted(m: &DMat3, columns: &[(usize, f64); 3]) -> [DVec3; 3] {
+    columns.map(|(axis, sign)| column(m, axis) * sign)
+}
+
 /// One joint in forward-kinematics order: `world_from_child = world_from_parent * origin * motion`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct FkStep {
@@ -299,17 +378,55 @@ pub(crate) struct FkStep {
     pub(crate) child: usize,
     pub(crate) origin: DAffine3,
     pub(crate) motion: Motion,
+    pub(crate) rotation: OriginRotation,
+    pub(crate) offset: OriginOffset,
 }
 
 impl FkStep {
+    fn new(parent: usize, child: usize, origin: DAffine3, motion: Motion) -> Self {
+        Self {
+            parent,
+            child,
+            origin,
+            motion,
+            rotation: OriginRotation::of(&origin.matrix3),
+            offset: OriginOffset::of(origin.translation),
+        }
+    }
+
     /// `world_from_child` for the configuration `q`.
     #[inline]
     pub(crate) fn apply(&self, world_from_parent: &DAffine3, q: &[f64]) -> DAffine3 {
+        // The common cases inline (URDF arms: joints about z, origins rotated by multiples of
+        // π/2), the rest out of line, where WebAssembly engines compile it only when used.
+        let OriginRotation::Permutation(columns) = &self.rotation else {
+            return self.apply_general(world_from_parent, q);
+        };
+        let [x, y, z] = permuted(&world_from_parent.matrix3, columns);
+        let matrix3 = match self.motion {
+            Motion::Fixed => DMat3::from_cols(x, y, z),
+            Motion::RevoluteZ { variable, sign } => {
+                // (parent · origin) · Rz: the first two columns turn, the third stays.
+                let (s, c) = sin_cos(q[variable]);
+                let s = s * sign;
+                DMat3::from_cols(x * c + y * s, y * c - x * s, z)
+            }
+            _ => return self.apply_general(world_from_parent, q),
+        };
+        DAffine3 {
+            matrix3,
+            translation: self.offset.placed(world_from_parent),
+        }
+    }
+
+    /// [`apply`](Self::apply) for any origin and motion.
+    #[inline(never)]
+    fn apply_general(&self, world_from_parent: &DAffine3, q: &[f64]) -> DAffine3 {
         let origin = &self.origin;
         match self.motion {
             Motion::Fixed => *world_from_parent * *origin,
             Motion::RevoluteZ { variable, sign } => {
-                let (s, c) = q[variable].sin_cos();
+                let (s, c) = sin_cos(q[variable]);
                 let s = s * sign;
                 let m = &origin.matrix3;
                 let local = DMat3::from_cols(
@@ -322,16 +439,198 @@ impl FkStep {
                     translation: world_from_parent.transform_point3(origin.translation),
                 }
             }
-            Motion::Revolute { variable, axis } => DAffine3 {
-                matrix3: world_from_parent.matrix3
-                    * (origin.matrix3 * DMat3::from_axis_angle(axis, q[variable])),
-                translation: world_from_parent.transform_point3(origin.translation),
-            },
-            Motion::Prismatic { variable, axis } => DAffine3 {
-                matrix3: world_from_parent.matrix3 * origin.matrix3,
-                translation: world_from_parent
-                    .transform_point3(origin.translation + origin.matrix3 * (axis * q[variable])),
-            },
+            Motion::Revolute { variable, axis } => {
+                revolute(world_from_parent, origin, axis, q[variable])
+            }
+            Motion::Prismatic { variable, axis } => {
+                prismatic(world_from_parent, origin, axis, q[variable])
+            }
+        }
+    }
+}
+
+/// [`FkStep::apply`] for a revolute joint about a general axis (out of line: the common z axis
+/// stays small and fast).
+#[inline(never)]
+fn revolute(world_from_parent: &DAffine3, origin: &DAffine3, axis: DVec3, angle: f64) -> DAffine3 {
+    // `DMat3::from_axis_angle`, term for term, with this module's `sin_cos`.
+    let (sin, cos) = sin_cos(angle);
+    let (xsin, ysin, zsin) = (axis * sin).into();
+    let (x, y, z) = axis.into();
+    let (x2, y2, z2) = (axis * axis).into();
+    let omc = 1.0 - cos;
+    let xyomc = x * y * omc;
+    let xzomc = x * z * omc;
+    let yzomc = y * z * omc;
+    let motion = DMat3::from_cols(
+        DVec3::new(x2 * omc + cos, xyomc + zsin, xzomc - ysin),
+        DVec3::new(xyomc - zsin, y2 * omc + cos, yzomc + xsin),
+        DVec3::new(xzomc + ysin, yzomc - xsin, z2 * omc + cos),
+    );
+    DAffine3 {
+        matrix3: world_from_parent.matrix3 * (origin.matrix3 * motion),
+        translation: world_from_parent.transform_point3(origin.translation),
+    }
+}
+
+/// [`FkStep::apply`] for a prismatic joint.
+#[inline(never)]
+fn prismatic(world_from_parent: &DAffine3, origin: &DAffine3, axis: DVec3, value: f64) -> DAffine3 {
+    DAffine3 {
+        matrix3: world_from_parent.matrix3 * origin.matrix3,
+        translation: world_from_parent
+            .transform_point3(origin.translation + origin.matrix3 * (axis * value)),
+    }
+}
+
+/// `(sin x, cos x)`. Natively the platform's `sin_cos`; in WebAssembly, where `sin` and `cos` are
+/// software (compiler-builtins' libm, each reducing the argument itself), one shared argument
+/// reduction and both kernels: bit-identical to libm's `sin` and `cos` (the same FreeBSD
+/// algorithm, step for step) at about half the cost. Forward kinematics calls it once per joint.
+#[inline]
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
+    #[cfg(target_arch = "wasm32")]
+    {
+        wasm_sin_cos::sin_cos(x)
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        x.sin_cos()
+    }
+}
+
+/// A port of libm's `sin`/`cos` (FreeBSD msun: `__rem_pio2` for |x| < 2²⁰·π/2, `__sin`, `__cos`)
+/// sharing the argument reduction; larger and non-finite arguments go to libm itself.
+#[cfg(any(target_arch = "wasm32", test))]
+mod wasm_sin_cos {
+    const TO_INT: f64 = 1.5 / f64::EPSILON;
+    const INV_PIO2: f64 = f64::from_bits(0x3fe45f306dc9c883);
+    const PIO2_1: f64 = f64::from_bits(0x3ff921fb54400000);
+    const PIO2_1T: f64 = f64::from_bits(0x3dd0b4611a626331);
+    const PIO2_2: f64 = f64::from_bits(0x3dd0b4611a600000);
+    const PIO2_2T: f64 = f64::from_bits(0x3ba3198a2e037073);
+    const PIO2_3: f64 = f64::from_bits(0x3ba3198a2e000000);
+    const PIO2_3T: f64 = f64::from_bits(0x397b839a252049c1);
+
+    const S1: f64 = f64::from_bits(0xbfc5555555555549);
+    const S2: f64 = f64::from_bits(0x3f8111111110f8a6);
+    const S3: f64 = f64::from_bits(0xbf2a01a019c161d5);
+    const S4: f64 = f64::from_bits(0x3ec71de357b1fe7d);
+    const S5: f64 = f64::from_bits(0xbe5ae5e68a2b9ceb);
+    const S6: f64 = f64::from_bits(0x3de5d93a5acfd57c);
+
+    const C1: f64 = f64::from_bits(0x3fa555555555554c);
+    const C2: f64 = f64::from_bits(0xbf56c16c16c15177);
+    const C3: f64 = f64::from_bits(0x3efa01a019cb1590);
+    const C4: f64 = f64::from_bits(0xbe927e4f809c52ad);
+    const C5: f64 = f64::from_bits(0x3e21ee9ebdb4b1c4);
+    const C6: f64 = f64::from_bits(0xbda8fae9be8838d4);
+
+    #[inline(always)]
+    fn k_sin(x: f64, y: f64, iy: bool) -> f64 {
+        let z = x * x;
+        let w = z * z;
+        let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+        let v = z * x;
+        if iy {
+            x - ((z * (0.5 * y - v * r) - y) - v * S1)
+        } else {
+            x + v * (S1 + z * r)
+        }
+    }
+
+    #[inline(always)]
+    fn k_cos(x: f64, y: f64) -> f64 {
+        let z = x * x;
+        let w = z * z;
+        let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+        let hz = 0.5 * z;
+        let w = 1.0 - hz;
+        w + (((1.0 - w) - hz) + (z * r - x * y))
+    }
+
+    /// `x` minus the nearest multiple `n` of π/2, as `(n, y0, y1)` with `y0 + y1` the remainder.
+    fn medium(x: f64, ix: u32) -> (i32, f64, f64) {
+        let f_n = (x * INV_PIO2 + TO_INT) - TO_INT;
+        let n = f_n as i32;
+        let mut r = x - f_n * PIO2_1;
+        let mut w = f_n * PIO2_1T;
+        let mut y0 = r - w;
+        let ex = (ix >> 20) as i32;
+        let ey = (y0.to_bits() >> 52) as i32 & 0x7ff;
+        if ex - ey > 16 {
+            let t = r;
+            w = f_n * PIO2_2;
+            r = t - w;
+            w = f_n * PIO2_2T - ((t - r) - w);
+            y0 = r - w;
+            let ey = (y0.to_bits() >> 52) as i32 & 0x7ff;
+            if ex - ey > 49 {
+                let t = r;
+                w = f_n * PIO2_3;
+                r = t - w;
+                w = f_n * PIO2_3T - ((t - r) - w);
+                y0 = r - w;
+            }
+        }
+        (n, y0, (r - y0) - w)
+    }
+
+    /// `__rem_pio2` for |x| < 2²⁰·π/2 (high word `ix` < 0x413921fb), branch for branch: the
+    /// multiples k = ±1…±4 of π/2 that it subtracts in one round, else `medium`.
+    fn rem_pio2(x: f64, ix: u32) -> (i32, f64, f64) {
+        let k = if ix <= 0x400f_6a7a {
+            if (ix & 0xfffff) == 0x921fb {
+                0
+            } else if ix <= 0x4002_d97c {
+                1
+            } else {
+                2
+            }
+        } else if ix <= 0x401c_463b {
+            if ix <= 0x4015_fdbc {
+                if ix == 0x4012_d97c { 0 } else { 3 }
+            } else if ix == 0x4019_21fb {
+                0
+            } else {
+                4
+            }
+        } else {
+            0
+        };
+        if k == 0 {
+            return medium(x, ix);
+        }
+        let k = if x.is_sign_negative() { -k } else { k };
+        let kf = f64::from(k);
+        let z = x - kf * PIO2_1;
+        let y0 = z - kf * PIO2_1T;
+        (k, y0, (z - y0) - kf * PIO2_1T)
+    }
+
+    pub(super) fn sin_cos(x: f64) -> (f64, f64) {
+        let ix = (x.to_bits() >> 32) as u32 & 0x7fff_ffff;
+        if ix <= 0x3fe9_21fb {
+            // |x| ≲ π/4: no reduction (tiny arguments as libm: sin x = x, cos x = 1).
+            let s = if ix < 0x3e50_0000 {
+                x
+            } else {
+                k_sin(x, 0.0, false)
+            };
+            let c = if ix < 0x3e46_a09e { 1.0 } else { k_cos(x, 0.0) };
+            return (s, c);
+        }
+        if ix >= 0x4139_21fb {
+            return (x.sin(), x.cos());
+        }
+        let (n, y0, y1) = rem_pio2(x, ix);
+        let s = k_sin(y0, y1, true);
+        let c = k_cos(y0, y1);
+        match n & 3 {
+            0 => (s, c),
+            1 => (c, -s),
+            2 => (-s, -c),
+            _ => (-c, s),
         }
     }
 }
@@ -454,12 +753,7 @@ impl RobotModel {
                         axis: joint.axis,
                     },
                 };
-                FkStep {
-                    parent: joint.parent,
-                    child: joint.child,
-                    origin: joint.parent_from_joint,
-                    motion,
-                }
+                FkStep::new(joint.parent, joint.child, joint.parent_from_joint, motion)
             })
             .collect();
 
@@ -668,10 +962,44 @@ impl RobotModel {
         }
     }
 
-    /// The forward-kinematics steps (parent first) needed for the frames of `links`.
-    pub(crate) fn steps_for_links(&self, links: &[usize]) -> Vec<FkStep> {
+    /// The forward-kinematics steps (parent first) needed for the frames of `links`: borrowed
+    /// when they are a prefix of the model's steps (a serial chain up to the deepest link), as
+    /// for most IK problems, so that preparing a solve does not allocate.
+    pub(crate) fn steps_for_links(&self, links: impl Iterator<Item = usize>) -> Cow<'_, [FkStep]> {
+        if self.links.len() > u64::BITS as usize {
+            return Cow::Owned(self.steps_for_many_links(links));
+        }
+        let mut needed = 0u64;
+        for link in links {
+            let mut current = link;
+            while let Some(j) = self.parent_joint(current) {
+                if needed & (1 << current) != 0 {
+                    break;
+                }
+                needed |= 1 << current;
+                current = self.joints[j].parent;
+            }
+        }
+        let is_needed = |step: &FkStep| needed & (1 << step.child) != 0;
+        let prefix = self.steps.iter().rposition(is_needed).map_or(0, |i| i + 1);
+        if prefix == needed.count_ones() as usize {
+            Cow::Borrowed(&self.steps[..prefix])
+        } else {
+            Cow::Owned(
+                self.steps
+                    .iter()
+                    .filter(|s| is_needed(s))
+                    .copied()
+                    .collect(),
+            )
+        }
+    }
+
+    /// [`steps_for_links`](Self::steps_for_links) for models with more links than a mask holds.
+    #[inline(never)]
+    fn steps_for_many_links(&self, links: impl Iterator<Item = usize>) -> Vec<FkStep> {
         let mut needed = vec![false; self.links.len()];
-        for &link in links {
+        for link in links {
             let mut current = link;
             while let Some(j) = self.parent_joint(current) {
                 if needed[current] {
@@ -691,7 +1019,25 @@ impl RobotModel {
     /// The world frame of one link at `q`.
     pub fn world_from_link(&self, q: &[f64], link: usize) -> Result<DAffine3, RobotError> {
         self.check_link(link)?;
-        Ok(self.forward_kinematics(q)?[link])
+        if self.links.len() > u64::BITS as usize {
+            return Ok(self.forward_kinematics(q)?[link]);
+        }
+        self.check_configuration(q)?;
+        // Only the steps from the root down to the link, each on the previous one's frame (the
+        // same products as `forward_kinematics`, without a frame per link).
+        let mut chain = 0u64;
+        let mut current = link;
+        while let Some(j) = self.parent_joint(current) {
+            chain |= 1 << current;
+            current = self.joints[j].parent;
+        }
+        let mut frame = self.world_from_base;
+        for step in &self.steps {
+            if chain & (1 << step.child) != 0 {
+                frame = step.apply(&frame, q);
+            }
+        }
+        Ok(frame)
     }
 
     /// The world pose of one link at `q`, as the shared f32 [`Pose`].
@@ -1141,5 +1487,128 @@ mod tests {
         let frame = robot.world_from_link(&[0.0; 4], 4).expect("fk");
         assert!(back.abs_diff_eq(frame, 1e-6));
         assert!(DQuat::from_mat3(&frame.matrix3).is_normalized());
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn fused_sin_cos_matches_libm() {
+        use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+        let mut rng = SplitMix64::new(3);
+        let mut inputs: Vec<f64> = (0..20_000).map(|_| rng.uniform(-12.0, 12.0)).collect();
+        for k in -16..=16 {
+            let x = f64::from(k) * FRAC_PI_4;
+            for ulps in -3i64..=3 {
+                inputs.push(f64::from_bits((x.to_bits() as i64 + ulps) as u64));
+            }
+        }
+        inputs.extend([
+            0.0,
+            -0.0,
+            1e-300,
+            -1e-20,
+            1e-9,
+            3e-8,
+            FRAC_PI_2,
+            PI,
+            1e6,
+            -3e7,
+            1e300,
+            f64::INFINITY,
+            f64::NAN,
+        ]);
+        for x in inputs {
+            let (s, c) = wasm_sin_cos::sin_cos(x);
+            let (want_s, want_c) = (x.sin(), x.cos());
+            if cfg!(target_arch = "wasm32") {
+                // The same algorithm as libm's sin and cos: the same bits.
+                assert_eq!(s.to_bits(), want_s.to_bits(), "sin {x:e}");
+                assert_eq!(c.to_bits(), want_c.to_bits(), "cos {x:e}");
+            } else if x.is_finite() {
+                // Against the platform's libm: within rounding.
+                assert!((s - want_s).abs() <= 4e-16, "sin {x:e}: {s} vs {want_s}");
+                assert!((c - want_c).abs() <= 4e-16, "cos {x:e}: {c} vs {want_c}");
+            } else {
+                assert!(s.is_nan() && c.is_nan());
+            }
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn single_link_frames_match_full_forward_kinematics() {
+        let placed = mixed_robot().with_world_from_base(DAffine3::from_rotation_translation(
+            DQuat::from_rotation_z(0.4),
+            DVec3::new(0.1, -0.2, 0.3),
+        ));
+        let mut rng = SplitMix64::new(8);
+        for robot in [iiwa14::model(), mixed_robot(), placed] {
+            for _ in 0..20 {
+                let q = robot.random_configuration(&mut rng);
+                let frames = robot.forward_kinematics(&q).expect("fk");
+                for (link, frame) in frames.iter().enumerate() {
+                    let single = robot.world_from_link(&q, link).expect("fk");
+                    assert_eq!(single, *frame, "link {link}");
+                }
+                // The iiwa's origins are axis permutations (the fast path): the same frames as
+                // composing the joints' own transforms.
+                let mut expected = vec![robot.world_from_base(); robot.links().len()];
+                for (j, joint) in robot.joints().iter().enumerate() {
+                    let value = robot.joint_variable(j).map_or(0.0, |v| q[v]);
+                    expected[joint.child] = expected[joint.parent] * joint.parent_from_child(value);
+                }
+                for (frame, want) in frames.iter().zip(&expected) {
+                    assert!(frame.abs_diff_eq(*want, 1e-12));
+                }
+            }
+            assert!(robot.world_from_link(&[0.0], 1).is_err());
+            assert!(robot.world_from_link(robot.home(), 99).is_err());
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn permuted_origins_give_the_general_products_exactly() {
+        let robot = iiwa14::model();
+        assert!(
+            robot
+                .steps
+                .iter()
+                .all(|s| matches!(s.rotation, OriginRotation::Permutation(_)))
+        );
+        let mut rng = SplitMix64::new(21);
+        for _ in 0..200 {
+            let q = robot.random_configuration(&mut rng);
+            let parent = DAffine3::from_rotation_translation(
+                DQuat::from_euler(
+                    glam::EulerRot::ZYX,
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-1.5, 1.5),
+                    rng.uniform(-3.0, 3.0),
+                ),
+                DVec3::new(
+                    rng.uniform(-1.0, 1.0),
+                    rng.uniform(-1.0, 1.0),
+                    rng.uniform(-1.0, 1.0),
+                ),
+            );
+            for step in &robot.steps {
+                assert_eq!(step.apply(&parent, &q), step.apply_general(&parent, &q));
+            }
+        }
+        let general = [
+            origin_from_xyz_rpy([0.1, 0.2, 0.3], [0.3, 0.0, 0.0]).matrix3,
+            DMat3::from_cols(DVec3::X, DVec3::X, DVec3::Z),
+            DMat3::from_diagonal(DVec3::new(1.0, 1.0, 0.5)),
+        ];
+        for m in general {
+            assert_eq!(OriginRotation::of(&m), OriginRotation::General);
+        }
+        assert_eq!(OriginOffset::of(DVec3::ZERO), OriginOffset::Zero);
+        assert_eq!(
+            OriginOffset::of(DVec3::new(0.0, -0.2, 0.0)),
+            OriginOffset::Axis(1, -0.2)
+        );
+        let t = DVec3::new(0.1, 0.0, 0.2);
+        assert_eq!(OriginOffset::of(t), OriginOffset::General(t));
     }
 }
