@@ -110,6 +110,26 @@ pub struct Joint {
 }
 
 impl Joint {
+    /// The one constructor behind the named ones below.
+    fn with_kind(
+        name: impl Into<String>,
+        kind: JointKind,
+        (parent, child): (usize, usize),
+        parent_from_joint: DAffine3,
+        axis: DVec3,
+        limits: JointLimits,
+    ) -> Self {
+        Self {
+            name: name.into(),
+            kind,
+            parent,
+            child,
+            parent_from_joint,
+            axis,
+            limits,
+        }
+    }
+
     /// A revolute joint rotating about `axis` within `limits` (rad, rad/s).
     pub fn revolute(
         name: impl Into<String>,
@@ -119,15 +139,14 @@ impl Joint {
         axis: DVec3,
         limits: JointLimits,
     ) -> Self {
-        Self {
-            name: name.into(),
-            kind: JointKind::Revolute,
-            parent,
-            child,
+        Self::with_kind(
+            name,
+            JointKind::Revolute,
+            (parent, child),
             parent_from_joint,
             axis,
             limits,
-        }
+        )
     }
 
     /// A continuous (unlimited revolute) joint with a velocity limit (rad/s).
@@ -139,15 +158,15 @@ impl Joint {
         axis: DVec3,
         velocity: f64,
     ) -> Self {
-        Self {
-            name: name.into(),
-            kind: JointKind::Continuous,
-            parent,
-            child,
+        let limits = JointLimits::new(f64::NEG_INFINITY, f64::INFINITY, velocity);
+        Self::with_kind(
+            name,
+            JointKind::Continuous,
+            (parent, child),
             parent_from_joint,
             axis,
-            limits: JointLimits::new(f64::NEG_INFINITY, f64::INFINITY, velocity),
-        }
+            limits,
+        )
     }
 
     /// A prismatic joint sliding along `axis` within `limits` (m, m/s).
@@ -159,15 +178,14 @@ impl Joint {
         axis: DVec3,
         limits: JointLimits,
     ) -> Self {
-        Self {
-            name: name.into(),
-            kind: JointKind::Prismatic,
-            parent,
-            child,
+        Self::with_kind(
+            name,
+            JointKind::Prismatic,
+            (parent, child),
             parent_from_joint,
             axis,
             limits,
-        }
+        )
     }
 
     /// A fixed joint: the child sits at `parent_from_joint` in the parent.
@@ -177,15 +195,15 @@ impl Joint {
         child: usize,
         parent_from_joint: DAffine3,
     ) -> Self {
-        Self {
-            name: name.into(),
-            kind: JointKind::Fixed,
-            parent,
-            child,
+        let limits = JointLimits::new(0.0, 0.0, 0.0);
+        Self::with_kind(
+            name,
+            JointKind::Fixed,
+            (parent, child),
             parent_from_joint,
-            axis: DVec3::Z,
-            limits: JointLimits::new(0.0, 0.0, 0.0),
-        }
+            DVec3::Z,
+            limits,
+        )
     }
 
     /// The child link frame in the parent link frame at joint position `value` (rad or m).
