@@ -44,6 +44,10 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Grasp candidates (analytical planner) on the built-in objects and the benchmark meshes.
+    Grasps(crate::grasps_command::BenchGraspsArgs),
+    /// Joint-space planners on the example scenes' query sets.
+    Plan(crate::plan_command::BenchPlanArgs),
 }
 
 /// The meshes measured: (label, path under assets/meshes, MTL if any).
@@ -94,6 +98,8 @@ struct MeshCase {
 
 pub(crate) fn run(which: &BenchCommand, out: &mut dyn Write) -> anyhow::Result<()> {
     match which {
+        BenchCommand::Grasps(args) => crate::grasps_command::run_bench(args, out),
+        BenchCommand::Plan(args) => crate::plan_command::run_bench(args, out),
         BenchCommand::Mesh {
             meshes,
             repeats,

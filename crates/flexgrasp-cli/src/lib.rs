@@ -4,7 +4,9 @@
 //! exactly one JSON object on stdout. Errors go to stderr with a non-zero exit code (see `main.rs`).
 
 mod bench;
+mod grasps_command;
 mod mesh_command;
+mod plan_command;
 mod render_command;
 mod robot_commands;
 
@@ -29,6 +31,10 @@ enum Command {
     Fk(robot_commands::FkArgs),
     /// Inverse kinematics: configurations for a file of target poses of one frame.
     Ik(robot_commands::IkArgs),
+    /// Grasp candidates on a mesh for a gripper (analytical planner), with their quality.
+    Grasps(grasps_command::GraspsArgs),
+    /// Joint-space motion planning: collision-free paths for start/goal queries in a scene.
+    PlanJoints(plan_command::PlanJointsArgs),
     /// Render a mesh off screen (grid, axes, red forbidden faces) into a PNG.
     Render(render_command::RenderArgs),
     /// Run a benchmark and report timings.
@@ -49,6 +55,8 @@ where
         Command::Mesh(args) => mesh_command::run(&args, out),
         Command::Fk(args) => robot_commands::run_fk(&args, out),
         Command::Ik(args) => robot_commands::run_ik(&args, out),
+        Command::Grasps(args) => grasps_command::run(&args, out),
+        Command::PlanJoints(args) => plan_command::run(&args, out),
         Command::Render(args) => render_command::run(&args, out),
         Command::Bench { which } => bench::run(&which, out),
     }

@@ -4,12 +4,14 @@
 //! Callers hand in bytes and get typed results back; the web and CLI crates adapt it to their platform.
 
 pub mod collision;
+pub mod grasp;
 pub mod gripper;
 pub mod hash;
 pub mod ik;
 pub mod math;
 pub mod mesh;
 pub mod paint;
+pub mod planning;
 pub mod robot;
 pub mod scene;
 pub mod shapes;
