@@ -1009,6 +1009,12 @@ impl CollisionWorld {
         self.first_edge_collision(a, b, resolution, true).is_none()
     }
 
+    /// Whether the inside of the edge from `a` to `b` is free, its ends taken as already checked
+    /// (the planners' edge test: they check every new configuration on its own first).
+    pub fn is_edge_interior_free(&self, a: &[f64], b: &[f64], resolution: f64) -> bool {
+        self.first_edge_collision(a, b, resolution, false).is_none()
+    }
+
     /// Checks a path of waypoints at [`CollisionOptions::edge_resolution`]: every waypoint once,
     /// then the inside of every segment (each in bisection order). A colliding waypoint `k > 0`
     /// is reported as the end (`t = 1`) of segment `k − 1`.

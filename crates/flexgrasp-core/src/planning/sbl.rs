@@ -1,0 +1,36 @@
+//! SBL (being built).
+
+use super::{Budget, Exhausted, Found, NotFound, Planner, PlannerOptions, Space};
+use crate::robot::SplitMix64;
+
+/// SBL (being built: finds nothing yet).
+#[derive(Debug, Clone)]
+pub struct Sbl {}
+
+impl Sbl {
+    /// A planner with `options`.
+    pub fn new(_options: &PlannerOptions) -> Self {
+        Self {}
+    }
+}
+
+impl Planner for Sbl {
+    fn name(&self) -> &'static str {
+        "sbl"
+    }
+
+    fn search(
+        &mut self,
+        _space: &Space<'_>,
+        _start: &[f64],
+        _goal: &[f64],
+        _rng: &mut SplitMix64,
+        _budget: &Budget<'_>,
+    ) -> Result<Found, NotFound> {
+        Err(NotFound {
+            reason: Exhausted::Iterations,
+            iterations: 0,
+            samples: 0,
+        })
+    }
+}
