@@ -167,7 +167,7 @@ pub(crate) fn median(samples: Vec<f64>) -> f64 {
 }
 
 /// The sample at fraction `p` of the sorted samples (0.5: the median); NaN when empty.
-fn percentile(mut samples: Vec<f64>, p: f64) -> f64 {
+pub(crate) fn percentile(mut samples: Vec<f64>, p: f64) -> f64 {
     if samples.is_empty() {
         return f64::NAN;
     }

@@ -122,6 +122,12 @@ pub struct CollisionOptions {
     pub edge_resolution: f64,
     /// Whether configurations outside the joint limits are refused (as invalid).
     pub check_joint_limits: bool,
+    /// Conservative edges: when set, edge samples are also close enough that no point of the
+    /// robot (gripper and held object included) moves more than this (m) between two of them,
+    /// by a bound from the joints' reach. With a padding of at least half of it, a path whose
+    /// samples are all free never lets the unpadded bodies touch an obstacle between samples,
+    /// however thin it is. `None` (the default): the joint-space resolution alone.
+    pub max_step_m: Option<f64>,
 }
 
 impl Default for CollisionOptions {
@@ -131,6 +137,7 @@ impl Default for CollisionOptions {
             self_padding: 0.0,
             edge_resolution: DEFAULT_EDGE_RESOLUTION_RAD,
             check_joint_limits: true,
+            max_step_m: None,
         }
     }
 }
@@ -534,6 +541,9 @@ struct Plan {
     /// Collisions that do not depend on the configuration (the held object's forbidden faces
     /// under the gripper).
     constant: Vec<Collision>,
+    /// Per configuration variable: how far (m) any point of a moving body can be from the
+    /// joint (its displacement per radian bound; 1 for prismatic joints).
+    reach_m: Vec<f64>,
 }
 
 /// Buffers reused by every check.
@@ -1049,8 +1059,60 @@ impl CollisionWorld {
     }
 
     /// How many configurations an edge check from `a` to `b` tests, ends included.
-    pub fn edge_samples(a: &[f64], b: &[f64], resolution: f64) -> usize {
-        edge_steps(a, b, resolution) + 1
+    pub fn edge_samples(&self, a: &[f64], b: &[f64], resolution: f64) -> usize {
+        self.edge_steps(a, b, resolution) + 1
+    }
+
+    /// Per configuration variable, the bound (m per rad, or 1 for prismatic joints) on how far
+    /// any point of the robot moves when that variable changes ([`CollisionOptions::max_step_m`]).
+    pub fn reach_m(&self) -> &[f64] {
+        &self.plan.reach_m
+    }
+
+    /// Steps of an edge: the joint-space resolution, and the displacement bound if set.
+    fn edge_steps(&self, a: &[f64], b: &[f64], resolution: f64) -> usize {
+        let steps = edge_steps(a, b, resolution);
+        match self.options.max_step_m {
+            Some(step) if step.is_finite() && step > 0.0 => {
+                let moved: f64 = a
+                    .iter()
+                    .zip(b)
+                    .zip(&self.plan.reach_m)
+                    .map(|((a, b), r)| (b - a).abs() * r)
+                    .sum();
+                if moved.is_finite() {
+                    steps.max((moved / step).ceil() as usize)
+                } else {
+                    steps
+                }
+            }
+            _ => steps,
+        }
+    }
+
+    /// Upper bounds on the distance from each moving joint to any point of `movers` moved by
+    /// it: the lengths of the joint origins down the chain, plus the body's bounding sphere.
+    fn reach_bounds(&self, movers: &[Mover]) -> Vec<f64> {
+        let model = &self.robot.model;
+        let mut reach = vec![0.0f64; model.dof()];
+        for m in movers {
+            let chain = model.chain_joints(m.link);
+            let body = f64::from(m.center_in_link.length() + m.radius);
+            // Walking from the body up the chain, `below` sums the joint offsets passed.
+            let mut below = body;
+            for &j in chain.iter().rev() {
+                let joint = &model.joints()[j];
+                if let Some(v) = model.joint_variable(j) {
+                    let r = match joint.kind {
+                        crate::robot::JointKind::Prismatic => 1.0,
+                        _ => below,
+                    };
+                    reach[v] = reach[v].max(r);
+                }
+                below += joint.parent_from_joint.translation.length();
+            }
+        }
+        reach
     }
 
     // -----------------------------------------------------------------------------------------
@@ -1301,6 +1363,7 @@ impl CollisionWorld {
                 }
             }
         }
+        plan.reach_m = self.reach_bounds(&plan.movers);
         self.plan = plan;
     }
 
@@ -1517,7 +1580,7 @@ impl CollisionWorld {
                 return Some(1.0);
             }
         }
-        let steps = edge_steps(a, b, resolution);
+        let steps = self.edge_steps(a, b, resolution);
         if steps < 2 {
             return None;
         }

@@ -167,7 +167,7 @@ fn straight_edge_through_a_thin_wall_is_rejected() {
         "{hit}"
     );
     assert!((hit.q[0] - 0.0).abs() < 1e-12);
-    assert_eq!(CollisionWorld::edge_samples(&a, &b, 0.02), 61);
+    assert_eq!(world.edge_samples(&a, &b, 0.02), 61);
     // A coarse resolution only looks at the ends and misses the wall.
     assert!(world.check_edge(&a, &b, 2.0).is_ok());
     // Where the wall is off the middle, the fine resolution still finds it.

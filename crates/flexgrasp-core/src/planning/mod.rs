@@ -30,9 +30,9 @@ mod rrt_connect;
 mod rrt_star;
 mod sbl;
 pub mod shortcut;
-pub mod trajectory;
 #[cfg(test)]
 mod tests;
+pub mod trajectory;
 
 pub use nn::Nodes;
 pub use prm::Prm;
@@ -227,10 +227,10 @@ pub struct PlannerOptions {
 impl Default for PlannerOptions {
     fn default() -> Self {
         Self {
-            step_rad: 0.6,
+            step_rad: 1.0,
             goal_bias: 0.05,
             try_direct: true,
-            shortcut_attempts: 60,
+            shortcut_attempts: 10,
             optimise: true,
             optimise_iterations: 2_000,
             batch: 200,
@@ -423,7 +423,9 @@ pub enum PlanError {
         got: usize,
     },
     /// A configuration value is not finite or outside its joint limits.
-    #[error("{which} configuration: joint {joint} = {value} is outside its limits [{lower}, {upper}]")]
+    #[error(
+        "{which} configuration: joint {joint} = {value} is outside its limits [{lower}, {upper}]"
+    )]
     OutOfLimits {
         /// Start or goal.
         which: Endpoint,
@@ -611,11 +613,9 @@ fn check_endpoint(world: &CollisionWorld, which: Endpoint, q: &[f64]) -> Result<
     }
     for (joint, &value) in q.iter().enumerate() {
         let limits = robot.variable_limits(joint);
-        let (lower, upper) = limits.map_or((f64::NEG_INFINITY, f64::INFINITY), |l| {
-            (l.lower, l.upper)
-        });
-        if !value.is_finite() || limits.is_some_and(|l| !l.contains(value, JOINT_LIMIT_TOLERANCE))
-        {
+        let (lower, upper) =
+            limits.map_or((f64::NEG_INFINITY, f64::INFINITY), |l| (l.lower, l.upper));
+        if !value.is_finite() || limits.is_some_and(|l| !l.contains(value, JOINT_LIMIT_TOLERANCE)) {
             return Err(PlanError::OutOfLimits {
                 which,
                 joint,

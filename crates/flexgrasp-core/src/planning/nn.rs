@@ -106,7 +106,11 @@ mod tests {
         assert!((d - (0.01f64 + 0.04).sqrt()).abs() < 1e-12);
         let near: Vec<usize> = nodes.within(&[0.0, 0.0], 2.0).iter().map(|p| p.0).collect();
         assert_eq!(near, vec![0, 1, 2]);
-        let k: Vec<usize> = nodes.k_nearest(&[3.0, 2.0], 2).iter().map(|p| p.0).collect();
+        let k: Vec<usize> = nodes
+            .k_nearest(&[3.0, 2.0], 2)
+            .iter()
+            .map(|p| p.0)
+            .collect();
         assert_eq!(k, vec![3, 1]);
         assert!(Nodes::new(3).nearest(&[0.0; 3]).is_none());
     }

@@ -64,8 +64,16 @@ fn point_at(path: &[Vec<f64>], s: f64) -> (usize, Vec<f64>) {
     for (i, w) in path.windows(2).enumerate() {
         let d = Space::distance(&w[0], &w[1]);
         if left <= d || i + 2 == path.len() {
-            let t = if d > 0.0 { (left / d).clamp(0.0, 1.0) } else { 0.0 };
-            let q = w[0].iter().zip(&w[1]).map(|(a, b)| a + t * (b - a)).collect();
+            let t = if d > 0.0 {
+                (left / d).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| a + t * (b - a))
+                .collect();
             return (i, q);
         }
         left -= d;
@@ -75,7 +83,10 @@ fn point_at(path: &[Vec<f64>], s: f64) -> (usize, Vec<f64>) {
 
 /// Appends `q` unless it equals the last waypoint.
 fn push_distinct(path: &mut Vec<Vec<f64>>, q: Vec<f64>) {
-    if path.last().is_none_or(|last| Space::distance(last, &q) > 1e-12) {
+    if path
+        .last()
+        .is_none_or(|last| Space::distance(last, &q) > 1e-12)
+    {
         path.push(q);
     }
 }

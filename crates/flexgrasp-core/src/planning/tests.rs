@@ -107,7 +107,10 @@ fn every_planner_solves_the_wall_queries() {
                 .unwrap_or_else(|e| panic!("{kind} query {k}: {e}"));
             assert_eq!(planned.path.first(), Some(&query.start), "{kind} query {k}");
             assert_eq!(planned.path.last(), Some(&query.goal), "{kind} query {k}");
-            assert!(!planned.direct, "{kind} query {k}: the straight line is blocked");
+            assert!(
+                !planned.direct,
+                "{kind} query {k}: the straight line is blocked"
+            );
             assert!(planned.path.len() >= 3, "{kind} query {k}: needs a detour");
             if let Err(c) = fine.check_path(&planned.path) {
                 panic!("{kind} query {k}: path collides at 5 mrad resolution: {c}");
@@ -150,14 +153,24 @@ fn bad_queries_are_reported() {
     out[3] = 2.5; // beyond ±120°
     let e = run(&query.start, &out, &mut planner).expect_err("out of limits");
     assert!(
-        matches!(e, PlanError::OutOfLimits { which: Endpoint::Goal, joint: 3, .. }),
+        matches!(
+            e,
+            PlanError::OutOfLimits {
+                which: Endpoint::Goal,
+                joint: 3,
+                ..
+            }
+        ),
         "{e}"
     );
     // Elbow folded down into the table.
     let into_table = [0.0, 1.6, 0.0, 0.0, 0.0, 0.0, 0.0];
     let e = run(&into_table, &query.goal, &mut planner).expect_err("start collides");
     assert_eq!(e.kind(), "start_in_collision");
-    assert!(e.to_string().contains(" vs "), "names the colliding pair: {e}");
+    assert!(
+        e.to_string().contains(" vs "),
+        "names the colliding pair: {e}"
+    );
     let mut nan = query.start.clone();
     nan[0] = f64::NAN;
     let e = run(&nan, &query.goal, &mut planner).expect_err("NaN");
@@ -210,7 +223,11 @@ fn budgets_are_respected() {
         if let Err(e) = &e {
             assert_eq!(e.kind(), "timed_out", "{kind}: {e}");
         }
-        assert!(ticks.get() <= 12, "{kind}: read the clock {} times", ticks.get());
+        assert!(
+            ticks.get() <= 12,
+            "{kind}: read the clock {} times",
+            ticks.get()
+        );
         let stop = || true;
         let mut planner = kind.create(&options);
         let budget = Budget::iterations(1_000).with_stop(&stop);
@@ -224,37 +241,54 @@ fn budgets_are_respected() {
             1,
         )
         .expect_err("stopped");
-        assert!(matches!(e, PlanError::Stopped { iterations: 0 }), "{kind}: {e}");
+        assert!(
+            matches!(e, PlanError::Stopped { iterations: 0 }),
+            "{kind}: {e}"
+        );
     }
 }
 
-/// A thin wall between start and goal: whatever the planner, the returned path never passes
-/// through it (checked at a resolution 20 times finer than the planner's).
+/// A 4 mm wall between start and goal, conservative edges (no point moves more than twice the
+/// 1 cm padding between samples): whatever the planner, the returned path never lets the
+/// unpadded robot touch the wall, checked at a resolution 20 times finer than the planner's.
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 fn thin_wall_is_never_crossed() {
-    let thin = TABLE_WALL.replace("[0.6, 0.02, 0.3]", "[0.6, 0.01, 0.3]");
+    let thin = TABLE_WALL.replace("[0.6, 0.02, 0.3]", "[0.6, 0.004, 0.3]");
     assert_ne!(thin, TABLE_WALL);
-    let world = world(&thin);
     let scene = Scene::from_json(&thin).expect("scene");
-    let fine = CollisionWorld::from_scene(
-        &scene.resolve_builtin().expect("resolved"),
+    let resolved = scene.resolve_builtin().expect("resolved");
+    let conservative = CollisionOptions {
+        max_step_m: Some(2.0 * scene.padding),
+        ..CollisionOptions::default()
+    };
+    let world = CollisionWorld::from_scene(&resolved, conservative).expect("world");
+    assert!(world.reach_m().iter().all(|r| *r > 0.0 && *r < 2.0));
+    let mut fine = CollisionWorld::from_scene(
+        &resolved,
         CollisionOptions {
             edge_resolution: 0.001,
             ..CollisionOptions::default()
         },
     )
     .expect("world");
+    fine.set_padding(0.0).expect("padding");
+    let mut solved = 0;
     for (k, query) in queries().iter().take(3).enumerate() {
-        for kind in [PlannerKind::RrtConnect, PlannerKind::Sbl, PlannerKind::LazyPrmStar] {
+        for kind in [
+            PlannerKind::RrtConnect,
+            PlannerKind::Sbl,
+            PlannerKind::LazyPrmStar,
+        ] {
             if let Ok(planned) = plan(&world, kind, query, 11 + k as u64) {
-                assert!(
-                    fine.check_path(&planned.path).is_ok(),
-                    "{kind} query {k} crosses the thin wall"
-                );
+                solved += 1;
+                if let Err(c) = fine.check_path(&planned.path) {
+                    panic!("{kind} query {k} touches the thin wall: {c}");
+                }
             }
         }
     }
+    assert!(solved >= 6, "only {solved} of 9 solved");
 }
 
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
@@ -270,7 +304,13 @@ fn shortcutting_never_lengthens() {
     let mut planner = RrtConnect::new(&options);
     let mut rng = SplitMix64::new(3);
     let found = planner
-        .search(&space, &query.start, &query.goal, &mut rng, &Budget::iterations(20_000))
+        .search(
+            &space,
+            &query.start,
+            &query.goal,
+            &mut rng,
+            &Budget::iterations(20_000),
+        )
         .expect("found");
     let raw = found.path.clone();
     let short = shortcut::shortcut(&space, found.path, 100, &mut rng);
@@ -283,7 +323,12 @@ fn shortcutting_never_lengthens() {
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 fn trajectory_respects_limits_and_passes_waypoints() {
-    let path = vec![vec![0.0, 0.0], vec![1.0, 0.5], vec![1.0, -0.5], vec![1.01, -0.5]];
+    let path = vec![
+        vec![0.0, 0.0],
+        vec![1.0, 0.5],
+        vec![1.0, -0.5],
+        vec![1.01, -0.5],
+    ];
     let velocity = [1.0, 2.0];
     let acceleration = [4.0, 4.0];
     let trajectory = Trajectory::new(&path, &velocity, &acceleration).expect("timed");
@@ -302,7 +347,10 @@ fn trajectory_respects_limits_and_passes_waypoints() {
         t += dt;
         let q = trajectory.sample(t);
         for j in 0..2 {
-            assert!((q[j] - last[j]).abs() / dt <= velocity[j] * 1.001 + 1e-9, "joint {j} at {t}");
+            assert!(
+                (q[j] - last[j]).abs() / dt <= velocity[j] * 1.001 + 1e-9,
+                "joint {j} at {t}"
+            );
         }
         last = q;
     }
