@@ -736,6 +736,11 @@ impl CollisionWorld {
         Ok(world)
     }
 
+    /// The link the gripper is mounted on (its frame is the flange).
+    pub fn mount_link(&self) -> usize {
+        self.robot.mount_link
+    }
+
     /// The active robot's kinematics.
     pub fn robot(&self) -> &RobotModel {
         &self.robot.model

@@ -23,7 +23,9 @@ use thiserror::Error;
 use crate::collision::{CollisionWorld, JOINT_LIMIT_TOLERANCE, PathCollision};
 use crate::robot::SplitMix64;
 
+pub mod cartesian;
 mod nn;
+pub mod pick_place;
 mod prm;
 pub mod queries;
 mod rrt_connect;
@@ -89,6 +91,18 @@ impl<'a> Budget<'a> {
     pub fn with_max_iterations(mut self, max_iterations: u64) -> Self {
         self.max_iterations = max_iterations;
         self
+    }
+
+    /// A copy sharing the clock, deadline and stop signal, with at most `max_iterations`
+    /// iterations (for one stage of a longer task).
+    pub fn with_iteration_cap(&self, max_iterations: u64) -> Budget<'a> {
+        Budget {
+            timeout_secs: self.timeout_secs,
+            max_iterations: self.max_iterations.min(max_iterations),
+            clock: self.clock,
+            stop: self.stop,
+            started_secs: self.started_secs,
+        }
     }
 
     /// The same budget, also stopped as soon as `stop` returns true.
