@@ -142,16 +142,272 @@ pub enum StageFailure {
 
 /// A pick and place that failed, and in which stage.
 #[derive(Debug, Clone, PartialEq, Error)]
-#[error("{stage}: {failure}")]
+#[error("{stage}{}: {failure}", robot.as_ref().map_or_else(String::new, |r| format!(" ({r})")))]
 pub struct PickPlaceError {
-    /// One of [`STAGES`] (or "grasp"/"place" for the end configurations).
+    /// One of [`STAGES`].
     pub stage: &'static str,
+    /// The robot, when several take part.
+    pub robot: Option<String>,
     /// What failed.
     pub failure: StageFailure,
 }
 
 fn fail(stage: &'static str) -> impl Fn(StageFailure) -> PickPlaceError {
-    move |failure| PickPlaceError { stage, failure }
+    move |failure| PickPlaceError {
+        stage,
+        robot: None,
+        failure,
+    }
+}
+
+/// Records stages with the time each took by the budget's clock.
+struct Recorder<'b, 'a> {
+    budget: &'b Budget<'a>,
+    robot: String,
+    mark: f64,
+    stages: Vec<Stage>,
+}
+
+impl<'b, 'a> Recorder<'b, 'a> {
+    fn new(budget: &'b Budget<'a>, robot: &str) -> Self {
+        Self {
+            budget,
+            robot: robot.to_owned(),
+            mark: budget.elapsed_secs(),
+            stages: Vec::new(),
+        }
+    }
+
+    fn push(
+        &mut self,
+        name: &'static str,
+        path: Vec<Vec<f64>>,
+        gripper: (&[f64], &[f64]),
+        holding: Option<usize>,
+    ) {
+        let now = self.budget.elapsed_secs();
+        self.stages.push(Stage {
+            name,
+            robot: self.robot.clone(),
+            path,
+            gripper_start: gripper.0.to_vec(),
+            gripper_end: gripper.1.to_vec(),
+            holding,
+            planning_secs: now - self.mark,
+        });
+        self.mark = now;
+    }
+}
+
+/// The gripper's approach axis in the world for the TCP at `world_from_tcp`.
+fn approach_in_world(world: &CollisionWorld, world_from_tcp: &DAffine3) -> DVec3 {
+    world_from_tcp
+        .transform_vector3(world.gripper().map_or(DVec3::Z, |g| g.approach_axis()))
+        .normalize_or(DVec3::Z)
+}
+
+/// The first half of a pick: transit from `start` to the pre-grasp, approach, close, attach.
+/// Returns the stages and the grasp configuration; the object is held afterwards.
+fn pick(
+    world: &mut CollisionWorld,
+    recorder: &mut Recorder<'_, '_>,
+    task: &PickPlace,
+    start: &[f64],
+    options: &PickPlaceOptions,
+) -> Result<Vec<f64>, PickPlaceError> {
+    let object = Group::Object(task.object);
+    let approach_world = approach_in_world(world, &task.world_from_tcp_grasp);
+    let open = vec![0.0; task.closed_travels.len()];
+    world
+        .set_gripper(task.gripper_mode, &open)
+        .map_err(|e| fail("close")(e.into()))?;
+    // Grasp configuration: the gripper open, touching the object allowed.
+    world.allow_touch(Group::Gripper, object);
+    let found = free_ik(world, &task.world_from_tcp_grasp, start, options, "grasp");
+    // Approach, planned backwards from the grasp along the gripper axis.
+    let approach = found.map_err(fail("approach")).and_then(|q_grasp| {
+        straight_line(
+            world,
+            &q_grasp,
+            -options.approach_m * approach_world,
+            &options.cartesian,
+        )
+        .map_err(|e| fail("approach")(e.into()))
+    });
+    world.disallow_touch(Group::Gripper, object);
+    let mut approach = approach?;
+    approach.reverse();
+    let q_pre = approach[0].clone();
+    let q_grasp = approach.last().cloned().unwrap_or_else(|| q_pre.clone());
+    let transit =
+        joint_stage(world, start, &q_pre, options, recorder.budget, 1).map_err(fail("transit"))?;
+    recorder.push("transit", transit, (&open, &open), None);
+    recorder.push("approach", approach, (&open, &open), None);
+
+    // Close: the fingers touch the object.
+    world.allow_touch(Group::Gripper, object);
+    let closed = world
+        .set_gripper(task.gripper_mode, &task.closed_travels)
+        .map_err(|e| fail("close")(e.into()))
+        .and_then(|()| {
+            let report = world.check(&q_grasp);
+            if report.is_free() {
+                Ok(())
+            } else {
+                Err(fail("close")(StageFailure::Gripper(report.to_string())))
+            }
+        })
+        .and_then(|()| {
+            world
+                .attach_at(task.object, &q_grasp)
+                .map_err(|e| fail("close")(e.into()))
+        });
+    world.disallow_touch(Group::Gripper, object);
+    closed?;
+    recorder.push(
+        "close",
+        vec![q_grasp.clone(), q_grasp.clone()],
+        (&open, &task.closed_travels),
+        None,
+    );
+    Ok(q_grasp)
+}
+
+/// A straight move of the held object by `offset_in_world` from `q`, away from what it touches
+/// there ("lift").
+fn lift(
+    world: &mut CollisionWorld,
+    recorder: &mut Recorder<'_, '_>,
+    task: &PickPlace,
+    q: &[f64],
+    offset_in_world: DVec3,
+    options: &PickPlaceOptions,
+) -> Result<Vec<f64>, PickPlaceError> {
+    let object = Group::Object(task.object);
+    let resting = resting_on(world, q, task.object);
+    for &g in &resting {
+        world.allow_touch(object, g);
+    }
+    let lifted = straight_line(world, q, offset_in_world, &options.cartesian)
+        .map_err(|e| fail("lift")(e.into()));
+    for &g in &resting {
+        world.disallow_touch(object, g);
+    }
+    let lifted = lifted?;
+    let end = lifted.last().cloned().unwrap_or_else(|| q.to_vec());
+    let closed = task.closed_travels.clone();
+    recorder.push("lift", lifted, (&closed, &closed), Some(task.object));
+    Ok(end)
+}
+
+/// Carries the held object from `from` to `world_from_object_place`: transfer to `descend_m`
+/// above it, then descend (no descend stage when `descend_m` is 0). Returns the placement
+/// configuration.
+fn carry(
+    world: &mut CollisionWorld,
+    recorder: &mut Recorder<'_, '_>,
+    task: &PickPlace,
+    from: &[f64],
+    world_from_object_place: &DAffine3,
+    descend_m: f64,
+    options: &PickPlaceOptions,
+) -> Result<Vec<f64>, PickPlaceError> {
+    let object = Group::Object(task.object);
+    let (_, tcp_from_object) = world
+        .held()
+        .ok_or_else(|| fail("transfer")(StageFailure::World(CollisionError::NotHolding)))?;
+    let world_from_tcp_place = *world_from_object_place * tcp_from_object.inverse();
+    let mut above = world_from_tcp_place;
+    above.translation.z += descend_m;
+    let what = if descend_m > 0.0 {
+        "above the placement"
+    } else {
+        "placement"
+    };
+    let q_above = free_ik(world, &above, from, options, what).map_err(fail("transfer"))?;
+    let descend = if descend_m > 0.0 {
+        // The object may arrive on what it will rest on.
+        let arriving = arriving_on(world, &q_above, task.object, descend_m);
+        for &g in &arriving {
+            world.allow_touch(object, g);
+        }
+        let d = straight_line(
+            world,
+            &q_above,
+            DVec3::new(0.0, 0.0, -descend_m),
+            &options.cartesian,
+        )
+        .map_err(|e| fail("descend")(e.into()));
+        for &g in &arriving {
+            world.disallow_touch(object, g);
+        }
+        Some(d?)
+    } else {
+        None
+    };
+    let transfer = joint_stage(world, from, &q_above, options, recorder.budget, 2)
+        .map_err(fail("transfer"))?;
+    let closed = task.closed_travels.clone();
+    recorder.push("transfer", transfer, (&closed, &closed), Some(task.object));
+    Ok(match descend {
+        Some(d) => {
+            let q_place = d.last().cloned().unwrap_or_else(|| q_above.clone());
+            recorder.push("descend", d, (&closed, &closed), Some(task.object));
+            q_place
+        }
+        None => q_above,
+    })
+}
+
+/// Opens the gripper at `q_place` (leaving the held object there, if any), retreats along the
+/// gripper axis and retracts to `home`. Returns where the object was left, if it was held.
+fn release(
+    world: &mut CollisionWorld,
+    recorder: &mut Recorder<'_, '_>,
+    task: &PickPlace,
+    q_place: &[f64],
+    home: &[f64],
+    options: &PickPlaceOptions,
+) -> Result<Option<DAffine3>, PickPlaceError> {
+    let object = Group::Object(task.object);
+    let placed = if world.held().is_some() {
+        let pose = world
+            .detach_at(q_place)
+            .map_err(|e| fail("release")(e.into()))?;
+        Some(crate::robot::affine_from_pose(&pose))
+    } else {
+        None
+    };
+    let open = vec![0.0; task.closed_travels.len()];
+    let closed = task.closed_travels.clone();
+    world.allow_touch(Group::Gripper, object);
+    let retreat = world
+        .set_gripper(task.gripper_mode, &open)
+        .map_err(|e| fail("release")(e.into()))
+        .and_then(|()| {
+            world
+                .world_from_tcp(q_place)
+                .map_err(|e| fail("retreat")(StageFailure::Gripper(e.to_string())))
+        })
+        .and_then(|world_from_tcp| {
+            let back = -options.approach_m * approach_in_world(world, &world_from_tcp);
+            straight_line(world, q_place, back, &options.cartesian)
+                .map_err(|e| fail("retreat")(e.into()))
+        });
+    world.disallow_touch(Group::Gripper, object);
+    let retreat = retreat?;
+    recorder.push(
+        "release",
+        vec![q_place.to_vec(), q_place.to_vec()],
+        (&closed, &open),
+        None,
+    );
+    let q_retreat = retreat.last().cloned().unwrap_or_else(|| q_place.to_vec());
+    recorder.push("retreat", retreat, (&open, &open), None);
+    let retract = joint_stage(world, &q_retreat, home, options, recorder.budget, 3)
+        .map_err(fail("retract"))?;
+    recorder.push("retract", retract, (&open, &open), None);
+    Ok(placed)
 }
 
 /// Plans `task` in `world` (its active robot; see the module documentation). Stage timings come
@@ -163,190 +419,211 @@ pub fn plan_pick_place(
     options: &PickPlaceOptions,
     budget: &Budget<'_>,
 ) -> Result<PickPlacePlan, PickPlaceError> {
-    let object = Group::Object(task.object);
-    let approach_world = task
-        .world_from_tcp_grasp
-        .transform_vector3(world.gripper().map_or(DVec3::Z, |g| g.approach_axis()))
-        .normalize_or(DVec3::Z);
-    let open = vec![0.0; task.closed_travels.len()];
-    world
-        .set_gripper(task.gripper_mode, &open)
-        .map_err(|e| fail("close")(e.into()))?;
-    let mut stages: Vec<Stage> = Vec::new();
-    let mut clock_mark = budget.elapsed_secs();
-    let mut push = |stages: &mut Vec<Stage>,
-                    name: &'static str,
-                    path: Vec<Vec<f64>>,
-                    gripper: (&[f64], &[f64]),
-                    holding: Option<usize>| {
-        let now = budget.elapsed_secs();
-        stages.push(Stage {
-            name,
-            robot: robot_name.to_owned(),
-            path,
-            gripper_start: gripper.0.to_vec(),
-            gripper_end: gripper.1.to_vec(),
-            holding,
-            planning_secs: now - clock_mark,
-        });
-        clock_mark = now;
-    };
-
-    // Grasp configuration: the gripper open, touching the object allowed.
-    world.allow_touch(Group::Gripper, object);
-    let q_grasp = free_ik(
+    let mut recorder = Recorder::new(budget, robot_name);
+    let q_grasp = pick(world, &mut recorder, task, &task.home, options)?;
+    let q_lifted = lift(
         world,
-        &task.world_from_tcp_grasp,
-        &task.home,
-        options,
-        "grasp",
-    )
-    .map_err(fail("approach"))?;
-    // Approach, planned backwards from the grasp along the gripper axis.
-    let mut approach = straight_line(
-        world,
-        &q_grasp,
-        -options.approach_m * approach_world,
-        &options.cartesian,
-    )
-    .map_err(|e| fail("approach")(e.into()))?;
-    approach.reverse();
-    let q_pre = approach[0].clone();
-    world.disallow_touch(Group::Gripper, object);
-    let transit =
-        joint_stage(world, &task.home, &q_pre, options, budget, 1).map_err(fail("transit"))?;
-    push(&mut stages, "transit", transit, (&open, &open), None);
-    push(&mut stages, "approach", approach, (&open, &open), None);
-
-    // Close: the fingers touch the object.
-    world.allow_touch(Group::Gripper, object);
-    world
-        .set_gripper(task.gripper_mode, &task.closed_travels)
-        .map_err(|e| fail("close")(e.into()))?;
-    let report = world.check(&q_grasp);
-    if !report.is_free() {
-        return Err(fail("close")(StageFailure::Gripper(report.to_string())));
-    }
-    push(
-        &mut stages,
-        "close",
-        vec![q_grasp.clone(), q_grasp.clone()],
-        (&open, &task.closed_travels),
-        None,
-    );
-    world
-        .attach_at(task.object, &q_grasp)
-        .map_err(|e| fail("close")(e.into()))?;
-    world.disallow_touch(Group::Gripper, object);
-
-    // Lift: the object leaves what it rests on.
-    let resting = resting_on(world, &q_grasp, task.object);
-    for &g in &resting {
-        world.allow_touch(object, g);
-    }
-    let lift = straight_line(
-        world,
+        &mut recorder,
+        task,
         &q_grasp,
         DVec3::new(0.0, 0.0, options.lift_m),
-        &options.cartesian,
-    )
-    .map_err(|e| fail("lift")(e.into()));
-    for &g in &resting {
-        world.disallow_touch(object, g);
-    }
-    let lift = lift?;
-    let q_lifted = lift.last().cloned().unwrap_or_else(|| q_grasp.clone());
-    let closed = task.closed_travels.clone();
-    push(
-        &mut stages,
-        "lift",
-        lift,
-        (&closed, &closed),
-        Some(task.object),
-    );
-
-    // Placement configuration: the TCP where it holds the object at the placement.
-    let (_, tcp_from_object) = world
-        .held()
-        .ok_or_else(|| fail("transfer")(StageFailure::World(CollisionError::NotHolding)))?;
-    let world_from_tcp_place = task.world_from_object_place * tcp_from_object.inverse();
-    // The object may touch what it will rest on at the placement.
-    let mut above = world_from_tcp_place;
-    above.translation.z += options.lift_m;
-    let q_above = free_ik(world, &above, &q_lifted, options, "above the placement")
-        .map_err(fail("transfer"))?;
-    let mut descend = {
-        let arriving = arriving_on(world, &q_above, task.object, options.lift_m);
-        for &g in &arriving {
-            world.allow_touch(object, g);
-        }
-        let d = straight_line(
-            world,
-            &q_above,
-            DVec3::new(0.0, 0.0, -options.lift_m),
-            &options.cartesian,
-        )
-        .map_err(|e| fail("descend")(e.into()));
-        for &g in &arriving {
-            world.disallow_touch(object, g);
-        }
-        d?
-    };
-    let transfer =
-        joint_stage(world, &q_lifted, &q_above, options, budget, 2).map_err(fail("transfer"))?;
-    push(
-        &mut stages,
-        "transfer",
-        transfer,
-        (&closed, &closed),
-        Some(task.object),
-    );
-    let q_place = descend.last().cloned().unwrap_or_else(|| q_above.clone());
-    push(
-        &mut stages,
-        "descend",
-        std::mem::take(&mut descend),
-        (&closed, &closed),
-        Some(task.object),
-    );
-
-    // Release and retreat.
-    let placed = world
-        .detach_at(&q_place)
-        .map_err(|e| fail("release")(e.into()))?;
-    world.allow_touch(Group::Gripper, object);
-    world
-        .set_gripper(task.gripper_mode, &open)
-        .map_err(|e| fail("release")(e.into()))?;
-    push(
-        &mut stages,
-        "release",
-        vec![q_place.clone(), q_place.clone()],
-        (&closed, &open),
-        None,
-    );
-    let retreat = straight_line(
+        options,
+    )?;
+    let q_place = carry(
         world,
-        &q_place,
-        -options.approach_m
-            * world_from_tcp_place
-                .transform_vector3(world.gripper().map_or(DVec3::Z, |g| g.approach_axis())),
-        &options.cartesian,
-    )
-    .map_err(|e| fail("retreat")(e.into()));
-    world.disallow_touch(Group::Gripper, object);
-    let retreat = retreat?;
-    let q_retreat = retreat.last().cloned().unwrap_or_else(|| q_place.clone());
-    push(&mut stages, "retreat", retreat, (&open, &open), None);
-    let retract =
-        joint_stage(world, &q_retreat, &task.home, options, budget, 3).map_err(fail("retract"))?;
-    push(&mut stages, "retract", retract, (&open, &open), None);
+        &mut recorder,
+        task,
+        &q_lifted,
+        &task.world_from_object_place,
+        options.lift_m,
+        options,
+    )?;
+    let placed = release(world, &mut recorder, task, &q_place, &task.home, options)?;
     Ok(PickPlacePlan {
-        stages,
+        stages: recorder.stages,
         q_grasp,
         q_place,
-        world_from_object_placed: crate::robot::affine_from_pose(&placed),
+        world_from_object_placed: placed.unwrap_or(task.world_from_object_place),
     })
+}
+
+/// A handover between two robots of one scene (thesis 5.5).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Handover {
+    /// The object's index.
+    pub object: usize,
+    /// The robot that picks the object (index into the robots).
+    pub giver: usize,
+    /// The robot that takes it over and places it.
+    pub taker: usize,
+    /// The giver's pick: grasp, gripper, closing; `world_from_object_place` is ignored and
+    /// `home` is the giver's.
+    pub giver_task: PickPlace,
+    /// Where the giver presents the object.
+    pub world_from_object_handover: DAffine3,
+    /// The taker's grasp in the object's frame (`object_from_tcp`).
+    pub object_from_taker_tcp: DAffine3,
+    /// The taker's gripper mode and closing travels.
+    pub taker_mode: usize,
+    /// The taker's finger travels at contact.
+    pub taker_travels: Vec<f64>,
+    /// Where the taker puts the object.
+    pub world_from_object_place: DAffine3,
+    /// The taker's home.
+    pub taker_home: Vec<f64>,
+}
+
+/// Plans a handover: the giver picks, lifts and presents the object; the taker (the giver standing
+/// still, an obstacle) approaches and closes; the giver releases, retreats and retracts; the taker
+/// pulls back along its gripper axis, carries the object to the placement, releases and retracts.
+/// Every stage is planned in a world where the other robot stands where it is at that time.
+/// `robots` are the scene's robots (see [`CollisionWorld::new`]).
+pub fn plan_handover(
+    resolved: &crate::scene::ResolvedScene,
+    robots: &[crate::collision::CollisionRobot],
+    task: &Handover,
+    collision: crate::collision::CollisionOptions,
+    options: &PickPlaceOptions,
+    budget: &Budget<'_>,
+) -> Result<Vec<Stage>, PickPlaceError> {
+    let mut acting = task.giver;
+    handover_stages(
+        resolved,
+        robots,
+        task,
+        collision,
+        options,
+        budget,
+        &mut acting,
+    )
+    .map_err(|mut e| {
+        e.robot = robots.get(acting).map(|r| r.name.clone());
+        e
+    })
+}
+
+fn handover_stages(
+    resolved: &crate::scene::ResolvedScene,
+    robots: &[crate::collision::CollisionRobot],
+    task: &Handover,
+    collision: crate::collision::CollisionOptions,
+    options: &PickPlaceOptions,
+    budget: &Budget<'_>,
+    acting: &mut usize,
+) -> Result<Vec<Stage>, PickPlaceError> {
+    let world_error = |stage: &'static str| move |e: CollisionError| fail(stage)(e.into());
+    let (giver, taker) = (task.giver, task.taker);
+    let name = |i: usize| robots.get(i).map_or_else(String::new, |r| r.name.clone());
+    let with = |active: usize, other: usize, other_q: &[f64]| {
+        let mut all = robots.to_vec();
+        if let Some(r) = all.get_mut(other) {
+            r.configuration = other_q.to_vec();
+        }
+        CollisionWorld::new(resolved, all, active, collision)
+    };
+    // 1. The giver picks, lifts and carries the object to the handover pose (taker at home).
+    let mut g_world = with(giver, taker, &task.taker_home).map_err(world_error("transit"))?;
+    let mut g_rec = Recorder::new(budget, &name(giver));
+    let g = &task.giver_task;
+    let q_g_grasp = pick(&mut g_world, &mut g_rec, g, &g.home, options)?;
+    let q_g_lifted = lift(
+        &mut g_world,
+        &mut g_rec,
+        g,
+        &q_g_grasp,
+        DVec3::new(0.0, 0.0, options.lift_m),
+        options,
+    )?;
+    let q_g_hand = carry(
+        &mut g_world,
+        &mut g_rec,
+        g,
+        &q_g_lifted,
+        &task.world_from_object_handover,
+        0.0,
+        options,
+    )?;
+    let mut stages = g_rec.stages;
+    // 2. The taker approaches and closes, the giver standing at the handover with the object.
+    let taker_task = PickPlace {
+        object: task.object,
+        world_from_tcp_grasp: task.world_from_object_handover * task.object_from_taker_tcp,
+        gripper_mode: task.taker_mode,
+        closed_travels: task.taker_travels.clone(),
+        world_from_object_place: task.world_from_object_place,
+        home: task.taker_home.clone(),
+    };
+    let handover_pose = crate::robot::pose_from_affine(&task.world_from_object_handover);
+    *acting = taker;
+    let mut t_world = with(taker, giver, &q_g_hand).map_err(world_error("transit"))?;
+    t_world
+        .set_object_pose(task.object, handover_pose)
+        .map_err(world_error("transit"))?;
+    let mut t_rec = Recorder::new(budget, &name(taker));
+    let q_t_grasp = pick(
+        &mut t_world,
+        &mut t_rec,
+        &taker_task,
+        &task.taker_home,
+        options,
+    )?;
+    stages.append(&mut t_rec.stages);
+    // 3. The giver lets go and goes home, the taker holding the object.
+    *acting = giver;
+    let mut g_world = with(giver, taker, &q_t_grasp).map_err(world_error("release"))?;
+    g_world
+        .set_object_pose(task.object, handover_pose)
+        .map_err(world_error("release"))?;
+    g_world
+        .set_gripper(g.gripper_mode, &g.closed_travels)
+        .map_err(world_error("release"))?;
+    let mut g_rec = Recorder::new(budget, &name(giver));
+    release(&mut g_world, &mut g_rec, g, &q_g_hand, &g.home, options)?;
+    stages.append(&mut g_rec.stages);
+    // 4. The taker pulls back, carries, places and goes home (the giver at home).
+    *acting = taker;
+    let mut t_world = with(taker, giver, &g.home).map_err(world_error("lift"))?;
+    t_world
+        .set_object_pose(task.object, handover_pose)
+        .map_err(world_error("lift"))?;
+    t_world
+        .set_gripper(task.taker_mode, &task.taker_travels)
+        .map_err(world_error("lift"))?;
+    t_world
+        .attach_at(task.object, &q_t_grasp)
+        .map_err(world_error("lift"))?;
+    let mut t_rec = Recorder::new(budget, &name(taker));
+    let world_from_tcp = t_world
+        .world_from_tcp(&q_t_grasp)
+        .map_err(|e| fail("lift")(StageFailure::Gripper(e.to_string())))?;
+    let back = -options.approach_m * approach_in_world(&t_world, &world_from_tcp);
+    let q_t_back = lift(
+        &mut t_world,
+        &mut t_rec,
+        &taker_task,
+        &q_t_grasp,
+        back,
+        options,
+    )?;
+    let q_t_place = carry(
+        &mut t_world,
+        &mut t_rec,
+        &taker_task,
+        &q_t_back,
+        &task.world_from_object_place,
+        options.lift_m,
+        options,
+    )?;
+    release(
+        &mut t_world,
+        &mut t_rec,
+        &taker_task,
+        &q_t_place,
+        &task.taker_home,
+        options,
+    )?;
+    stages.append(&mut t_rec.stages);
+    Ok(stages)
 }
 
 /// A joint-space stage with the task's planner.
@@ -588,5 +865,130 @@ mod tests {
         assert_eq!(e.stage, "transfer");
         assert!(matches!(e.failure, StageFailure::Unreachable { .. }), "{e}");
         assert!(e.to_string().contains("placement"), "{e}");
+    }
+
+    const INDUSTRY: &str = include_str!("../../../../assets/scenes/industry_line.json");
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn two_arms_hand_the_bar_over() {
+        use crate::collision::CollisionRobot;
+        let scene = Scene::from_json(INDUSTRY).expect("scene");
+        let resolved = scene.resolve_builtin().expect("resolved");
+        let robots: Vec<CollisionRobot> = (0..2)
+            .map(|i| CollisionRobot::from_scene(&scene, i).expect("robot"))
+            .collect();
+        let mesh = resolved.object_meshes[0].clone();
+        let world_from_object = affine_from_pose(&scene.objects[0].pose);
+        let gripper = robots[0].gripper.clone().expect("gripper");
+        // The left arm holds the bar's top from above; the right arm its lower half from the side.
+        let object_from_giver_tcp = DAffine3::from_rotation_translation(
+            DQuat::from_rotation_x(std::f64::consts::PI),
+            DVec3::new(0.0, 0.0, 0.08 - 0.0095),
+        );
+        let giver_travels = gripper
+            .close_on_mesh(0, &mesh, &object_from_giver_tcp)
+            .expect("giver closes")
+            .travels();
+        // TCP x (closing) along the bar's y, TCP z (approach) along the bar's -x.
+        let rotation = DQuat::from_mat3(&glam::DMat3::from_cols(
+            DVec3::Y,
+            DVec3::NEG_Z,
+            DVec3::NEG_X,
+        ));
+        let object_from_taker_tcp =
+            DAffine3::from_rotation_translation(rotation, DVec3::new(0.0, 0.0, -0.035));
+        let taker_travels = gripper
+            .close_on_mesh(0, &mesh, &object_from_taker_tcp)
+            .expect("taker closes")
+            .travels();
+        let goal = |name: &str| affine_from_pose(&scene.goals[name]);
+        let task = Handover {
+            object: 0,
+            giver: 0,
+            taker: 1,
+            giver_task: PickPlace {
+                object: 0,
+                world_from_tcp_grasp: world_from_object * object_from_giver_tcp,
+                gripper_mode: 0,
+                closed_travels: giver_travels,
+                world_from_object_place: goal("handover"),
+                home: robots[0].model.home().to_vec(),
+            },
+            world_from_object_handover: goal("handover"),
+            object_from_taker_tcp,
+            taker_mode: 0,
+            taker_travels,
+            world_from_object_place: goal("a"),
+            taker_home: robots[1].model.home().to_vec(),
+        };
+        let stages = plan_handover(
+            &resolved,
+            &robots,
+            &task,
+            CollisionOptions::default(),
+            &PickPlaceOptions::default(),
+            &Budget::iterations(u64::MAX),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let order: Vec<(String, &str)> = stages.iter().map(|s| (s.robot.clone(), s.name)).collect();
+        let expected: Vec<(String, &str)> = [
+            ("left", "transit"),
+            ("left", "approach"),
+            ("left", "close"),
+            ("left", "lift"),
+            ("left", "transfer"),
+            ("right", "transit"),
+            ("right", "approach"),
+            ("right", "close"),
+            ("left", "release"),
+            ("left", "retreat"),
+            ("left", "retract"),
+            ("right", "lift"),
+            ("right", "transfer"),
+            ("right", "descend"),
+            ("right", "release"),
+            ("right", "retreat"),
+            ("right", "retract"),
+        ]
+        .iter()
+        .map(|(r, n)| ((*r).to_owned(), *n))
+        .collect();
+        assert_eq!(order, expected);
+        // Each robot's stages join up and each robot ends at home.
+        for robot in ["left", "right"] {
+            let mine: Vec<&Stage> = stages.iter().filter(|s| s.robot == robot).collect();
+            for w in mine.windows(2) {
+                assert_eq!(
+                    w[0].path.last(),
+                    w[1].path.first(),
+                    "{robot} {} → {}",
+                    w[0].name,
+                    w[1].name
+                );
+            }
+            let home = &robots[if robot == "left" { 0 } else { 1 }]
+                .model
+                .home()
+                .to_vec();
+            assert_eq!(
+                mine.last().and_then(|s| s.path.last()),
+                Some(home),
+                "{robot}"
+            );
+        }
+        // The right arm's TCP at its grasp holds the bar at the handover pose.
+        let taker_close = stages
+            .iter()
+            .find(|s| s.robot == "right" && s.name == "close")
+            .expect("close");
+        let world_from_tcp = robots[1].gripper.as_ref().expect("gripper").world_from_tcp(
+            &robots[1]
+                .model
+                .world_from_link(&taker_close.path[0], robots[1].mount_link)
+                .expect("fk"),
+        );
+        let expected_tcp = goal("handover") * object_from_taker_tcp;
+        assert!((world_from_tcp.translation - expected_tcp.translation).length() < 1e-3);
     }
 }
