@@ -1,1 +1,640 @@
-//! Grasp planning: candidate grasps on a mesh for a gripper and their quality (being built: issue 6).
+//! Grasp analysis (thesis 4.3 and 6.3): candidate grasps on a mesh for a gripper, their quality,
+//! and the gripper frames that realise them.
+//!
+//! The analytical planner looks for faces a gripper's fingers can close on: pairs of faces with
+//! opposite, parallel normals for two fingers ([`two_finger`]), triples for three
+//! ([`three_finger`]); never a forbidden face, nor a forbidden face anywhere under a pad
+//! ([`pads`]). Each candidate gets a force-closure test and the Ferrari–Canny epsilon
+//! ([`quality`]); [`pose`] turns a candidate into TCP frames in the object frame. Everything is
+//! in the mesh's own frame, in metres. Not here: inverse kinematics, collision checking against
+//! the scene and path planning (the `planning` module and the task planner use these
+//! candidates), nor the dataset planner.
+
+pub mod pads;
+pub mod pose;
+pub mod quality;
+pub mod three_finger;
+pub mod two_finger;
+
+use glam::DVec3;
+use parry3d::shape::TriMesh;
+use thiserror::Error;
+
+use crate::gripper::Gripper;
+use crate::mesh::TriangleMesh;
+
+pub use pose::{TcpPose, tcp_poses};
+pub use quality::{Contact, FrictionModel, Quality, grasp_quality};
+
+/// How candidates are ordered, best first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CandidateOrder {
+    /// Largest Ferrari–Canny epsilon first (our default).
+    #[default]
+    Quality,
+    /// The thesis's heap keys: for pairs the distance between the two face centres, shortest
+    /// first; for triples the area of the contact triangle, largest first.
+    Thesis,
+}
+
+/// How two-finger pairs are searched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PairSearch {
+    /// A ray from each face centre along its inward normal against the mesh's BVH:
+    /// O(n log n).
+    #[default]
+    RayCast,
+    /// Every face against every other (the thesis's O(n²) loop), with the same acceptance rules;
+    /// for checking the fast path.
+    Exhaustive,
+}
+
+/// Tolerances and switches of the candidate search. Lengths in metres, angles in radians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspOptions {
+    /// Largest angle between a contact's normal and the direction the gripper layout asks for
+    /// (two fingers: between one normal and the other's opposite; three fingers: from 120°
+    /// apart).
+    pub angle_tolerance_rad: f64,
+    /// Contact model for the quality.
+    pub friction: FrictionModel,
+    /// Ordering of the result.
+    pub order: CandidateOrder,
+    /// Pair search method.
+    pub search: PairSearch,
+    /// Drop candidates that are not force closure (default true).
+    pub require_force_closure: bool,
+    /// Reject candidates with a forbidden face under a pad, not only at the contact (default
+    /// true).
+    pub check_pads: bool,
+    /// Room (m) kept between the object and the fully open fingers.
+    pub clearance_m: f64,
+    /// Plane orientations tried about each face's normal by the three-finger searches.
+    pub plane_samples: usize,
+    /// Keep at most this many candidates (the best ones).
+    pub max_candidates: Option<usize>,
+}
+
+impl GraspOptions {
+    /// Defaults for two-finger grasps: 8° of parallelism (the built-in objects' facets are
+    /// 11.25° apart, so a face on a 32-segment cylinder always finds its opposite).
+    pub fn two_finger() -> Self {
+        Self {
+            angle_tolerance_rad: 8f64.to_radians(),
+            friction: FrictionModel::default(),
+            order: CandidateOrder::Quality,
+            search: PairSearch::RayCast,
+            require_force_closure: true,
+            check_pads: true,
+            clearance_m: 0.001,
+            plane_samples: 4,
+            max_candidates: None,
+        }
+    }
+
+    /// Defaults for three-finger grasps: 16° (the sphere's 16 segments put faces 112.5° and
+    /// 135° apart, never 120°).
+    pub fn three_finger() -> Self {
+        Self {
+            angle_tolerance_rad: 16f64.to_radians(),
+            ..Self::two_finger()
+        }
+    }
+
+    /// The defaults for a mode with `fingers` fingers.
+    pub fn for_fingers(fingers: usize) -> Self {
+        if fingers >= 3 {
+            Self::three_finger()
+        } else {
+            Self::two_finger()
+        }
+    }
+}
+
+/// What a candidate's contacts are for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CandidateLayout {
+    /// Two opposed fingers: contact 0 for finger 0, contact 1 for finger 1 (the approach
+    /// direction about the contact line is free).
+    Pair,
+    /// Three fingers closing radially towards one axis (the Festo-like parallel gripper).
+    Radial {
+        /// Where the contact normal lines meet (m), in the contacts' plane.
+        centre: DVec3,
+        /// The unit normal of the contacts' plane (the gripper approaches along ±this).
+        axis: DVec3,
+    },
+    /// One finger against two side by side (the Robotiq grip): contact 0 for the lone finger,
+    /// contacts 1 and 2 for the pair, which sit at ±`lateral` × offset from the lone finger's
+    /// line.
+    Opposed {
+        /// Unit direction from contact 2's line to contact 1's, perpendicular to contact 0's
+        /// normal.
+        lateral: DVec3,
+    },
+}
+
+/// A grasp candidate: the faces the fingers touch, in the mesh's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspCandidate {
+    /// Contact points (m), one per finger.
+    pub contacts: Vec<DVec3>,
+    /// The object's outward unit normals at the contacts.
+    pub normals: Vec<DVec3>,
+    /// The faces touched.
+    pub faces: Vec<usize>,
+    /// Opening (m) between the fingers at contact: the pair's separation; for triples the
+    /// largest contact separation along the closing directions.
+    pub width_m: f64,
+    /// Ferrari–Canny epsilon (0 without force closure).
+    pub quality: f64,
+    /// Whether the contacts are force closure.
+    pub force_closure: bool,
+    /// The thesis's heap key: distance between the face centres (pairs) or contact-triangle
+    /// area (triples, m²).
+    pub thesis_key: f64,
+    /// How the contacts map to the fingers.
+    pub layout: CandidateLayout,
+}
+
+/// Why candidates were dropped during a search (for error messages and reports).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SearchStats {
+    /// Faces of the mesh.
+    pub faces: usize,
+    /// Faces that are not forbidden.
+    pub allowed_faces: usize,
+    /// Groups of faces whose normals matched the gripper layout.
+    pub matched: usize,
+    /// Of those, rejected because wider than the opening.
+    pub too_wide: usize,
+    /// The smallest width (m) among those too wide.
+    pub narrowest_too_wide_m: f64,
+    /// Rejected because narrower than the fully closed fingers.
+    pub too_narrow: usize,
+    /// Rejected because a contact face is forbidden.
+    pub forbidden_contact: usize,
+    /// Rejected because a forbidden face lies under a pad.
+    pub forbidden_pad: usize,
+    /// Rejected because something else of the object is in a finger's way.
+    pub blocked: usize,
+    /// Rejected for lack of force closure (among those scored).
+    pub not_force_closure: usize,
+    /// Candidates passing the geometric tests but never scored, because `max_candidates`
+    /// better ones were found first.
+    pub unscored: usize,
+    /// Candidates passing the geometric tests (fit, allowed, unblocked), before scoring.
+    pub geometric: usize,
+    /// Kept (returned).
+    pub kept: usize,
+}
+
+/// The outcome of a search: candidates, best first, and what was dropped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidates {
+    /// The candidates, best first (see [`CandidateOrder`]).
+    pub candidates: Vec<GraspCandidate>,
+    /// Counts of the search.
+    pub stats: SearchStats,
+}
+
+/// Why no grasp candidates were found, or the search could not run.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum GraspError {
+    /// The mesh has no faces or cannot be put in a BVH.
+    #[error("the mesh cannot be used for grasp search: {0}")]
+    BadMesh(String),
+    /// The gripper has no such mode.
+    #[error("the gripper has no mode {mode} (it has {modes})")]
+    NoSuchMode {
+        /// The mode asked for.
+        mode: usize,
+        /// How many there are.
+        modes: usize,
+    },
+    /// Every face is forbidden.
+    #[error("no candidates: all {faces} faces of the mesh are forbidden")]
+    AllFacesForbidden {
+        /// Faces of the mesh.
+        faces: usize,
+    },
+    /// No faces with normals matching the gripper's layout.
+    #[error(
+        "no candidates: no faces with normals {layout} within {tolerance_deg:.1}° (try a larger angle tolerance)"
+    )]
+    NoMatchingFaces {
+        /// The layout asked for, in words.
+        layout: &'static str,
+        /// The tolerance used (degrees).
+        tolerance_deg: f64,
+    },
+    /// All matching faces are farther apart than the fingers open.
+    #[error(
+        "no candidates: the object is wider than the gripper's opening: the narrowest of {matched} opposed face groups is {narrowest_m:.4} m across, the opening is {opening_m:.4} m"
+    )]
+    WiderThanOpening {
+        /// Matching groups found.
+        matched: usize,
+        /// The narrowest width among them (m).
+        narrowest_m: f64,
+        /// The usable opening (m).
+        opening_m: f64,
+    },
+    /// Every candidate that fits touches a forbidden face.
+    #[error(
+        "no candidates: all {fitting} candidates that fit the gripper touch forbidden faces ({contact} at a contact face, {pad} under a pad)"
+    )]
+    AllForbidden {
+        /// Candidates fitting the opening.
+        fitting: usize,
+        /// With a forbidden contact face.
+        contact: usize,
+        /// With a forbidden face under a pad.
+        pad: usize,
+    },
+    /// Candidates fit and avoid forbidden faces but none is force closure.
+    #[error(
+        "no candidates: none of {fitting} allowed candidates is force closure with friction {friction} ({blocked} more blocked by the object itself)"
+    )]
+    NoForceClosure {
+        /// Candidates that fit and avoid forbidden faces.
+        fitting: usize,
+        /// The friction coefficient used.
+        friction: f64,
+        /// Candidates where the object is in a finger's way.
+        blocked: usize,
+    },
+}
+
+/// A mesh prepared for grasp search: its BVH, centre and size (build once, search many times).
+#[derive(Clone)]
+pub struct GraspMesh<'a> {
+    mesh: &'a TriangleMesh,
+    trimesh: TriMesh,
+    centre: DVec3,
+    radius_m: f64,
+}
+
+impl std::fmt::Debug for GraspMesh<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GraspMesh")
+            .field("faces", &self.mesh.face_count())
+            .field("centre", &self.centre)
+            .field("radius_m", &self.radius_m)
+            .finish()
+    }
+}
+
+impl<'a> GraspMesh<'a> {
+    /// Prepares `mesh` (face indices in results are `mesh`'s).
+    pub fn new(mesh: &'a TriangleMesh) -> Result<Self, GraspError> {
+        if mesh.face_count() == 0 {
+            return Err(GraspError::BadMesh("no faces".into()));
+        }
+        let trimesh = TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec())
+            .map_err(|error| GraspError::BadMesh(error.to_string()))?;
+        let centre = object_centre(mesh);
+        let radius_m = mesh
+            .positions()
+            .iter()
+            .map(|p| p.as_dvec3().distance(centre))
+            .fold(0.0, f64::max);
+        Ok(Self {
+            mesh,
+            trimesh,
+            centre,
+            radius_m,
+        })
+    }
+
+    /// The mesh.
+    pub fn mesh(&self) -> &'a TriangleMesh {
+        self.mesh
+    }
+
+    /// The centre torques are taken about: the volume centroid of a closed mesh, else the
+    /// area-weighted centroid of its faces.
+    pub fn centre(&self) -> DVec3 {
+        self.centre
+    }
+
+    /// The characteristic length of the quality metric: the largest distance (m) from
+    /// [`centre`](Self::centre) to a vertex.
+    pub fn radius_m(&self) -> f64 {
+        self.radius_m
+    }
+
+    /// The parry3d mesh (with its BVH) of the object.
+    pub fn trimesh(&self) -> &TriMesh {
+        &self.trimesh
+    }
+
+    /// Quality of `contacts` on this object.
+    pub fn quality(&self, contacts: &[Contact], friction: &FrictionModel) -> Quality {
+        grasp_quality(contacts, friction, self.centre, self.radius_m)
+    }
+
+    pub(crate) fn normal(&self, face: usize) -> DVec3 {
+        self.mesh.normals()[face].as_dvec3()
+    }
+
+    pub(crate) fn centroid(&self, face: usize) -> DVec3 {
+        self.mesh.centroids()[face].as_dvec3()
+    }
+
+    pub(crate) fn forbidden(&self, face: usize) -> bool {
+        self.mesh.forbidden().get(face).copied().unwrap_or(true)
+    }
+}
+
+/// Volume centroid (divergence theorem over the faces) when the mesh encloses a volume, else the
+/// area-weighted face centroid.
+fn object_centre(mesh: &TriangleMesh) -> DVec3 {
+    let mut volume = 0.0;
+    let mut moment = DVec3::ZERO;
+    let mut area = 0.0;
+    let mut area_moment = DVec3::ZERO;
+    for (face, centroid) in mesh.centroids().iter().enumerate() {
+        let [a, b, c] = mesh.face_vertices(face).map(|v| v.as_dvec3());
+        let v = a.dot(b.cross(c)) / 6.0;
+        volume += v;
+        moment += v * (a + b + c) / 4.0;
+        let s = f64::from(mesh.areas()[face]);
+        area += s;
+        area_moment += s * centroid.as_dvec3();
+    }
+    let (min, max) = mesh.bounds();
+    let size = (max - min).as_dvec3().length().max(1e-12);
+    if volume.abs() > 1e-6 * size * size * size {
+        moment / volume
+    } else if area > 0.0 {
+        area_moment / area
+    } else {
+        ((min + max) * 0.5).as_dvec3()
+    }
+}
+
+/// Candidates for `mode` of `gripper` on `mesh`: pairs for a two-finger mode, triples for three
+/// fingers (radial or opposed layout, from the fingers' closing directions). An empty result is
+/// an error saying why ([`GraspError`]).
+pub fn find_candidates(
+    mesh: &GraspMesh<'_>,
+    gripper: &Gripper,
+    mode: usize,
+    options: &GraspOptions,
+) -> Result<Candidates, GraspError> {
+    let fingers = gripper
+        .spec()
+        .modes
+        .get(mode)
+        .ok_or(GraspError::NoSuchMode {
+            mode,
+            modes: gripper.mode_count(),
+        })?
+        .fingers
+        .len();
+    if fingers == 2 {
+        two_finger::candidates(mesh, gripper, mode, options)
+    } else {
+        three_finger::candidates(mesh, gripper, mode, options)
+    }
+}
+
+/// A candidate waiting in the lazy heap: its key (an upper bound of epsilon until `exact`).
+struct Pending {
+    key: f64,
+    exact: bool,
+    index: usize,
+    faces: Vec<usize>,
+}
+
+impl PartialEq for Pending {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for Pending {}
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Pending {
+    /// Larger key first; at equal keys exact ones, then smaller face indices.
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.key
+            .total_cmp(&other.key)
+            .then(self.exact.cmp(&other.exact))
+            .then_with(|| other.faces.cmp(&self.faces))
+    }
+}
+
+/// Scores geometric candidates (force closure, epsilon) and orders them best first, keeping at
+/// most `options.max_candidates`.
+///
+/// The 6-D hull behind epsilon costs tens of microseconds, so candidates are scored lazily, as
+/// the thesis pops its heap: ordered by quality, the heap holds a cheap upper bound of each
+/// candidate's epsilon (the wrench space's extent along the 12 coordinate directions) and a
+/// candidate is scored exactly only when its bound reaches the top; ordered by the thesis's key,
+/// candidates are scored in key order. Either way only as many are scored as it takes to fill
+/// `max_candidates`; the rest are counted in [`SearchStats::unscored`].
+pub(crate) fn rank(
+    mesh: &GraspMesh<'_>,
+    mut candidates: Vec<GraspCandidate>,
+    options: &GraspOptions,
+    stats: &mut SearchStats,
+) -> Vec<GraspCandidate> {
+    let limit = options.max_candidates.unwrap_or(usize::MAX);
+    let score = |candidate: &mut GraspCandidate| {
+        let contacts: Vec<Contact> = candidate
+            .contacts
+            .iter()
+            .zip(&candidate.normals)
+            .map(|(&point, &outward_normal)| Contact {
+                point,
+                outward_normal,
+            })
+            .collect();
+        let quality = mesh.quality(&contacts, &options.friction);
+        candidate.quality = quality.epsilon;
+        candidate.force_closure = quality.force_closure;
+        quality.force_closure || !options.require_force_closure
+    };
+    let mut out = Vec::new();
+    match options.order {
+        CandidateOrder::Quality => {
+            let mut heap: std::collections::BinaryHeap<Pending> = candidates
+                .iter()
+                .enumerate()
+                .map(|(index, c)| Pending {
+                    key: epsilon_bound(mesh, c, &options.friction),
+                    exact: false,
+                    index,
+                    faces: c.faces.clone(),
+                })
+                .collect();
+            while out.len() < limit {
+                let Some(mut top) = heap.pop() else { break };
+                if top.exact {
+                    out.push(top.index);
+                    continue;
+                }
+                let candidate = &mut candidates[top.index];
+                if score(candidate) {
+                    top.key = candidate.quality;
+                    top.exact = true;
+                    heap.push(top);
+                } else {
+                    stats.not_force_closure += 1;
+                }
+            }
+            stats.unscored = heap.iter().filter(|p| !p.exact).count();
+        }
+        CandidateOrder::Thesis => {
+            let mut order: Vec<usize> = (0..candidates.len()).collect();
+            let key = |c: &GraspCandidate| match c.layout {
+                CandidateLayout::Pair => c.thesis_key,
+                _ => -c.thesis_key,
+            };
+            order.sort_by(|&a, &b| {
+                key(&candidates[a])
+                    .total_cmp(&key(&candidates[b]))
+                    .then_with(|| candidates[a].faces.cmp(&candidates[b].faces))
+            });
+            let mut scored = 0;
+            for &index in &order {
+                if out.len() >= limit {
+                    break;
+                }
+                scored += 1;
+                if score(&mut candidates[index]) {
+                    out.push(index);
+                } else {
+                    stats.not_force_closure += 1;
+                }
+            }
+            stats.unscored = order.len() - scored;
+        }
+    }
+    stats.kept = out.len();
+    let mut slots: Vec<Option<GraspCandidate>> = candidates.into_iter().map(Some).collect();
+    out.into_iter()
+        .filter_map(|index| slots.get_mut(index).and_then(Option::take))
+        .collect()
+}
+
+/// An upper bound of a candidate's epsilon: the smallest support of its primitive wrenches over a
+/// fixed set of unit directions (the ± coordinate axes and 64 quasi-random ones; 0 when the
+/// origin is outside along one of them).
+fn epsilon_bound(
+    mesh: &GraspMesh<'_>,
+    candidate: &GraspCandidate,
+    friction: &FrictionModel,
+) -> f64 {
+    let contacts: Vec<Contact> = candidate
+        .contacts
+        .iter()
+        .zip(&candidate.normals)
+        .map(|(&point, &outward_normal)| Contact {
+            point,
+            outward_normal,
+        })
+        .collect();
+    let wrenches = quality::primitive_wrenches(&contacts, friction, mesh.centre, mesh.radius_m);
+    let mut bound = f64::INFINITY;
+    for k in 0..6 {
+        let (lo, hi) = wrenches
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), w| {
+                (lo.min(w[k]), hi.max(w[k]))
+            });
+        bound = bound.min(hi).min(-lo);
+    }
+    // The torques about the contact normals (for a pair: about the contact line, resisted only by
+    // the pads' torsion) are usually the weakest.
+    let about_normals = candidate.normals.iter().flat_map(|n| {
+        let n = n.normalize_or_zero();
+        [1.0, -1.0].map(|sign| [0.0, 0.0, 0.0, sign * n.x, sign * n.y, sign * n.z])
+    });
+    let directions: Vec<[f64; 6]> = about_normals
+        .chain(bound_directions().iter().copied())
+        .collect();
+    for direction in &directions {
+        let support = wrenches
+            .iter()
+            .map(|w| w.iter().zip(direction).map(|(a, b)| a * b).sum::<f64>())
+            .fold(f64::NEG_INFINITY, f64::max);
+        bound = bound.min(support);
+    }
+    bound.max(0.0)
+}
+
+/// 64 unit directions in 6-D from a fixed quasi-random sequence (Gaussian by Box–Muller).
+fn bound_directions() -> &'static [[f64; 6]] {
+    static DIRECTIONS: std::sync::OnceLock<Vec<[f64; 6]>> = std::sync::OnceLock::new();
+    DIRECTIONS.get_or_init(|| {
+        let mut state = 0x00C0_FFEE_u64;
+        let mut uniform = || {
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        (0..64)
+            .map(|_| {
+                let mut v = [0.0; 6];
+                for pair in v.chunks_mut(2) {
+                    let (r, a) = (
+                        (-2.0 * uniform().ln()).sqrt(),
+                        std::f64::consts::TAU * uniform(),
+                    );
+                    pair[0] = r * a.cos();
+                    pair[1] = r * a.sin();
+                }
+                let length = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                v.map(|x| x / length)
+            })
+            .collect()
+    })
+}
+
+/// The error for an empty search, from its counts.
+pub(crate) fn empty_error(
+    stats: &SearchStats,
+    options: &GraspOptions,
+    layout: &'static str,
+    opening_m: f64,
+) -> GraspError {
+    if stats.allowed_faces == 0 {
+        return GraspError::AllFacesForbidden { faces: stats.faces };
+    }
+    if stats.matched == 0 {
+        return GraspError::NoMatchingFaces {
+            layout,
+            tolerance_deg: options.angle_tolerance_rad.to_degrees(),
+        };
+    }
+    let fitting = stats.matched - stats.too_wide - stats.too_narrow;
+    if fitting == 0 && stats.too_wide > 0 {
+        return GraspError::WiderThanOpening {
+            matched: stats.matched,
+            narrowest_m: stats.narrowest_too_wide_m,
+            opening_m,
+        };
+    }
+    let forbidden = stats.forbidden_contact + stats.forbidden_pad;
+    if forbidden > 0 && forbidden >= fitting.saturating_sub(stats.blocked) {
+        return GraspError::AllForbidden {
+            fitting,
+            contact: stats.forbidden_contact,
+            pad: stats.forbidden_pad,
+        };
+    }
+    GraspError::NoForceClosure {
+        fitting: fitting.saturating_sub(forbidden + stats.blocked),
+        friction: options.friction.coefficient,
+        blocked: stats.blocked,
+    }
+}

@@ -1,0 +1,541 @@
+//! Grasp quality: force closure with Coulomb friction and the Ferrari–Canny epsilon metric.
+//!
+//! Each contact pushes along its inward normal with unit normal force and a tangential force
+//! inside its friction cone, approximated by a polyhedron with `cone_edges` edges whose tips lie
+//! on the true cone (an inscribed pyramid: conservative). Pads are flat, so a contact can also
+//! resist a torque about its normal (a soft finger): with a contact patch of radius `a` under
+//! uniform pressure the limit is `(2/3) μ a` per unit normal force, added as two extra primitive
+//! wrenches. Torques are taken about the object's centre and divided by a characteristic length
+//! (the object's bounding radius about that centre), so forces and torques share one unit.
+//!
+//! The grasp wrench space is the convex hull of the primitive wrenches of all contacts (the
+//! "L1" space: unit total normal force). The grasp is force closure when the origin lies strictly
+//! inside it; epsilon is the radius of the largest origin-centred ball inside it, the smallest
+//! distance from the origin to a facet. The 6-D hull is built here by an incremental
+//! beneath–beyond algorithm (a few dozen points: no crate needed), on copies joggled by 1e-7 of
+//! their size so that no seven points are degenerate (as qhull's `QJ`).
+
+use glam::DVec3;
+
+/// The dimension of wrench space (force, torque).
+const D: usize = 6;
+
+/// One wrench: force (N) then torque divided by the characteristic length (N).
+pub type Wrench = [f64; D];
+
+/// Epsilon below this counts as "origin on the boundary": not force closure.
+pub const MIN_EPSILON: f64 = 1e-6;
+
+/// How contacts transmit force: Coulomb friction and torsion of the pad's contact patch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionModel {
+    /// Coulomb friction coefficient μ (tangential over normal force), ≥ 0.
+    pub coefficient: f64,
+    /// Edges of the polyhedral friction cone (≥ 3).
+    pub cone_edges: usize,
+    /// Radius (m) of the contact patch resisting torsion about the normal; 0 for point contacts
+    /// (two point contacts can never resist a torque about the line through them).
+    pub patch_radius_m: f64,
+}
+
+impl Default for FrictionModel {
+    /// μ = 0.5 (rubber pads on plastic or metal), 8 cone edges, a 5 mm contact patch.
+    fn default() -> Self {
+        Self {
+            coefficient: 0.5,
+            cone_edges: 4,
+            patch_radius_m: 0.005,
+        }
+    }
+}
+
+/// A point contact on the object, in the object's frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// Where the finger touches (m).
+    pub point: DVec3,
+    /// The object's outward surface normal there (unit).
+    pub outward_normal: DVec3,
+}
+
+/// The quality of a grasp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quality {
+    /// Whether the contacts can resist any external wrench (origin strictly inside the grasp
+    /// wrench space).
+    pub force_closure: bool,
+    /// Ferrari–Canny epsilon (N per N of total normal force, torques divided by the
+    /// characteristic length); 0 without force closure.
+    pub epsilon: f64,
+}
+
+/// The primitive wrenches of `contacts` under `friction`, torques about `centre` divided by
+/// `length_m`.
+pub fn primitive_wrenches(
+    contacts: &[Contact],
+    friction: &FrictionModel,
+    centre: DVec3,
+    length_m: f64,
+) -> Vec<Wrench> {
+    let edges = friction.cone_edges.max(3);
+    let torsion = if friction.patch_radius_m > 0.0 {
+        2.0 / 3.0 * friction.coefficient * friction.patch_radius_m
+    } else {
+        0.0
+    };
+    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
+    let mut out = Vec::with_capacity(contacts.len() * (edges + 2));
+    for contact in contacts {
+        let inward = -contact.outward_normal.normalize_or_zero();
+        let (t1, t2) = inward.any_orthonormal_pair();
+        let arm = contact.point - centre;
+        let mut push = |force: DVec3, extra_torque: DVec3| {
+            let torque = (arm.cross(force) + extra_torque) * scale;
+            out.push([force.x, force.y, force.z, torque.x, torque.y, torque.z]);
+        };
+        for k in 0..edges {
+            let angle = std::f64::consts::TAU * k as f64 / edges as f64;
+            let (sin, cos) = angle.sin_cos();
+            push(
+                inward + friction.coefficient * (cos * t1 + sin * t2),
+                DVec3::ZERO,
+            );
+        }
+        if torsion > 0.0 {
+            push(inward, torsion * inward);
+            push(inward, -torsion * inward);
+        }
+    }
+    out
+}
+
+/// Force closure and epsilon of `contacts` on an object with centre `centre` and characteristic
+/// length `length_m` (see the module documentation).
+pub fn grasp_quality(
+    contacts: &[Contact],
+    friction: &FrictionModel,
+    centre: DVec3,
+    length_m: f64,
+) -> Quality {
+    let wrenches = primitive_wrenches(contacts, friction, centre, length_m);
+    match hull_epsilon(&wrenches) {
+        Some(epsilon) if epsilon > MIN_EPSILON => Quality {
+            force_closure: true,
+            epsilon,
+        },
+        _ => Quality {
+            force_closure: false,
+            epsilon: 0.0,
+        },
+    }
+}
+
+/// A facet of the 6-D hull: its vertices (sorted point indices) and its outward plane
+/// `normal · x = offset` (unit normal).
+#[derive(Debug, Clone, Copy)]
+struct Facet {
+    vertices: [usize; D],
+    normal: Wrench,
+    offset: f64,
+}
+
+fn dot(a: &Wrench, b: &Wrench) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn sub(a: &Wrench, b: &Wrench) -> Wrench {
+    std::array::from_fn(|i| a[i] - b[i])
+}
+
+/// A unit vector orthogonal to the five rows (Gaussian elimination with full pivoting), or
+/// `None` when they are (nearly) dependent.
+fn null_vector(mut rows: [Wrench; D - 1], tiny: f64) -> Option<Wrench> {
+    let mut columns: [usize; D] = std::array::from_fn(|i| i);
+    for r in 0..D - 1 {
+        let (mut best, mut pivot_row, mut pivot_column) = (0.0, r, r);
+        for (i, row) in rows.iter().enumerate().skip(r) {
+            for (j, value) in row.iter().enumerate().skip(r) {
+                if value.abs() > best {
+                    (best, pivot_row, pivot_column) = (value.abs(), i, j);
+                }
+            }
+        }
+        if best <= tiny {
+            return None;
+        }
+        rows.swap(r, pivot_row);
+        if pivot_column != r {
+            for row in rows.iter_mut() {
+                row.swap(r, pivot_column);
+            }
+            columns.swap(r, pivot_column);
+        }
+        let pivot = rows[r];
+        for row in rows.iter_mut().skip(r + 1) {
+            let factor = row[r] / pivot[r];
+            if factor != 0.0 {
+                for j in r..D {
+                    row[j] -= factor * pivot[j];
+                }
+            }
+        }
+    }
+    let mut x = [0.0; D];
+    x[D - 1] = 1.0;
+    for r in (0..D - 1).rev() {
+        let sum: f64 = (r + 1..D).map(|j| rows[r][j] * x[j]).sum();
+        x[r] = -sum / rows[r][r];
+    }
+    let mut normal = [0.0; D];
+    for (k, &column) in columns.iter().enumerate() {
+        normal[column] = x[k];
+    }
+    let length = dot(&normal, &normal).sqrt();
+    if !(length.is_finite() && length > 0.0) {
+        return None;
+    }
+    Some(normal.map(|v| v / length))
+}
+
+/// The facet through `vertices`, oriented away from `interior`.
+fn facet(points: &[Wrench], vertices: [usize; D], interior: &Wrench, tiny: f64) -> Option<Facet> {
+    let origin = points[vertices[0]];
+    let rows: [Wrench; D - 1] = std::array::from_fn(|k| sub(&points[vertices[k + 1]], &origin));
+    let mut normal = null_vector(rows, tiny)?;
+    let mut offset = dot(&normal, &origin);
+    if dot(&normal, interior) > offset {
+        normal = normal.map(|v| -v);
+        offset = -offset;
+    }
+    Some(Facet {
+        vertices,
+        normal,
+        offset,
+    })
+}
+
+/// Relative size of the joggle (as qhull's `QJ`): smaller ones leave facets through nearly
+/// dependent points on exactly degenerate input (a cube's corners).
+const JOGGLE: f64 = 1e-7;
+
+/// SplitMix64 step, for the deterministic joggle.
+fn mix(state: &mut u64) -> f64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+}
+
+/// The distance from the origin to the nearest facet of the convex hull of `points` when the
+/// origin is strictly inside it; `None` when it is not, or when the points do not span 6-D.
+pub fn hull_epsilon(points: &[Wrench]) -> Option<f64> {
+    if points.len() <= D {
+        return None;
+    }
+    let scale = points
+        .iter()
+        .flat_map(|p| p.iter())
+        .fold(0.0_f64, |m, v| m.max(v.abs()));
+    if !(scale.is_finite() && scale > 0.0) {
+        return None;
+    }
+    let mut state = 0x5EED_u64;
+    let points: Vec<Wrench> = points
+        .iter()
+        .map(|p| p.map(|v| v + JOGGLE * scale * mix(&mut state)))
+        .collect();
+    let tiny = 1e-12 * scale;
+
+    // Initial simplex: the farthest point from the origin, then repeatedly the point farthest
+    // from the affine hull of those chosen (Gram–Schmidt on the differences).
+    let first = (0..points.len())
+        .max_by(|&a, &b| dot(&points[a], &points[a]).total_cmp(&dot(&points[b], &points[b])))?;
+    let mut simplex = vec![first];
+    let mut basis: Vec<Wrench> = Vec::with_capacity(D);
+    for _ in 0..D {
+        let mut best: Option<(f64, usize, Wrench)> = None;
+        for (i, point) in points.iter().enumerate() {
+            if simplex.contains(&i) {
+                continue;
+            }
+            let mut residual = sub(point, &points[first]);
+            for b in &basis {
+                let along = dot(&residual, b);
+                for k in 0..D {
+                    residual[k] -= along * b[k];
+                }
+            }
+            let length = dot(&residual, &residual).sqrt();
+            if best.as_ref().is_none_or(|(l, _, _)| length > *l) {
+                best = Some((length, i, residual));
+            }
+        }
+        let (length, index, residual) = best?;
+        // Wrenches spanning fewer than 6 dimensions (beyond the joggle) leave some wrench
+        // unresisted: no force closure.
+        if length < 1e-7 * scale {
+            return None;
+        }
+        simplex.push(index);
+        basis.push(residual.map(|v| v / length));
+    }
+    let interior: Wrench = std::array::from_fn(|k| {
+        simplex.iter().map(|&i| points[i][k]).sum::<f64>() / (D + 1) as f64
+    });
+    let mut facets: Vec<Facet> = Vec::with_capacity(64);
+    for skip in 0..=D {
+        let mut vertices = [0; D];
+        let mut n = 0;
+        for (k, &index) in simplex.iter().enumerate() {
+            if k != skip {
+                vertices[n] = index;
+                n += 1;
+            }
+        }
+        vertices.sort_unstable();
+        facets.push(facet(&points, vertices, &interior, tiny)?);
+    }
+
+    let mut ridges: Vec<[usize; D - 1]> = Vec::new();
+    for (index, point) in points.iter().enumerate() {
+        if simplex.contains(&index) {
+            continue;
+        }
+        let visible_eps = 1e-12 * scale;
+        ridges.clear();
+        let mut any = false;
+        facets.retain(|f| {
+            let visible = dot(&f.normal, point) - f.offset > visible_eps;
+            if visible {
+                any = true;
+                for skip in 0..D {
+                    let mut ridge = [0; D - 1];
+                    let mut n = 0;
+                    for (k, &v) in f.vertices.iter().enumerate() {
+                        if k != skip {
+                            ridge[n] = v;
+                            n += 1;
+                        }
+                    }
+                    ridges.push(ridge);
+                }
+            }
+            !visible
+        });
+        if !any {
+            continue;
+        }
+        // Ridges seen once bound the visible region (the horizon); ridges seen twice lie inside.
+        ridges.sort_unstable();
+        let mut i = 0;
+        while i < ridges.len() {
+            let mut j = i + 1;
+            while j < ridges.len() && ridges[j] == ridges[i] {
+                j += 1;
+            }
+            if j - i == 1 {
+                let ridge = ridges[i];
+                let mut vertices = [0; D];
+                vertices[..D - 1].copy_from_slice(&ridge);
+                vertices[D - 1] = index;
+                vertices.sort_unstable();
+                facets.push(facet(&points, vertices, &interior, tiny)?);
+            }
+            i = j;
+        }
+    }
+    let epsilon = facets
+        .iter()
+        .map(|f| f.offset)
+        .fold(f64::INFINITY, f64::min);
+    (epsilon.is_finite() && epsilon > 0.0).then_some(epsilon)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn contact(point: [f64; 3], outward: [f64; 3]) -> Contact {
+        Contact {
+            point: DVec3::from_array(point),
+            outward_normal: DVec3::from_array(outward).normalize(),
+        }
+    }
+
+    /// Two fingers squeezing a 5 cm box across x through its centre.
+    fn antipodal() -> [Contact; 2] {
+        [
+            contact([0.025, 0.0, 0.0], [1.0, 0.0, 0.0]),
+            contact([-0.025, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+        ]
+    }
+
+    const RADIUS: f64 = 0.0433;
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn antipodal_box_grasp_is_force_closure() {
+        let q = grasp_quality(&antipodal(), &FrictionModel::default(), DVec3::ZERO, RADIUS);
+        assert!(q.force_closure, "{q:?}");
+        assert!(q.epsilon > 0.0);
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn point_contacts_cannot_resist_torque_about_their_line() {
+        let point = FrictionModel {
+            patch_radius_m: 0.0,
+            ..FrictionModel::default()
+        };
+        let q = grasp_quality(&antipodal(), &point, DVec3::ZERO, RADIUS);
+        assert!(!q.force_closure, "{q:?}");
+        // Three point contacts around a cylinder do.
+        let three: Vec<Contact> = (0..3)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 3.0;
+                contact(
+                    [0.03 * a.cos(), 0.03 * a.sin(), 0.0],
+                    [a.cos(), a.sin(), 0.0],
+                )
+            })
+            .collect();
+        assert!(grasp_quality(&three, &point, DVec3::ZERO, RADIUS).force_closure);
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn two_contacts_on_one_face_are_not_force_closure() {
+        let same_face = [
+            contact([0.025, 0.01, 0.0], [1.0, 0.0, 0.0]),
+            contact([0.025, -0.01, 0.0], [1.0, 0.0, 0.0]),
+        ];
+        let q = grasp_quality(&same_face, &FrictionModel::default(), DVec3::ZERO, RADIUS);
+        assert!(!q.force_closure);
+        assert_eq!(q.epsilon, 0.0);
+        // Nor without friction, even antipodal.
+        let frictionless = FrictionModel {
+            coefficient: 0.0,
+            ..FrictionModel::default()
+        };
+        assert!(!grasp_quality(&antipodal(), &frictionless, DVec3::ZERO, RADIUS).force_closure);
+        // Nor when the contact line leaves the friction cones (contacts offset sideways by more
+        // than μ times the width).
+        let sheared = [
+            contact([0.025, 0.04, 0.0], [1.0, 0.0, 0.0]),
+            contact([-0.025, -0.04, 0.0], [-1.0, 0.0, 0.0]),
+        ];
+        let q = grasp_quality(&sheared, &FrictionModel::default(), DVec3::ZERO, RADIUS);
+        assert!(!q.force_closure, "{q:?}");
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn epsilon_grows_with_friction() {
+        let mut last = 0.0;
+        for mu in [0.2, 0.4, 0.6, 0.8] {
+            let friction = FrictionModel {
+                coefficient: mu,
+                ..FrictionModel::default()
+            };
+            let q = grasp_quality(&antipodal(), &friction, DVec3::ZERO, RADIUS);
+            assert!(q.force_closure);
+            assert!(q.epsilon > last, "μ {mu}: {} ≤ {last}", q.epsilon);
+            last = q.epsilon;
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn hull_epsilon_of_a_cross_polytope_is_its_inradius() {
+        // ±e_k: the facets are at distance 1/√6.
+        let mut points = Vec::new();
+        for k in 0..D {
+            for sign in [1.0, -1.0] {
+                let mut p = [0.0; D];
+                p[k] = sign;
+                points.push(p);
+            }
+        }
+        let epsilon = hull_epsilon(&points).expect("inside");
+        assert!((epsilon - 1.0 / 6f64.sqrt()).abs() < 1e-6, "{epsilon}");
+        // Shifted so the origin is outside.
+        let shifted: Vec<Wrench> = points
+            .iter()
+            .map(|p| {
+                let mut q = *p;
+                q[0] += 2.0;
+                q
+            })
+            .collect();
+        assert!(hull_epsilon(&shifted).is_none());
+        // A cube's 64 corners: facets at distance 1.
+        let corners: Vec<Wrench> = (0..64u32)
+            .map(|bits| std::array::from_fn(|k| if bits >> k & 1 == 1 { 1.0 } else { -1.0 }))
+            .collect();
+        let epsilon = hull_epsilon(&corners).expect("inside");
+        assert!((epsilon - 1.0).abs() < 1e-5, "{epsilon}");
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn hull_epsilon_matches_brute_force_facets_on_random_points() {
+        let mut state = 7u64;
+        for _ in 0..20 {
+            let points: Vec<Wrench> = (0..11)
+                .map(|_| std::array::from_fn(|_| mix(&mut state) + 0.05))
+                .collect();
+            // Every 6-subset whose plane has all points on one side is a facet.
+            let mut best = f64::INFINITY;
+            let mut inside = true;
+            let n = points.len();
+            let mut subset = [0usize; D];
+            fn next(subset: &mut [usize; D], n: usize) -> bool {
+                let mut i = D;
+                while i > 0 {
+                    i -= 1;
+                    if subset[i] < n - D + i {
+                        subset[i] += 1;
+                        for j in i + 1..D {
+                            subset[j] = subset[j - 1] + 1;
+                        }
+                        return true;
+                    }
+                }
+                false
+            }
+            for (i, s) in subset.iter_mut().enumerate() {
+                *s = i;
+            }
+            loop {
+                let origin = points[subset[0]];
+                let rows: [Wrench; D - 1] =
+                    std::array::from_fn(|k| sub(&points[subset[k + 1]], &origin));
+                if let Some(normal) = null_vector(rows, 1e-12) {
+                    let offset = dot(&normal, &origin);
+                    let sides: Vec<f64> = points.iter().map(|p| dot(&normal, p) - offset).collect();
+                    let above = sides.iter().all(|&s| s <= 1e-9);
+                    let below = sides.iter().all(|&s| s >= -1e-9);
+                    if above || below {
+                        let distance = if above { offset } else { -offset };
+                        if distance <= 0.0 {
+                            inside = false;
+                        }
+                        best = best.min(distance.abs());
+                    }
+                }
+                if !next(&mut subset, n) {
+                    break;
+                }
+            }
+            match hull_epsilon(&points) {
+                Some(epsilon) => {
+                    assert!(inside);
+                    assert!((epsilon - best).abs() < 1e-5, "{epsilon} vs {best}");
+                }
+                None => assert!(!inside, "brute force says inside at {best}"),
+            }
+        }
+    }
+}
