@@ -34,7 +34,7 @@ pub struct PlanJointsArgs {
     #[arg(long, default_value = "rrt-connect")]
     pub planner: String,
     /// Time limit per query (s).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     pub timeout_secs: f64,
     /// Seed of the planner's random numbers (query k uses seed + k).
     #[arg(long, default_value_t = 0)]
@@ -43,7 +43,7 @@ pub struct PlanJointsArgs {
     #[arg(long)]
     pub robot: Option<String>,
     /// Joint-space edge resolution (rad).
-    #[arg(long, default_value_t = DEFAULT_EDGE_RESOLUTION_RAD)]
+    #[arg(long, default_value_t = DEFAULT_EDGE_RESOLUTION_RAD, allow_negative_numbers = true)]
     pub resolution_rad: f64,
     /// Conservative edges: no point of the robot moves more than this (m) between two checked
     /// samples (see the README).
@@ -65,7 +65,7 @@ pub struct BenchPlanArgs {
     #[arg(long)]
     pub planner: Option<String>,
     /// Time limit per query (s).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     pub timeout_secs: f64,
     /// Seed (query k uses seed + k).
     #[arg(long, default_value_t = 1)]

@@ -56,6 +56,19 @@ pub fn blocked_queries(
     seed: u64,
     max_samples: usize,
 ) -> Vec<Query> {
+    region_queries(world, start_region, goal_region, n, seed, max_samples, true)
+}
+
+/// Like [`blocked_queries`], keeping free straight edges too unless `require_blocked`.
+pub fn region_queries(
+    world: &CollisionWorld,
+    start_region: Region,
+    goal_region: Region,
+    n: usize,
+    seed: u64,
+    max_samples: usize,
+    require_blocked: bool,
+) -> Vec<Query> {
     let robot = world.robot();
     let resolution = world.options().edge_resolution;
     let mut rng = SplitMix64::new(seed);
@@ -83,7 +96,7 @@ pub fn blocked_queries(
         }
         // Pair the newest start and goal when both exist and the line between them is blocked.
         if let (Some(s), Some(g)) = (starts.last(), goals.last())
-            && !world.is_edge_free(s, g, resolution)
+            && (!require_blocked || !world.is_edge_free(s, g, resolution))
         {
             out.push(Query {
                 start: s.clone(),

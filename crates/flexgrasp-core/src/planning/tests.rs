@@ -40,6 +40,33 @@ fn benchmark_queries_are_hard() {
     }
 }
 
+/// The other scenes' query sets hold free configurations of their scene.
+#[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+#[cfg_attr(not(target_arch = "wasm32"), test)]
+fn scene_queries_are_free() {
+    for (scene, queries) in [
+        (
+            include_str!("../../../../assets/scenes/simple.json"),
+            include_str!("../../../../assets/scenes/simple_queries.json"),
+        ),
+        (
+            include_str!("../../../../assets/scenes/near_wall.json"),
+            include_str!("../../../../assets/scenes/near_wall_queries.json"),
+        ),
+        (
+            include_str!("../../../../assets/scenes/in_box.json"),
+            include_str!("../../../../assets/scenes/in_box_queries.json"),
+        ),
+    ] {
+        let world = world(scene);
+        let set: QuerySet = serde_json::from_str(queries).expect("queries parse");
+        assert_eq!(set.queries.len(), 20);
+        for q in &set.queries {
+            assert!(world.is_free(&q.start) && world.is_free(&q.goal));
+        }
+    }
+}
+
 const DEFAULT_RESOLUTION: f64 = crate::collision::DEFAULT_EDGE_RESOLUTION_RAD;
 
 /// Regions either side of the wall of `table_wall.json`, above the table.

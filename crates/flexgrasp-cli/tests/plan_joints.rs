@@ -1,0 +1,208 @@
+//! `flexgrasp plan-joints` and `flexgrasp bench plan` as a user runs them.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn flexgrasp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_flexgrasp"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn asset(relative: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets")
+        .join(relative)
+        .display()
+        .to_string()
+}
+
+fn scratch(name: &str, contents: &str) -> PathBuf {
+    let path = std::env::temp_dir().join(format!("flexgrasp-plan-{}-{name}", std::process::id()));
+    std::fs::write(&path, contents).expect("write");
+    path
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// The first `n` benchmark queries as a file.
+fn first_queries(n: usize) -> PathBuf {
+    let text = std::fs::read_to_string(asset("scenes/table_wall_queries.json")).expect("queries");
+    let mut set: Value = serde_json::from_str(&text).expect("json");
+    let queries = set["queries"].as_array_mut().expect("array");
+    queries.truncate(n);
+    scratch(&format!("q{n}.json"), &set.to_string())
+}
+
+#[test]
+fn plans_the_wall_queries_as_json() {
+    let queries = first_queries(3);
+    let scene = asset("scenes/table_wall.json");
+    for planner in [
+        "rrt-connect",
+        "sbl",
+        "prm-star",
+        "lazy-prm-star",
+        "rrt-star",
+    ] {
+        let out = flexgrasp(&[
+            "plan-joints",
+            "--scene",
+            &scene,
+            "--queries",
+            &queries.display().to_string(),
+            "--planner",
+            planner,
+            "--timeout-secs",
+            "10",
+            "--seed",
+            "4",
+            "--json",
+        ]);
+        assert!(out.status.success(), "{planner}: {}", stderr(&out));
+        let report: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+        let results = report["results"].as_array().expect("results");
+        assert_eq!(results.len(), 3);
+        for r in results {
+            assert_eq!(r["success"], true, "{planner}: {r}");
+            assert_eq!(r["error"], "");
+            let path = r["path"].as_array().expect("path");
+            assert!(path.len() >= 3, "{planner}: a blocked query needs a detour");
+            assert!(
+                path.iter()
+                    .all(|q| q.as_array().is_some_and(|q| q.len() == 7))
+            );
+            assert!(r["time_ms"].as_f64().is_some_and(|t| t > 0.0));
+            assert!(r["path_length_rad"].as_f64().is_some_and(|l| l > 0.0));
+            assert!(r["collision_checks"].as_u64().is_some_and(|n| n > 0));
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_paths() {
+    let queries = first_queries(2).display().to_string();
+    let scene = asset("scenes/table_wall.json");
+    let run = || {
+        let out = flexgrasp(&[
+            "plan-joints",
+            "--scene",
+            &scene,
+            "--queries",
+            &queries,
+            "--seed",
+            "9",
+            "--json",
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let report: Value = serde_json::from_slice(&out.stdout).expect("json");
+        report["results"]
+            .as_array()
+            .expect("results")
+            .iter()
+            .map(|r| r["path"].clone())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn failures_are_per_query_and_explained() {
+    // A start inside the table, and a goal beyond joint 4's limit.
+    let queries = scratch(
+        "bad.json",
+        r#"{"queries": [
+            {"start": [0, 1.6, 0, 0, 0, 0, 0], "goal": [-0.5, 0.4, 0, -1.3, 0, 0.9, 0]},
+            {"start": [-0.5, 0.4, 0, -1.3, 0, 0.9, 0], "goal": [-0.5, 0.4, 0, -2.5, 0, 0.9, 0]}
+        ]}"#,
+    );
+    let out = flexgrasp(&[
+        "plan-joints",
+        "--scene",
+        &asset("scenes/table_wall.json"),
+        "--queries",
+        &queries.display().to_string(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: Value = serde_json::from_slice(&out.stdout).expect("json");
+    let r = &report["results"];
+    assert_eq!(r[0]["success"], false);
+    assert_eq!(r[0]["error_kind"], "start_in_collision");
+    assert!(
+        r[0]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("start configuration is in collision"))
+    );
+    assert_eq!(r[1]["error_kind"], "out_of_limits");
+    assert!(
+        r[1]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("joint 3"))
+    );
+    assert_eq!(report["success_rate"], 0.0);
+}
+
+#[test]
+fn bad_arguments_fail_with_a_message() {
+    let scene = asset("scenes/table_wall.json");
+    let queries = first_queries(1).display().to_string();
+    let cases: [(&[&str], &str); 4] = [
+        (&["--planner", "astar"], "unknown planner 'astar'"),
+        (&["--timeout-secs", "-1"], "--timeout-secs"),
+        (&["--robot", "panda"], "no robot 'panda'"),
+        (&["--resolution-rad", "0"], "--resolution-rad"),
+    ];
+    for (extra, message) in cases {
+        let mut args = vec!["plan-joints", "--scene", &scene, "--queries", &queries];
+        args.extend_from_slice(extra);
+        let out = flexgrasp(&args);
+        assert!(!out.status.success(), "{extra:?}");
+        assert!(
+            stderr(&out).contains(message),
+            "{extra:?}: {}",
+            stderr(&out)
+        );
+    }
+    let broken = scratch("broken.json", r#"{"queries": [{"start": [0]}]}"#);
+    let out = flexgrasp(&[
+        "plan-joints",
+        "--scene",
+        &scene,
+        "--queries",
+        &broken.display().to_string(),
+    ]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("broken.json"), "{}", stderr(&out));
+    let out = flexgrasp(&[
+        "plan-joints",
+        "--scene",
+        "missing.json",
+        "--queries",
+        &queries,
+    ]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("missing.json"), "{}", stderr(&out));
+}
+
+#[test]
+fn bench_plan_reports_every_planner() {
+    let out = flexgrasp(&["bench", "plan", "--planner", "rrt-connect", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(report["benchmark"], "plan");
+    let cases = report["cases"].as_array().expect("cases");
+    let wall = cases
+        .iter()
+        .find(|c| c["scene"] == "table_wall")
+        .expect("the wall benchmark");
+    assert_eq!(wall["queries"], 50);
+    assert_eq!(wall["planner"], "rrt-connect");
+    assert!(wall["success_rate"].as_f64().is_some_and(|r| r > 0.9));
+    assert_eq!(wall["paths_valid"], true);
+}
