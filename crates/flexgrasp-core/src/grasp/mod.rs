@@ -638,3 +638,64 @@ pub(crate) fn empty_error(
         blocked: stats.blocked,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shapes::BuiltinObject;
+
+    /// Every built-in object with the grippers (and modes) it fits.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn every_builtin_object_is_grasped_away_from_its_red_faces() {
+        use BuiltinObject::*;
+        let cases: &[(BuiltinObject, &str, &str)] = &[
+            (Cube, "two_finger_adaptive", "pinch"),
+            (Cube, "robotiq_three_finger", "pinch"),
+            (Cylinder, "two_finger_adaptive", "pinch"),
+            (Cylinder, "three_finger_parallel", "three_jaw"),
+            (Sphere, "two_finger_adaptive", "pinch"),
+            (Sphere, "three_finger_parallel", "three_jaw"),
+            (Bottle, "two_finger_adaptive", "pinch"),
+            (Bottle, "robotiq_three_finger", "basic"),
+            (LightBulb, "two_finger_adaptive", "pinch"),
+            (Flashlight, "two_finger_adaptive", "pinch"),
+            (Flashlight, "robotiq_three_finger", "pinch"),
+        ];
+        for &(object, gripper_name, mode_name) in cases {
+            let triangles = object.mesh();
+            let mesh = GraspMesh::new(&triangles).expect("mesh");
+            let gripper = Gripper::builtin(gripper_name).expect("gripper");
+            let mode = gripper.mode_index(mode_name).expect("mode");
+            let fingers = gripper.spec().modes[mode].fingers.len();
+            let found = find_candidates(&mesh, &gripper, mode, &GraspOptions::for_fingers(fingers))
+                .unwrap_or_else(|e| panic!("{object:?} / {gripper_name}: {e}"));
+            assert!(!found.candidates.is_empty());
+            for c in &found.candidates {
+                assert!(c.force_closure);
+                assert!(
+                    c.faces.iter().all(|&f| !triangles.forbidden()[f]),
+                    "{object:?}: red contact"
+                );
+                for (p, n) in c.contacts.iter().zip(&c.normals) {
+                    let pad = pads::PadFootprint::for_mode(&gripper, mode).expect("pad");
+                    assert!(!pads::forbidden_under_pad(&mesh, *p, *n, &pad));
+                    match object {
+                        // By the cap, below the glass.
+                        LightBulb => assert!(p.z < 0.0265, "{p}"),
+                        // Away from the button (+x, z 10–11.2 cm).
+                        Flashlight => {
+                            let red = (0..triangles.face_count())
+                                .filter(|&f| triangles.forbidden()[f])
+                                .map(|f| triangles.centroids()[f].as_dvec3().distance(*p))
+                                .fold(f64::INFINITY, f64::min);
+                            assert!(red > 0.005, "{p}: {red}");
+                        }
+                        Bottle => assert!(p.z < 0.20, "{p}"),
+                        _ => {}
+                    }
+                }
+            }
+        }
+    }
+}

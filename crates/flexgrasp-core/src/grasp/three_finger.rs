@@ -1,14 +1,400 @@
-//! Three-finger candidates.
+//! Three-finger candidates (thesis 4.3.2, "Heap for three-finger gripper"), for the two finger
+//! layouts of the built-in grippers, told apart by the fingers' closing directions:
+//!
+//! - **Radial** (the Festo-like parallel gripper: closing directions meet one axis, 120° apart):
+//!   triples of faces whose normals are 120° apart within the tolerance, with coplanar contacts
+//!   whose normal lines meet near one axis. For each allowed face, the centre is put halfway
+//!   along its inward chord (a ray against the BVH), and for a few orientations of the contact
+//!   plane about the face's normal two rays leave the centre at ±120°; the faces they exit
+//!   through must have normals within the tolerance of the ray directions. So contacts are
+//!   coplanar by construction and each normal line passes within `distance × sin(tolerance)` of
+//!   the centre. O(n · samples · log n) instead of the thesis's pairs-then-third loop.
+//! - **Opposed** (the Robotiq grip: one finger against two side by side): for each allowed face
+//!   (the lone finger's contact) and each orientation of the pair's offset about its normal, the
+//!   two other contacts are where lines at the gripper's lateral offsets, parallel to the face's
+//!   normal, first meet the object from the far side.
+//!
+//! A two-finger mode (the Robotiq pinch) is searched by [`super::two_finger`].
 
-use super::{Candidates, GraspError, GraspMesh, GraspOptions};
+use std::collections::HashSet;
+
+use glam::DVec3;
+use parry3d::query::{Ray, RayCast, RayCullingMode};
+
+use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
+use super::{
+    CandidateLayout, Candidates, GraspCandidate, GraspError, GraspMesh, GraspOptions, SearchStats,
+    empty_error, rank,
+};
 use crate::gripper::Gripper;
 
-/// Three-finger candidates.
+/// The largest angle between an opposed finger's contact normal and its pushing direction:
+/// beyond it the pad would graze the surface.
+pub const MAX_OPPOSED_TILT_RAD: f64 = 75.0 * std::f64::consts::PI / 180.0;
+
+/// The finger layout of a mode with three or more fingers, read from its closing directions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FingerLayout {
+    /// Fingers closing towards one axis: contacts between `min_radius_m` and `max_radius_m`
+    /// from it.
+    Radial {
+        /// Radius (m) of the fully closed pads.
+        min_radius_m: f64,
+        /// Radius (m) of the fully open pads less the clearance.
+        max_radius_m: f64,
+    },
+    /// One finger (the first) against the others, all closing along one line.
+    Opposed {
+        /// Distance (m) of the other fingers' lines from the lone finger's line.
+        lateral_m: f64,
+        /// Narrowest gap (m) along the closing axis.
+        min_width_m: f64,
+        /// Widest gap (m) less the clearance.
+        max_width_m: f64,
+    },
+}
+
+impl FingerLayout {
+    /// The layout of `mode` (`None` for an unknown mode or one with fewer than three fingers).
+    pub fn for_mode(gripper: &Gripper, mode: usize, clearance_m: f64) -> Option<FingerLayout> {
+        let fingers = &gripper.spec().modes.get(mode)?.fingers;
+        if fingers.len() < 3 {
+            return None;
+        }
+        let axis = gripper.approach_axis();
+        let direction = |k: usize| DVec3::from_array(fingers[k].closing_direction).normalize();
+        let first = direction(0);
+        let opposed = fingers
+            .iter()
+            .enumerate()
+            .skip(1)
+            .all(|(k, _)| direction(k).dot(first) < -0.999);
+        if opposed {
+            let origin = DVec3::from_array(fingers[0].open_position);
+            let lateral_m = fingers
+                .iter()
+                .skip(1)
+                .map(|f| {
+                    let offset = DVec3::from_array(f.open_position) - origin;
+                    (offset - first * offset.dot(first)).length()
+                })
+                .fold(0.0, f64::max);
+            let opening = gripper.max_opening(mode)?;
+            let strokes = gripper.strokes(mode)?;
+            let closing = strokes[0] + strokes[1..].iter().copied().fold(0.0, f64::max);
+            return Some(FingerLayout::Opposed {
+                lateral_m,
+                min_width_m: (opening - closing).max(0.0),
+                max_width_m: opening - clearance_m,
+            });
+        }
+        let radius = |k: usize| {
+            let p = DVec3::from_array(fingers[k].open_position);
+            (p - axis * p.dot(axis)).length()
+        };
+        let max_radius_m = (0..fingers.len()).map(radius).fold(f64::INFINITY, f64::min);
+        let min_radius_m = fingers
+            .iter()
+            .enumerate()
+            .map(|(k, f)| (radius(k) - f.stroke).max(0.0))
+            .fold(0.0, f64::max);
+        Some(FingerLayout::Radial {
+            min_radius_m,
+            max_radius_m: max_radius_m - clearance_m,
+        })
+    }
+}
+
+/// A unit vector perpendicular to `n`, anchored to the object's z (so that for upright objects
+/// the first plane sample is horizontal).
+fn anchor(n: DVec3) -> DVec3 {
+    let z = DVec3::Z.cross(n);
+    if z.length() > 0.1 {
+        z.normalize()
+    } else {
+        DVec3::X.cross(n).normalize()
+    }
+}
+
+/// The first face a ray leaves the object through: (face, point).
+fn exit(mesh: &GraspMesh<'_>, origin: DVec3, direction: DVec3) -> Option<(usize, DVec3)> {
+    let ray = Ray::new(origin.as_vec3(), direction.as_vec3());
+    let hit = mesh.trimesh().cast_local_ray_with_culling(
+        &ray,
+        f32::MAX,
+        RayCullingMode::IgnoreFrontfaces,
+    )?;
+    Some((
+        hit.subshape as usize,
+        origin + direction * f64::from(hit.time_of_impact),
+    ))
+}
+
+/// The first face a ray enters the object through: (face, point).
+fn entry(mesh: &GraspMesh<'_>, origin: DVec3, direction: DVec3) -> Option<(usize, DVec3)> {
+    let ray = Ray::new(origin.as_vec3(), direction.as_vec3());
+    let hit = mesh
+        .trimesh()
+        .cast_local_ray_and_get_normal(&ray, f32::MAX, false)?;
+    Some((
+        hit.subshape as usize,
+        origin + direction * f64::from(hit.time_of_impact),
+    ))
+}
+
+fn triangle_area(a: DVec3, b: DVec3, c: DVec3) -> f64 {
+    0.5 * (b - a).cross(c - a).length()
+}
+
+/// Three-finger candidates for `mode` of `gripper` on `mesh`, best first. An empty result is an
+/// error saying why.
 pub fn candidates(
-    _mesh: &GraspMesh<'_>,
-    _gripper: &Gripper,
-    _mode: usize,
-    _options: &GraspOptions,
+    mesh: &GraspMesh<'_>,
+    gripper: &Gripper,
+    mode: usize,
+    options: &GraspOptions,
 ) -> Result<Candidates, GraspError> {
-    Err(GraspError::BadMesh("todo".into()))
+    let no_mode = || GraspError::NoSuchMode {
+        mode,
+        modes: gripper.mode_count(),
+    };
+    let pad = PadFootprint::for_mode(gripper, mode).ok_or_else(no_mode)?;
+    let layout = FingerLayout::for_mode(gripper, mode, options.clearance_m).ok_or_else(no_mode)?;
+    let (candidates, mut stats) = search(mesh, &layout, &pad, options);
+    let candidates = rank(mesh, candidates, options, &mut stats);
+    if candidates.is_empty() {
+        let (words, opening) = match layout {
+            FingerLayout::Radial { max_radius_m, .. } => ("120° apart", 2.0 * max_radius_m),
+            FingerLayout::Opposed { max_width_m, .. } => {
+                ("facing one finger from the other two", max_width_m)
+            }
+        };
+        return Err(empty_error(&stats, options, words, opening));
+    }
+    Ok(Candidates { candidates, stats })
+}
+
+/// The geometric search for an explicit layout and pad footprint: unscored and unsorted.
+pub fn search(
+    mesh: &GraspMesh<'_>,
+    layout: &FingerLayout,
+    pad: &PadFootprint,
+    options: &GraspOptions,
+) -> (Vec<GraspCandidate>, SearchStats) {
+    let faces = mesh.mesh().face_count();
+    let mut stats = SearchStats {
+        faces,
+        allowed_faces: (0..faces).filter(|&f| !mesh.forbidden(f)).count(),
+        narrowest_too_wide_m: f64::INFINITY,
+        ..SearchStats::default()
+    };
+    let samples = options.plane_samples.max(1);
+    let cos_tolerance = options.angle_tolerance_rad.cos();
+    let mut seen: HashSet<[usize; 3]> = HashSet::new();
+    let mut out = Vec::new();
+    for face in 0..faces {
+        if mesh.forbidden(face) {
+            continue;
+        }
+        let n = mesh.normal(face);
+        let point = mesh.centroid(face);
+        let u0 = anchor(n);
+        let u1 = n.cross(u0);
+        let centre = match layout {
+            FingerLayout::Radial { .. } => match exit(mesh, point, -n) {
+                Some((_, far)) => 0.5 * (point + far),
+                None => continue,
+            },
+            FingerLayout::Opposed { .. } => point,
+        };
+        for s in 0..samples {
+            let phi = std::f64::consts::PI * s as f64 / samples as f64;
+            let t = phi.cos() * u0 + phi.sin() * u1;
+            let found = match *layout {
+                FingerLayout::Radial { .. } => {
+                    let half = 0.5 * 3f64.sqrt();
+                    let directions = [-0.5 * n + half * t, -0.5 * n - half * t];
+                    let hits = directions.map(|d| exit(mesh, centre, d));
+                    let [Some(b), Some(c)] = hits else { continue };
+                    let ok = [b, c]
+                        .iter()
+                        .zip(directions)
+                        .all(|(&(f, _), d)| mesh.normal(f).dot(d) >= cos_tolerance);
+                    if !ok {
+                        continue;
+                    }
+                    [b, c]
+                }
+                FingerLayout::Opposed { lateral_m, .. } => {
+                    let back = 2.0 * mesh.radius_m() + 0.01;
+                    let hits = [1.0, -1.0]
+                        .map(|sign| entry(mesh, point + sign * lateral_m * t - back * n, n));
+                    let [Some(b), Some(c)] = hits else { continue };
+                    let ok = [b, c]
+                        .iter()
+                        .all(|&(f, _)| mesh.normal(f).dot(-n) >= MAX_OPPOSED_TILT_RAD.cos());
+                    if !ok {
+                        continue;
+                    }
+                    [b, c]
+                }
+            };
+            let [(face_b, point_b), (face_c, point_c)] = found;
+            let mut key = [face, face_b, face_c];
+            key.sort_unstable();
+            if key[0] == key[1] || key[1] == key[2] || !seen.insert(key) {
+                continue;
+            }
+            stats.matched += 1;
+            let points = [point, point_b, point_c];
+            let normals = [n, mesh.normal(face_b), mesh.normal(face_c)];
+            // Width: radial, the diameter of the contacts' circle; opposed, the largest gap
+            // along the closing axis.
+            let (width, fits, narrow, reach) = match *layout {
+                FingerLayout::Radial {
+                    min_radius_m,
+                    max_radius_m,
+                } => {
+                    let radii = points.map(|p| p.distance(centre));
+                    let widest = radii.iter().copied().fold(0.0, f64::max);
+                    let closest = radii.iter().copied().fold(f64::INFINITY, f64::min);
+                    (
+                        2.0 * widest,
+                        widest <= max_radius_m,
+                        closest < min_radius_m,
+                        max_radius_m - closest,
+                    )
+                }
+                FingerLayout::Opposed {
+                    min_width_m,
+                    max_width_m,
+                    ..
+                } => {
+                    let gaps = [point_b, point_c].map(|p| (point - p).dot(n));
+                    let widest = gaps[0].max(gaps[1]);
+                    let closest = gaps[0].min(gaps[1]);
+                    (
+                        widest,
+                        widest <= max_width_m,
+                        closest < min_width_m,
+                        max_width_m - closest,
+                    )
+                }
+            };
+            if !fits {
+                stats.too_wide += 1;
+                stats.narrowest_too_wide_m = stats.narrowest_too_wide_m.min(width);
+                continue;
+            }
+            if narrow {
+                stats.too_narrow += 1;
+                continue;
+            }
+            if mesh.forbidden(face_b) || mesh.forbidden(face_c) {
+                stats.forbidden_contact += 1;
+                continue;
+            }
+            let reach = reach + pad.thickness_m;
+            if points
+                .iter()
+                .zip(&normals)
+                .any(|(&p, &normal)| approach_blocked(mesh, p, normal, reach))
+            {
+                stats.blocked += 1;
+                continue;
+            }
+            if options.check_pads
+                && points
+                    .iter()
+                    .zip(&normals)
+                    .any(|(&p, &normal)| forbidden_under_pad(mesh, p, normal, pad))
+            {
+                stats.forbidden_pad += 1;
+                continue;
+            }
+            stats.geometric += 1;
+            let layout = match layout {
+                FingerLayout::Radial { .. } => CandidateLayout::Radial {
+                    centre,
+                    axis: n.cross(t).normalize(),
+                },
+                FingerLayout::Opposed { .. } => CandidateLayout::Opposed { lateral: t },
+            };
+            out.push(GraspCandidate {
+                contacts: points.to_vec(),
+                normals: normals.to_vec(),
+                faces: vec![face, face_b, face_c],
+                width_m: width,
+                quality: 0.0,
+                force_closure: false,
+                thesis_key: triangle_area(point, point_b, point_c),
+                layout,
+            });
+        }
+    }
+    if !stats.narrowest_too_wide_m.is_finite() {
+        stats.narrowest_too_wide_m = 0.0;
+    }
+    (out, stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shapes::BuiltinObject;
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_festo_grips_the_cylinder_and_sphere_with_normals_120_degrees_apart() {
+        let gripper = Gripper::builtin("three_finger_parallel").expect("built-in");
+        let options = GraspOptions::three_finger();
+        for object in [BuiltinObject::Cylinder, BuiltinObject::Sphere] {
+            let triangles = object.mesh();
+            let mesh = GraspMesh::new(&triangles).expect("mesh");
+            let found = candidates(&mesh, &gripper, 0, &options).expect("found");
+            assert!(!found.candidates.is_empty(), "{object:?}");
+            for c in &found.candidates {
+                assert!(c.force_closure);
+                let [a, b, d] = [0, 1, 2].map(|k| c.normals[k]);
+                for (x, y) in [(a, b), (b, d), (d, a)] {
+                    let angle = x.dot(y).clamp(-1.0, 1.0).acos().to_degrees();
+                    assert!((angle - 120.0).abs() <= 2.0 * 16.0, "{object:?}: {angle}");
+                }
+                let CandidateLayout::Radial { centre, axis } = c.layout else {
+                    panic!("radial")
+                };
+                for p in &c.contacts {
+                    assert!((p - centre).dot(axis).abs() < 1e-4, "coplanar");
+                }
+            }
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_robotiq_grips_the_bottle_one_finger_against_two() {
+        let gripper = Gripper::builtin("robotiq_three_finger").expect("built-in");
+        let basic = gripper.mode_index("basic").expect("basic");
+        assert!(matches!(
+            FingerLayout::for_mode(&gripper, basic, 0.001),
+            Some(FingerLayout::Opposed { lateral_m, .. }) if (lateral_m - 0.0455).abs() < 1e-9
+        ));
+        let triangles = BuiltinObject::Bottle.mesh();
+        let mesh = GraspMesh::new(&triangles).expect("mesh");
+        let found =
+            candidates(&mesh, &gripper, basic, &GraspOptions::three_finger()).expect("found");
+        for c in &found.candidates {
+            assert!(c.force_closure);
+            assert!(c.faces.iter().all(|&f| !triangles.forbidden()[f]));
+        }
+        // The Festo finds no three faces 120° apart on a cube.
+        let cube = BuiltinObject::Cube.mesh();
+        let mesh = GraspMesh::new(&cube).expect("mesh");
+        let festo = Gripper::builtin("three_finger_parallel").expect("built-in");
+        let error = candidates(&mesh, &festo, 0, &GraspOptions::three_finger()).expect_err("none");
+        assert!(
+            matches!(error, GraspError::NoMatchingFaces { .. }),
+            "{error}"
+        );
+    }
 }
