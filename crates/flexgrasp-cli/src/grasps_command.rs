@@ -1,30 +1,338 @@
 //! `flexgrasp grasps MESH …` and `flexgrasp bench grasps`: grasp candidates of the analytical
-//! planner. (Being built: see issue 6.)
+//! planner (core module `grasp`), in the mesh's own frame.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-use clap::Args;
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use flexgrasp_core::grasp::{
+    CandidateOrder, GraspCandidate, GraspMesh, GraspOptions, PairSearch, find_candidates,
+};
+use flexgrasp_core::gripper::Gripper;
+use flexgrasp_core::mesh::TriangleMesh;
+use flexgrasp_core::mesh::load::LoadOptions;
+use flexgrasp_core::shapes::BuiltinObject;
+use serde::Serialize;
+
+use crate::bench::median;
+use crate::elapsed_ms;
+use crate::mesh_command::load_file;
+
+/// The grippers by their CLI names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum GripperChoice {
+    /// Two-finger adaptive gripper (opening 9 cm).
+    TwoFinger,
+    /// Festo-like three-jaw parallel gripper (120°).
+    ThreeFinger,
+    /// Robotiq three-finger gripper (grip mode by default, `--mode pinch` for two fingers).
+    Robotiq,
+}
+
+impl GripperChoice {
+    fn builtin_name(self) -> &'static str {
+        match self {
+            GripperChoice::TwoFinger => "two_finger_adaptive",
+            GripperChoice::ThreeFinger => "three_finger_parallel",
+            GripperChoice::Robotiq => "robotiq_three_finger",
+        }
+    }
+}
 
 /// Arguments of `flexgrasp grasps`.
 #[derive(Debug, Args)]
 pub struct GraspsArgs {
     /// The mesh file (OBJ, OFF, STL).
     pub mesh: PathBuf,
-}
-
-/// Arguments of `flexgrasp bench grasps`.
-#[derive(Debug, Args)]
-pub struct BenchGraspsArgs {
+    /// The gripper.
+    #[arg(long, value_enum, default_value_t = GripperChoice::TwoFinger)]
+    pub gripper: GripperChoice,
+    /// The gripper mode by name (default: its first; the Robotiq has `basic` and `pinch`).
+    #[arg(long)]
+    pub mode: Option<String>,
+    /// Keep at most N candidates (the best; fewer are scored).
+    #[arg(long)]
+    pub max: Option<usize>,
+    /// Angle tolerance (degrees; default 8 for two fingers, 16 for three).
+    #[arg(long)]
+    pub tolerance_deg: Option<f64>,
+    /// Coulomb friction coefficient.
+    #[arg(long, default_value_t = 0.5)]
+    pub friction: f64,
+    /// Order by the thesis's key (face-centre distance, triangle area) instead of quality.
+    #[arg(long)]
+    pub thesis_order: bool,
+    /// Use the exhaustive O(n²) pair search (the thesis's).
+    #[arg(long)]
+    pub exhaustive: bool,
+    /// Keep candidates without force closure.
+    #[arg(long)]
+    pub keep_unstable: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
 }
 
-pub(crate) fn run(_args: &GraspsArgs, _out: &mut dyn Write) -> anyhow::Result<()> {
-    anyhow::bail!("grasps: not built yet")
+/// Arguments of `flexgrasp bench grasps`.
+#[derive(Debug, Args)]
+pub struct BenchGraspsArgs {
+    /// Folder holding the benchmark meshes (default: the repository's assets/meshes).
+    #[arg(long)]
+    pub meshes: Option<PathBuf>,
+    /// Runs per measurement; the median is reported.
+    #[arg(long, default_value_t = 7)]
+    pub repeats: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
-pub(crate) fn run_bench(_args: &BenchGraspsArgs, _out: &mut dyn Write) -> anyhow::Result<()> {
-    anyhow::bail!("bench grasps: not built yet")
+#[derive(Debug, Serialize)]
+struct CandidateJson {
+    contacts: Vec<[f64; 3]>,
+    normals: Vec<[f64; 3]>,
+    faces: Vec<usize>,
+    width_m: f64,
+    quality: f64,
+    force_closure: bool,
+}
+
+impl From<&GraspCandidate> for CandidateJson {
+    fn from(c: &GraspCandidate) -> Self {
+        Self {
+            contacts: c.contacts.iter().map(|p| p.to_array()).collect(),
+            normals: c.normals.iter().map(|n| n.to_array()).collect(),
+            faces: c.faces.clone(),
+            width_m: c.width_m,
+            quality: c.quality,
+            force_closure: c.force_closure,
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct GraspsReport {
+    candidates: Vec<CandidateJson>,
+    count: usize,
+    time_ms: f64,
+}
+
+fn gripper_and_mode(choice: GripperChoice, mode: Option<&str>) -> anyhow::Result<(Gripper, usize)> {
+    let gripper = Gripper::builtin(choice.builtin_name())
+        .with_context(|| format!("built-in gripper {} is missing", choice.builtin_name()))?;
+    let mode = match mode {
+        None => 0,
+        Some(name) => gripper.mode_index(name).with_context(|| {
+            let names: Vec<&str> = gripper
+                .spec()
+                .modes
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect();
+            format!(
+                "gripper {} has no mode '{name}' (it has {})",
+                gripper.name(),
+                names.join(", ")
+            )
+        })?,
+    };
+    Ok((gripper, mode))
+}
+
+pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let (loaded, _) = load_file(&args.mesh, None, &LoadOptions::default())?;
+    let (gripper, mode) = gripper_and_mode(args.gripper, args.mode.as_deref())?;
+    let fingers = gripper.spec().modes[mode].fingers.len();
+    let mut options = GraspOptions::for_fingers(fingers);
+    if let Some(deg) = args.tolerance_deg {
+        anyhow::ensure!(
+            deg.is_finite() && (0.0..90.0).contains(&deg),
+            "--tolerance-deg must be in [0, 90), got {deg}"
+        );
+        options.angle_tolerance_rad = deg.to_radians();
+    }
+    anyhow::ensure!(
+        args.friction.is_finite() && args.friction >= 0.0,
+        "--friction must be ≥ 0, got {}",
+        args.friction
+    );
+    options.friction.coefficient = args.friction;
+    options.max_candidates = args.max;
+    options.require_force_closure = !args.keep_unstable;
+    if args.thesis_order {
+        options.order = CandidateOrder::Thesis;
+    }
+    if args.exhaustive {
+        options.search = PairSearch::Exhaustive;
+    }
+    let start = Instant::now();
+    let mesh = GraspMesh::new(&loaded.mesh)?;
+    let found = find_candidates(&mesh, &gripper, mode, &options)
+        .with_context(|| format!("{}", args.mesh.display()))?;
+    let time_ms = elapsed_ms(start);
+    let report = GraspsReport {
+        count: found.candidates.len(),
+        candidates: found.candidates.iter().map(CandidateJson::from).collect(),
+        time_ms,
+    };
+    if args.json {
+        serde_json::to_writer(&mut *out, &report)?;
+        writeln!(out)?;
+    } else {
+        writeln!(
+            out,
+            "{} candidates for {} in {:.2} ms ({} faces, {} forbidden)",
+            report.count,
+            gripper.name(),
+            time_ms,
+            loaded.mesh.face_count(),
+            loaded.mesh.forbidden_count()
+        )?;
+        for (i, c) in found.candidates.iter().enumerate().take(20) {
+            writeln!(
+                out,
+                "{i:>3}: faces {:?} width {:.4} m quality {:.4}",
+                c.faces, c.width_m, c.quality
+            )?;
+        }
+    }
+    Ok(())
+}
+
+#[derive(Debug, Serialize)]
+struct BenchCase {
+    object: String,
+    faces: usize,
+    gripper: &'static str,
+    mode: String,
+    candidates: usize,
+    /// Prepare the BVH + geometric search + the best 10 scored.
+    heap_top10_ms: f64,
+    /// The same with every candidate scored.
+    heap_all_ms: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct BenchReport {
+    benchmark: &'static str,
+    repeats: usize,
+    cases: Vec<BenchCase>,
+}
+
+fn default_meshes_folder() -> PathBuf {
+    let relative = PathBuf::from("assets/meshes");
+    if relative.is_dir() {
+        relative
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/meshes")
+    }
+}
+
+fn time_case(
+    name: &str,
+    mesh: &TriangleMesh,
+    choice: GripperChoice,
+    mode: &str,
+    repeats: usize,
+) -> anyhow::Result<BenchCase> {
+    let (gripper, mode_index) = gripper_and_mode(choice, Some(mode))?;
+    let fingers = gripper.spec().modes[mode_index].fingers.len();
+    let run = |max: Option<usize>| -> (f64, usize) {
+        let options = GraspOptions {
+            max_candidates: max,
+            ..GraspOptions::for_fingers(fingers)
+        };
+        let mut times = Vec::with_capacity(repeats);
+        let mut count = 0;
+        for _ in 0..repeats {
+            let start = Instant::now();
+            let found = GraspMesh::new(mesh)
+                .and_then(|m| find_candidates(&m, &gripper, mode_index, &options));
+            times.push(elapsed_ms(start));
+            count = found.map(|f| f.candidates.len()).unwrap_or(0);
+        }
+        (median(times), count)
+    };
+    let (heap_top10_ms, _) = run(Some(10));
+    let (heap_all_ms, candidates) = run(None);
+    Ok(BenchCase {
+        object: name.to_string(),
+        faces: mesh.face_count(),
+        gripper: choice.builtin_name(),
+        mode: mode.to_string(),
+        candidates,
+        heap_top10_ms,
+        heap_all_ms,
+    })
+}
+
+/// The benchmark meshes of `bench mesh`: (label, path under assets/meshes).
+const MESH_CASES: &[(&str, &str)] = &[
+    ("1k", "objects/drake_yellow_bell_pepper.obj"),
+    ("16k", "fragile/ycb_006_mustard_bottle_fragile.obj"),
+    ("100k", "objects/oded_koala_figurine.obj"),
+];
+
+pub(crate) fn run_bench(args: &BenchGraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let repeats = args.repeats.max(1);
+    let mut cases = Vec::new();
+    let builtin: &[(BuiltinObject, GripperChoice, &str)] = &[
+        (BuiltinObject::Cube, GripperChoice::TwoFinger, "pinch"),
+        (
+            BuiltinObject::Cylinder,
+            GripperChoice::ThreeFinger,
+            "three_jaw",
+        ),
+        (
+            BuiltinObject::Sphere,
+            GripperChoice::ThreeFinger,
+            "three_jaw",
+        ),
+        (BuiltinObject::Bottle, GripperChoice::TwoFinger, "pinch"),
+        (BuiltinObject::LightBulb, GripperChoice::TwoFinger, "pinch"),
+        (BuiltinObject::Flashlight, GripperChoice::TwoFinger, "pinch"),
+        (BuiltinObject::Bottle, GripperChoice::Robotiq, "basic"),
+    ];
+    for &(object, choice, mode) in builtin {
+        cases.push(time_case(
+            object.file_stem(),
+            &object.mesh(),
+            choice,
+            mode,
+            repeats,
+        )?);
+    }
+    let folder = args.meshes.clone().unwrap_or_else(default_meshes_folder);
+    for (label, relative) in MESH_CASES {
+        let path = folder.join(relative);
+        let (loaded, _) = load_file(&path, None, &LoadOptions::default())
+            .with_context(|| format!("benchmark mesh {}", path.display()))?;
+        cases.push(time_case(
+            &format!("{label} {relative}"),
+            &loaded.mesh,
+            GripperChoice::TwoFinger,
+            "pinch",
+            repeats,
+        )?);
+    }
+    let report = BenchReport {
+        benchmark: "grasps",
+        repeats,
+        cases,
+    };
+    if args.json {
+        serde_json::to_writer(&mut *out, &report)?;
+        writeln!(out)?;
+    } else {
+        for c in &report.cases {
+            writeln!(
+                out,
+                "{:>50} {:>7} faces {:>22}/{:<9}: {:>5} candidates | top 10 {:8.3} ms | all {:8.3} ms",
+                c.object, c.faces, c.gripper, c.mode, c.candidates, c.heap_top10_ms, c.heap_all_ms
+            )?;
+        }
+    }
+    Ok(())
 }

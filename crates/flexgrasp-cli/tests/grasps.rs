@@ -1,0 +1,123 @@
+//! `flexgrasp grasps` and `flexgrasp bench grasps` as a user runs them.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn flexgrasp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_flexgrasp"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn asset(relative: &str) -> String {
+    let repo: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    repo.join("assets").join(relative).display().to_string()
+}
+
+fn json(output: &Output) -> serde_json::Value {
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8(output.stdout.clone()).expect("utf-8");
+    assert_eq!(
+        stdout.trim().lines().count(),
+        1,
+        "one JSON object: {stdout}"
+    );
+    serde_json::from_str(&stdout).expect("JSON")
+}
+
+#[test]
+fn grasps_json_has_the_documented_fields() {
+    let report = json(&flexgrasp(&[
+        "grasps",
+        &asset("objects/light_bulb.obj"),
+        "--gripper",
+        "two-finger",
+        "--max",
+        "5",
+        "--json",
+    ]));
+    let candidates = report["candidates"].as_array().expect("candidates");
+    assert_eq!(report["count"], candidates.len());
+    assert!(!candidates.is_empty() && candidates.len() <= 5);
+    assert!(report["time_ms"].is_number());
+    for c in candidates {
+        assert_eq!(c["contacts"].as_array().expect("contacts").len(), 2);
+        assert_eq!(c["normals"].as_array().expect("normals").len(), 2);
+        assert_eq!(c["faces"].as_array().expect("faces").len(), 2);
+        assert!(c["width_m"].as_f64().expect("width") < 0.09);
+        assert!(c["quality"].as_f64().expect("quality") > 0.0);
+        assert_eq!(c["force_closure"], true);
+        // The bulb is held by its cap, below the glass at 2.65 cm.
+        for p in c["contacts"].as_array().expect("contacts") {
+            assert!(p[2].as_f64().expect("z") < 0.0265, "{p}");
+        }
+    }
+    let three = json(&flexgrasp(&[
+        "grasps",
+        &asset("objects/cylinder.obj"),
+        "--gripper",
+        "three-finger",
+        "--json",
+    ]));
+    assert_eq!(
+        three["candidates"][0]["contacts"]
+            .as_array()
+            .expect("c")
+            .len(),
+        3
+    );
+    let pinch = json(&flexgrasp(&[
+        "grasps",
+        &asset("objects/cube.obj"),
+        "--gripper",
+        "robotiq",
+        "--mode",
+        "pinch",
+        "--json",
+    ]));
+    assert!(pinch["count"].as_u64().expect("count") > 0);
+}
+
+#[test]
+fn a_mesh_too_big_for_the_gripper_says_so_with_numbers() {
+    // A 20 cm cube.
+    let mut obj = String::new();
+    for i in 0..8 {
+        let c = |bit: i32| if i >> bit & 1 == 1 { 0.1 } else { -0.1 };
+        obj += &format!("v {} {} {}\n", c(0), c(1), c(2));
+    }
+    for f in [
+        [1, 3, 4],
+        [1, 4, 2],
+        [5, 6, 8],
+        [5, 8, 7],
+        [1, 2, 6],
+        [1, 6, 5],
+        [3, 7, 8],
+        [3, 8, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+        [2, 4, 8],
+        [2, 8, 6],
+    ] {
+        obj += &format!("f {} {} {}\n", f[0], f[1], f[2]);
+    }
+    let path =
+        std::env::temp_dir().join(format!("flexgrasp-grasps-big-{}.obj", std::process::id()));
+    std::fs::write(&path, obj).expect("write");
+    let output = flexgrasp(&["grasps", &path.display().to_string(), "--json"]);
+    std::fs::remove_file(&path).ok();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("no candidates"), "{stderr}");
+    assert!(
+        stderr.contains("wider than the gripper's opening"),
+        "{stderr}"
+    );
+    assert!(stderr.contains(" m across"), "{stderr}");
+}
