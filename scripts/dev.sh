@@ -5,6 +5,8 @@
 #   scripts/dev.sh serve   setup, then build the page and serve it on http://127.0.0.1:8080
 #   scripts/dev.sh test    setup, then run every test, stopping at the first failure
 #   scripts/dev.sh build   setup, then build the static page into dist/
+#   scripts/dev.sh bench-ik  the IK benchmark natively and in headless Chromium (same code and
+#                          protocol, the page's wasm profile), with the browser/native ratio
 #
 # Runs as root on Debian 12 (or with sudo). Reaches only crates.io, Debian, npm and PyPI: nothing
 # here downloads from GitHub (wasm-pack runs in no-install mode, Trunk with --offline, and
@@ -226,14 +228,37 @@ run_tests() {
   log "all tests passed"
 }
 
+# --- benchmarks ----------------------------------------------------------------------------------
+
+# tests/browser_ik_bench.rs: its native twin (release, pinned to one core when taskset exists), then
+# the browser run built with the page's profile (wasm-release), given the native median and mean so
+# that it prints the ratios. Numbers are noisy while other builds run on the machine.
+bench_ik() {
+  local native browser median mean pin=()
+  command -v taskset >/dev/null 2>&1 && pin=(taskset -c 0)
+  log "load average $(cut -d' ' -f1-3 /proc/loadavg) (other work on the machine skews the numbers)"
+  native="$("${pin[@]}" cargo test --release -q -p flexgrasp-core --test browser_ik_bench -- \
+    --ignored --nocapture | grep -o 'bench ik (native): .*')" || die "native IK bench failed"
+  echo "$native"
+  median="$(sed -n 's/.*"time_us_median":\([0-9.]*\).*/\1/p' <<<"$native")"
+  mean="$(sed -n 's/.*"time_us_mean":\([0-9.]*\).*/\1/p' <<<"$native")"
+  browser="$(FLEXGRASP_NATIVE_IK_BENCH="$median,$mean" \
+    CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
+    cargo test --target "$WASM_TARGET" --profile wasm-release -p flexgrasp-core \
+    --test browser_ik_bench -- --nocapture | grep -o 'bench ik (browser): .*')" ||
+    die "browser IK bench failed"
+  echo "$browser"
+}
+
 case "${1:-}" in
   setup) setup ;;
   serve) serve ;;
   build) setup && build_page ;;
   test) run_tests ;;
   e2e) e2e ;;
+  bench-ik) setup && bench_ik ;;
   *)
-    echo "usage: $0 {setup|serve|test|build|e2e}" >&2
+    echo "usage: $0 {setup|serve|test|build|e2e|bench-ik}" >&2
     exit 2
     ;;
 esac
