@@ -4,6 +4,7 @@
 //! Callers hand in bytes and get typed results back; the web and CLI crates adapt it to their platform.
 
 pub mod collision;
+pub mod dataset;
 pub mod grasp;
 pub mod gripper;
 pub mod hash;
@@ -15,6 +16,7 @@ pub mod planning;
 pub mod robot;
 pub mod scene;
 pub mod shapes;
+pub mod task;
 
 #[cfg(all(test, target_arch = "wasm32"))]
 wasm_bindgen_test::wasm_bindgen_test_configure!(run_in_browser);

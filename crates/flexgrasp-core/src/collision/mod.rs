@@ -977,6 +977,27 @@ impl CollisionWorld {
         }
     }
 
+    /// The distance (m) from `point` to the nearest static body: the scene's obstacles (planes
+    /// included), other robots, and every object but `except` (the one being grasped). For
+    /// ordering grasps by clearance; infinite when there is nothing.
+    pub fn clearance_m(&self, point: glam::DVec3, except: Option<usize>) -> f64 {
+        let p = point.as_vec3();
+        let obstacles = self
+            .obstacles
+            .iter()
+            .map(|o| o.shape.distance_to_point(&o.pose, p, true));
+        let objects = self
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| Some(*i) != except && self.held.is_none_or(|h| h.object != *i))
+            .map(|(_, o)| o.hull.distance_to_point(&o.pose, p, true));
+        obstacles
+            .chain(objects)
+            .map(f64::from)
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// How many configuration checks ran (including those of edges and paths).
     pub fn collision_checks(&self) -> u64 {
         self.checks.get()

@@ -113,6 +113,9 @@ pub struct PickPlacePlan {
     pub q_place: Vec<f64>,
     /// Where the object ended.
     pub world_from_object_placed: DAffine3,
+    /// Seconds spent on inverse kinematics (grasp, pre-grasp and placement configurations, by
+    /// the budget's clock), not counted in the stages' `planning_secs`.
+    pub ik_secs: f64,
 }
 
 /// What failed in a stage.
@@ -166,6 +169,7 @@ struct Recorder<'b, 'a> {
     robot: String,
     mark: f64,
     stages: Vec<Stage>,
+    ik_secs: f64,
 }
 
 impl<'b, 'a> Recorder<'b, 'a> {
@@ -175,7 +179,16 @@ impl<'b, 'a> Recorder<'b, 'a> {
             robot: robot.to_owned(),
             mark: budget.elapsed_secs(),
             stages: Vec::new(),
+            ik_secs: 0.0,
         }
+    }
+
+    /// Books the time since the last mark as inverse kinematics (end configurations and
+    /// straight lines), not as the next stage's.
+    fn ik_done(&mut self) {
+        let now = self.budget.elapsed_secs();
+        self.ik_secs += now - self.mark;
+        self.mark = now;
     }
 
     fn push(
@@ -235,6 +248,7 @@ fn pick(
         .map_err(|e| fail("approach")(e.into()))
     });
     world.disallow_touch(Group::Gripper, object);
+    recorder.ik_done();
     let mut approach = approach?;
     approach.reverse();
     let q_pre = approach[0].clone();
@@ -324,7 +338,9 @@ fn carry(
     } else {
         "placement"
     };
-    let q_above = free_ik(world, &above, from, options, what).map_err(fail("transfer"))?;
+    let q_above = free_ik(world, &above, from, options, what).map_err(fail("transfer"));
+    recorder.ik_done();
+    let q_above = q_above?;
     let descend = if descend_m > 0.0 {
         // The object may arrive on what it will rest on.
         let arriving = arriving_on(world, &q_above, task.object, descend_m);
@@ -444,6 +460,7 @@ pub fn plan_pick_place(
         q_grasp,
         q_place,
         world_from_object_placed: placed.unwrap_or(task.world_from_object_place),
+        ik_secs: recorder.ik_secs,
     })
 }
 

@@ -1,0 +1,746 @@
+//! The pick-and-place task (thesis chapters 4–5): [`plan_task`] takes a scene, an object, a goal,
+//! a gripper and an algorithm and returns everything a viewer needs to play the task back: the
+//! chosen grasp (contacts, faces, width, quality, TCP pose), the stages' joint paths with the
+//! finger values, and per-stage timings.
+//!
+//! **Analytical** (thesis 4.3): the grasp candidates of [`crate::grasp`], best first; each
+//! candidate's TCP poses (rotations about the contact line for pairs), approaches from below the
+//! horizontal dropped (they would come through the support), the closing model run on the object
+//! (no pad over a red face), then the stage planner. **Dataset** (thesis 4.2): the stored grasps,
+//! ordered by their clearance from the scene's obstacles, tried in order. The first grasp whose
+//! whole task plans wins; a grasp failing at IK or at a stage makes way for the next, within the
+//! budget. Errors say what failed and how often, so a user knows what to change.
+
+use std::collections::BTreeMap;
+
+use glam::{DAffine3, DVec3};
+use thiserror::Error;
+
+use crate::collision::{CollisionError, CollisionOptions, CollisionRobot, CollisionWorld};
+use crate::dataset::Dataset;
+use crate::grasp::pose::{TcpPose, tcp_poses, verify};
+use crate::grasp::{GraspError, GraspMesh, GraspOptions, find_candidates};
+use crate::gripper::{GraspObject, Gripper};
+use crate::math::Pose;
+use crate::planning::pick_place::{
+    PickPlace, PickPlaceError, PickPlaceOptions, Stage, StageFailure, plan_pick_place,
+};
+use crate::planning::{Budget, Exhausted, PlanError};
+use crate::robot::{affine_from_pose, pose_from_affine};
+use crate::scene::ResolvedScene;
+
+/// Which grasp planner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Algorithm<'a> {
+    /// Face pairs / triples of the mesh.
+    Analytical,
+    /// Precomputed grasps.
+    Dataset(&'a Dataset),
+}
+
+/// Where the object goes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Goal {
+    /// One of the scene's named goals.
+    Named(String),
+    /// A pose (`world_from_object`), e.g. a point clicked on the table.
+    Pose(Pose),
+}
+
+/// What to do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskRequest {
+    /// The object's name in the scene.
+    pub object: String,
+    /// Where it goes.
+    pub goal: Goal,
+    /// The robot's name (default: the first).
+    pub robot: Option<String>,
+    /// A built-in gripper replacing the robot's (default: the robot's own).
+    pub gripper: Option<String>,
+    /// The gripper mode (default: every mode in turn).
+    pub mode: Option<usize>,
+}
+
+/// Settings of a task.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskOptions {
+    /// Collision settings.
+    pub collision: CollisionOptions,
+    /// Candidate search settings (default: by the mode's finger count).
+    pub grasp: Option<GraspOptions>,
+    /// Rotations tried about a pair's contact line.
+    pub rotation_steps: usize,
+    /// Most grasps tried (TCP poses that pass the closing check) before giving up.
+    pub max_tries: usize,
+    /// Stage planner settings (its seed is the task's seed).
+    pub pick_place: PickPlaceOptions,
+    /// The largest upward component of the approach direction (an approach with a larger one
+    /// comes from below the object and is dropped).
+    pub max_approach_rise: f64,
+}
+
+impl Default for TaskOptions {
+    fn default() -> Self {
+        Self {
+            collision: CollisionOptions::default(),
+            grasp: None,
+            rotation_steps: 8,
+            max_tries: 60,
+            pick_place: PickPlaceOptions {
+                ik_restarts: 6,
+                ..PickPlaceOptions::default()
+            },
+            max_approach_rise: 0.2,
+        }
+    }
+}
+
+/// The grasp a plan uses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChosenGrasp {
+    /// Contact points in the object's frame (m).
+    pub contacts: Vec<DVec3>,
+    /// Outward normals there.
+    pub normals: Vec<DVec3>,
+    /// The faces the fingers touch.
+    pub faces: Vec<usize>,
+    /// Opening between the contacts (m).
+    pub width_m: f64,
+    /// Ferrari–Canny epsilon.
+    pub quality: f64,
+    /// Whether the contacts are force closure.
+    pub force_closure: bool,
+    /// The gripper mode.
+    pub mode: usize,
+    /// Finger travels at contact (m from open).
+    pub travels: Vec<f64>,
+    /// The TCP in the object frame.
+    pub object_from_tcp: DAffine3,
+    /// The TCP in the world at the grasp.
+    pub world_from_tcp: DAffine3,
+}
+
+/// Time spent per part of the task (s, by the budget's clock).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TaskTimings {
+    /// Candidate search (analytical) or dataset ordering.
+    pub candidates_secs: f64,
+    /// Inverse kinematics: failed grasps' attempts and the chosen one's grasp, pre-grasp and
+    /// placement configurations.
+    pub ik_secs: f64,
+    /// Transit, approach and close.
+    pub transit_secs: f64,
+    /// Lift, transfer and descend.
+    pub transfer_secs: f64,
+    /// Release, retreat and retract.
+    pub retract_secs: f64,
+    /// Everything.
+    pub total_secs: f64,
+}
+
+/// A planned task.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskPlan {
+    /// The robot's name.
+    pub robot: String,
+    /// The object's index in the scene.
+    pub object: usize,
+    /// The grasp used.
+    pub grasp: ChosenGrasp,
+    /// The stages, in order.
+    pub stages: Vec<Stage>,
+    /// Where the object ends (`world_from_object`).
+    pub world_from_object_placed: DAffine3,
+    /// Timings.
+    pub timings: TaskTimings,
+    /// Candidates found (analytical) or grasps in the dataset.
+    pub candidates: usize,
+    /// Grasps tried (TCP poses that reached the stage planner), the chosen one included.
+    pub candidates_tried: usize,
+}
+
+/// Why a task could not be planned.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum TaskError {
+    /// No object of that name.
+    #[error("no object '{name}' in the scene (it has: {known})")]
+    UnknownObject {
+        /// The name asked for.
+        name: String,
+        /// The scene's objects.
+        known: String,
+    },
+    /// No goal of that name.
+    #[error("no goal '{name}' in the scene (it has: {known})")]
+    UnknownGoal {
+        /// The name asked for.
+        name: String,
+        /// The scene's goals.
+        known: String,
+    },
+    /// No robot of that name, or none at all.
+    #[error("no robot '{name}' in the scene")]
+    UnknownRobot {
+        /// The name asked for.
+        name: String,
+    },
+    /// No such built-in gripper, or the robot has none.
+    #[error("gripper: {0}")]
+    Gripper(String),
+    /// The collision world could not be built.
+    #[error(transparent)]
+    World(#[from] CollisionError),
+    /// The candidate search found nothing.
+    #[error(transparent)]
+    NoCandidates(GraspError),
+    /// The dataset is empty or for another gripper.
+    #[error("the dataset has no grasps for this gripper and mode ({0})")]
+    EmptyDataset(String),
+    /// Every grasp was tried and failed.
+    #[error(
+        "no grasp could be executed: {tried} tried ({closing} did not close on the object or put a pad on a red face, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
+    )]
+    AllFailed {
+        /// Grasps (TCP poses) considered.
+        tried: usize,
+        /// Failing the closing model or touching red faces.
+        closing: usize,
+        /// Approaching from below.
+        below: usize,
+        /// Failing IK (no free configuration at the grasp or pre-grasp).
+        ik: usize,
+        /// ", N failed at <stage>" per stage.
+        stages: String,
+        /// The last failure, in words.
+        last: String,
+    },
+    /// The budget ended first.
+    #[error("planning timed out after {tried} grasps during {stage} (time limit {timeout_secs} s)")]
+    TimedOut {
+        /// Grasps tried.
+        tried: usize,
+        /// Where it was.
+        stage: &'static str,
+        /// The limit.
+        timeout_secs: f64,
+    },
+    /// The stop signal was raised.
+    #[error("planning was cancelled after {tried} grasps")]
+    Stopped {
+        /// Grasps tried.
+        tried: usize,
+    },
+}
+
+impl TaskError {
+    /// A short machine-readable kind.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            TaskError::UnknownObject { .. } => "unknown_object",
+            TaskError::UnknownGoal { .. } => "unknown_goal",
+            TaskError::UnknownRobot { .. } => "unknown_robot",
+            TaskError::Gripper(_) => "gripper",
+            TaskError::World(_) => "world",
+            TaskError::NoCandidates(GraspError::AllForbidden { .. }) => "all_forbidden",
+            TaskError::NoCandidates(GraspError::AllFacesForbidden { .. }) => "all_forbidden",
+            TaskError::NoCandidates(GraspError::WiderThanOpening { .. }) => "too_wide",
+            TaskError::NoCandidates(_) => "no_candidates",
+            TaskError::EmptyDataset(_) => "empty_dataset",
+            TaskError::AllFailed { .. } => "all_failed",
+            TaskError::TimedOut { .. } => "timed_out",
+            TaskError::Stopped { .. } => "stopped",
+        }
+    }
+}
+
+/// A grasp to try: its TCP pose in the object frame and, once closed, the closure's data.
+struct Attempt {
+    object_from_tcp: DAffine3,
+    mode: usize,
+    travels: Vec<f64>,
+    contacts: Vec<DVec3>,
+    normals: Vec<DVec3>,
+    faces: Vec<usize>,
+    width_m: f64,
+    quality: f64,
+    force_closure: bool,
+}
+
+/// Plans `request` in `resolved` (see the module documentation).
+pub fn plan_task(
+    resolved: &ResolvedScene,
+    request: &TaskRequest,
+    algorithm: Algorithm<'_>,
+    options: &TaskOptions,
+    budget: &Budget<'_>,
+) -> Result<TaskPlan, TaskError> {
+    let started = budget.elapsed_secs();
+    let scene = &resolved.scene;
+    let object = scene
+        .object_index(&request.object)
+        .ok_or_else(|| TaskError::UnknownObject {
+            name: request.object.clone(),
+            known: names(scene.objects.iter().map(|o| o.name.as_str())),
+        })?;
+    let world_from_object_place = match &request.goal {
+        Goal::Named(name) => {
+            affine_from_pose(
+                scene
+                    .goals
+                    .get(name)
+                    .ok_or_else(|| TaskError::UnknownGoal {
+                        name: name.clone(),
+                        known: names(scene.goals.keys().map(String::as_str)),
+                    })?,
+            )
+        }
+        Goal::Pose(pose) => affine_from_pose(pose),
+    };
+    let active = match &request.robot {
+        None => 0,
+        Some(name) => scene
+            .robots
+            .iter()
+            .position(|r| &r.name == name)
+            .ok_or_else(|| TaskError::UnknownRobot { name: name.clone() })?,
+    };
+    if scene.robots.is_empty() {
+        return Err(TaskError::UnknownRobot {
+            name: "(none)".into(),
+        });
+    }
+    let mut robots = (0..scene.robots.len())
+        .map(|i| CollisionRobot::from_scene(scene, i))
+        .collect::<Result<Vec<_>, _>>()?;
+    if let Some(name) = &request.gripper {
+        let gripper = Gripper::builtin(name)
+            .ok_or_else(|| TaskError::Gripper(format!("no built-in gripper '{name}'")))?;
+        robots[active].gripper = Some(gripper);
+    }
+    let gripper = robots[active].gripper.clone().ok_or_else(|| {
+        TaskError::Gripper(format!("robot '{}' has no gripper", robots[active].name))
+    })?;
+    let robot_name = robots[active].name.clone();
+    let home = robots[active].model.home().to_vec();
+    let world = CollisionWorld::new(resolved, robots, active, options.collision)?;
+    let world_from_object = affine_from_pose(&scene.objects[object].pose);
+    let mesh = &resolved.object_meshes[object];
+    let grasp_mesh = GraspMesh::new(mesh).map_err(TaskError::NoCandidates)?;
+    let grasp_object = GraspObject::new(mesh)
+        .map_err(|e| TaskError::NoCandidates(GraspError::BadMesh(e.to_string())))?;
+    let approach_axis = gripper.approach_axis();
+    let modes: Vec<usize> = match request.mode {
+        Some(m) => vec![m],
+        None => (0..gripper.mode_count()).collect(),
+    };
+
+    // Candidates, best first, as TCP poses to try.
+    let mut attempts: Vec<(DAffine3, Option<Attempt>)> = Vec::new();
+    let candidates;
+    let mut closing = 0usize;
+    match algorithm {
+        Algorithm::Analytical => {
+            let mut found = Vec::new();
+            let mut first_error = None;
+            for &mode in &modes {
+                let fingers = gripper
+                    .spec()
+                    .modes
+                    .get(mode)
+                    .map_or(2, |m| m.fingers.len());
+                let grasp_options = options
+                    .grasp
+                    .unwrap_or_else(|| GraspOptions::for_fingers(fingers));
+                match find_candidates(&grasp_mesh, &gripper, mode, &grasp_options) {
+                    Ok(c) => found.extend(c.candidates.into_iter().map(|c| (mode, c))),
+                    Err(e) => {
+                        first_error.get_or_insert(e);
+                    }
+                }
+            }
+            if found.is_empty() {
+                return Err(TaskError::NoCandidates(
+                    first_error.unwrap_or(GraspError::BadMesh("the gripper has no modes".into())),
+                ));
+            }
+            found.sort_by(|a, b| b.1.quality.total_cmp(&a.1.quality));
+            candidates = found.len();
+            for (mode, candidate) in &found {
+                for pose in tcp_poses(candidate, &gripper, *mode, options.rotation_steps) {
+                    attempts.push((
+                        world_from_object * pose.object_from_tcp,
+                        Some(Attempt {
+                            object_from_tcp: pose.object_from_tcp,
+                            mode: *mode,
+                            travels: Vec::new(),
+                            contacts: candidate.contacts.clone(),
+                            normals: candidate.normals.clone(),
+                            faces: candidate.faces.clone(),
+                            width_m: candidate.width_m,
+                            quality: candidate.quality,
+                            force_closure: candidate.force_closure,
+                        }),
+                    ));
+                }
+            }
+        }
+        Algorithm::Dataset(dataset) => {
+            let mut grasps: Vec<(f64, Attempt)> = dataset
+                .grasps
+                .iter()
+                .filter(|g| modes.contains(&g.mode))
+                .map(|g| {
+                    let object_from_tcp = g.object_from_tcp();
+                    let world_from_tcp = world_from_object * object_from_tcp;
+                    let approach = world_from_tcp.transform_vector3(approach_axis);
+                    // Clearance of the TCP and of the pre-grasp point behind it.
+                    let pre = world_from_tcp.translation
+                        - options.pick_place.approach_m * approach.normalize_or_zero();
+                    let clearance = world
+                        .clearance_m(world_from_tcp.translation, Some(object))
+                        .min(world.clearance_m(pre, Some(object)));
+                    (
+                        clearance,
+                        Attempt {
+                            object_from_tcp,
+                            mode: g.mode,
+                            travels: g.travels.clone(),
+                            contacts: g.contacts.iter().map(|c| DVec3::from_array(*c)).collect(),
+                            normals: g.normals.iter().map(|c| DVec3::from_array(*c)).collect(),
+                            faces: g.faces.clone(),
+                            width_m: g.width_m(),
+                            quality: g.quality,
+                            force_closure: g.force_closure,
+                        },
+                    )
+                })
+                .collect();
+            if grasps.is_empty() {
+                return Err(TaskError::EmptyDataset(format!(
+                    "{} grasps for gripper '{}'",
+                    dataset.grasps.len(),
+                    dataset.gripper
+                )));
+            }
+            // Most clearance first (thesis 4.2.2), then quality.
+            grasps.sort_by(|a, b| {
+                b.0.total_cmp(&a.0)
+                    .then(b.1.quality.total_cmp(&a.1.quality))
+            });
+            candidates = grasps.len();
+            attempts = grasps
+                .into_iter()
+                .map(|(_, a)| (world_from_object * a.object_from_tcp, Some(a)))
+                .collect();
+        }
+    }
+    let candidates_secs = budget.elapsed_secs() - started;
+
+    // Try them in order.
+    let mut tried = 0usize;
+    let mut below = 0usize;
+    let mut ik = 0usize;
+    let mut per_stage: BTreeMap<&'static str, usize> = BTreeMap::new();
+    let mut last = String::from("no grasp reached the stage planner");
+    let mut failed_secs = 0.0;
+    for (world_from_tcp, attempt) in attempts {
+        let Some(mut attempt) = attempt else { continue };
+        if tried >= options.max_tries {
+            break;
+        }
+        if let Some(reason) = budget.exhausted(0) {
+            return Err(exhausted(reason, tried, "grasp selection", budget));
+        }
+        let approach = world_from_tcp
+            .transform_vector3(approach_axis)
+            .normalize_or_zero();
+        if approach.z > options.max_approach_rise {
+            below += 1;
+            continue;
+        }
+        if attempt.travels.is_empty() {
+            let pose = TcpPose {
+                object_from_tcp: attempt.object_from_tcp,
+                finger_contacts: Vec::new(),
+            };
+            match verify(&gripper, attempt.mode, &grasp_mesh, &grasp_object, &pose) {
+                Ok(closure) => {
+                    attempt.travels = closure.travels();
+                    attempt.contacts = closure.fingers.iter().map(|f| f.point.as_dvec3()).collect();
+                    attempt.normals = closure
+                        .fingers
+                        .iter()
+                        .map(|f| f.normal.as_dvec3())
+                        .collect();
+                    attempt.faces = closure.fingers.iter().map(|f| f.face).collect();
+                }
+                Err(e) => {
+                    closing += 1;
+                    last = format!("closing: {e}");
+                    continue;
+                }
+            }
+        }
+        tried += 1;
+        let task = PickPlace {
+            object,
+            world_from_tcp_grasp: world_from_tcp,
+            gripper_mode: attempt.mode,
+            closed_travels: attempt.travels.clone(),
+            world_from_object_place,
+            home: home.clone(),
+        };
+        let mut attempt_world = world.clone();
+        let pick_place = PickPlaceOptions {
+            seed: options.pick_place.seed.wrapping_add(tried as u64),
+            ..options.pick_place.clone()
+        };
+        let attempt_started = budget.elapsed_secs();
+        match plan_pick_place(&mut attempt_world, &robot_name, &task, &pick_place, budget) {
+            Ok(plan) => {
+                let secs = |names: &[&str]| -> f64 {
+                    plan.stages
+                        .iter()
+                        .filter(|s| names.contains(&s.name))
+                        .map(|s| s.planning_secs)
+                        .sum()
+                };
+                let timings = TaskTimings {
+                    candidates_secs,
+                    ik_secs: failed_secs + plan.ik_secs,
+                    transit_secs: secs(&["transit", "approach", "close"]),
+                    transfer_secs: secs(&["lift", "transfer", "descend"]),
+                    retract_secs: secs(&["release", "retreat", "retract"]),
+                    total_secs: budget.elapsed_secs() - started,
+                };
+                return Ok(TaskPlan {
+                    robot: robot_name,
+                    object,
+                    grasp: ChosenGrasp {
+                        contacts: attempt.contacts,
+                        normals: attempt.normals,
+                        faces: attempt.faces,
+                        width_m: attempt.width_m,
+                        quality: attempt.quality,
+                        force_closure: attempt.force_closure,
+                        mode: attempt.mode,
+                        travels: attempt.travels,
+                        object_from_tcp: attempt.object_from_tcp,
+                        world_from_tcp,
+                    },
+                    stages: plan.stages,
+                    world_from_object_placed: plan.world_from_object_placed,
+                    timings,
+                    candidates,
+                    candidates_tried: tried,
+                });
+            }
+            Err(e) => {
+                failed_secs += budget.elapsed_secs() - attempt_started;
+                if let StageFailure::Plan(PlanError::TimedOut { .. }) = e.failure {
+                    return Err(exhausted(Exhausted::Timeout, tried, e.stage, budget));
+                }
+                if let StageFailure::Plan(PlanError::Stopped { .. }) = e.failure {
+                    return Err(TaskError::Stopped { tried });
+                }
+                count_failure(&e, &mut ik, &mut per_stage);
+                last = e.to_string();
+            }
+        }
+    }
+    let stages: String = per_stage
+        .iter()
+        .map(|(stage, n)| format!(", {n} failed at {stage}"))
+        .collect();
+    Err(TaskError::AllFailed {
+        tried: tried + closing + below,
+        closing,
+        below,
+        ik,
+        stages,
+        last,
+    })
+}
+
+fn count_failure(
+    e: &PickPlaceError,
+    ik: &mut usize,
+    per_stage: &mut BTreeMap<&'static str, usize>,
+) {
+    if matches!(e.failure, StageFailure::Unreachable { .. }) && e.stage == "approach" {
+        *ik += 1;
+    } else {
+        *per_stage.entry(e.stage).or_insert(0) += 1;
+    }
+}
+
+fn exhausted(
+    reason: Exhausted,
+    tried: usize,
+    stage: &'static str,
+    budget: &Budget<'_>,
+) -> TaskError {
+    match reason {
+        Exhausted::Stopped => TaskError::Stopped { tried },
+        _ => TaskError::TimedOut {
+            tried,
+            stage,
+            timeout_secs: budget.timeout_secs(),
+        },
+    }
+}
+
+fn names<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    let all: Vec<&str> = names.collect();
+    if all.is_empty() {
+        "none".into()
+    } else {
+        all.join(", ")
+    }
+}
+
+/// The pose (`world_from_object`) where the object ended, as a [`Pose`].
+pub fn placed_pose(plan: &TaskPlan) -> Pose {
+    pose_from_affine(&plan.world_from_object_placed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Scene;
+
+    fn resolved(text: &str) -> ResolvedScene {
+        Scene::from_json(text)
+            .expect("scene")
+            .resolve_builtin()
+            .expect("resolved")
+    }
+
+    fn request(object: &str, goal: &str) -> TaskRequest {
+        TaskRequest {
+            object: object.into(),
+            goal: Goal::Named(goal.into()),
+            robot: None,
+            gripper: None,
+            mode: None,
+        }
+    }
+
+    /// The plan ends with the object at the goal, its contacts off red faces, every stage joined.
+    fn check_plan(resolved: &ResolvedScene, plan: &TaskPlan, goal: &str) {
+        let goal = affine_from_pose(&resolved.scene.goals[goal]);
+        let error = (plan.world_from_object_placed.translation - goal.translation).length();
+        assert!(error < 0.01, "object {error} m from the goal");
+        let mesh = &resolved.object_meshes[plan.object];
+        for &f in &plan.grasp.faces {
+            assert!(!mesh.forbidden()[f], "contact on red face {f}");
+        }
+        for w in plan.stages.windows(2) {
+            assert_eq!(w[0].path.last(), w[1].path.first());
+        }
+        assert_eq!(plan.stages.len(), 9);
+        assert!(plan.candidates_tried >= 1);
+        assert!(plan.grasp.force_closure);
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn simple_cube_to_every_goal() {
+        let resolved = resolved(include_str!("../../../assets/scenes/simple.json"));
+        for goal in ["a", "d"] {
+            let plan = plan_task(
+                &resolved,
+                &request("cube", goal),
+                Algorithm::Analytical,
+                &TaskOptions::default(),
+                &Budget::iterations(u64::MAX),
+            )
+            .unwrap_or_else(|e| panic!("goal {goal}: {e}"));
+            check_plan(&resolved, &plan, goal);
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn same_seed_same_plan() {
+        let resolved = resolved(include_str!("../../../assets/scenes/simple.json"));
+        let run = || {
+            plan_task(
+                &resolved,
+                &request("cube", "b"),
+                Algorithm::Analytical,
+                &TaskOptions::default(),
+                &Budget::iterations(u64::MAX),
+            )
+            .expect("plans")
+        };
+        let (a, b) = (run(), run());
+        // Without a clock every planning time is 0, so whole stages compare.
+        assert_eq!(a.stages, b.stages);
+        assert_eq!(a.grasp, b.grasp);
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn dataset_plans_too() {
+        let resolved = resolved(include_str!("../../../assets/scenes/simple.json"));
+        let gripper = Gripper::builtin("two_finger_adaptive").expect("gripper");
+        let options = crate::dataset::DatasetOptions {
+            points_per_axis: 3,
+            angle_step_rad: 45f64.to_radians(),
+            ..crate::dataset::DatasetOptions::default()
+        };
+        let dataset = crate::dataset::generate(
+            &resolved.object_meshes[0],
+            &gripper,
+            options,
+            "cube",
+            &mut |_, _| true,
+        )
+        .expect("dataset");
+        let plan = plan_task(
+            &resolved,
+            &request("cube", "c"),
+            Algorithm::Dataset(&dataset),
+            &TaskOptions::default(),
+            &Budget::iterations(u64::MAX),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        check_plan(&resolved, &plan, "c");
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn bad_requests_say_what_is_wrong() {
+        let resolved = resolved(include_str!("../../../assets/scenes/simple.json"));
+        let run = |r: TaskRequest| {
+            plan_task(
+                &resolved,
+                &r,
+                Algorithm::Analytical,
+                &TaskOptions::default(),
+                &Budget::iterations(u64::MAX),
+            )
+        };
+        let e = run(request("mug", "a")).expect_err("no mug");
+        assert_eq!(e.kind(), "unknown_object");
+        assert!(e.to_string().contains("cube"), "{e}");
+        let e = run(request("cube", "z")).expect_err("no goal z");
+        assert!(e.to_string().contains("a, b, c, d"), "{e}");
+        let e = run(TaskRequest {
+            gripper: Some("hand".into()),
+            ..request("cube", "a")
+        })
+        .expect_err("no such gripper");
+        assert_eq!(e.kind(), "gripper");
+        // A goal out of reach: every grasp fails at the transfer stage.
+        let e = run(TaskRequest {
+            goal: Goal::Pose(Pose::from_position(glam::Vec3::new(3.0, 0.0, 0.2))),
+            ..request("cube", "a")
+        });
+        let e = e.expect_err("3 m away");
+        assert_eq!(e.kind(), "all_failed", "{e}");
+        assert!(e.to_string().contains("failed at transfer"), "{e}");
+    }
+}
