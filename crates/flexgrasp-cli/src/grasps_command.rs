@@ -52,9 +52,13 @@ pub struct GraspsArgs {
     /// The gripper mode by name (default: its first; the Robotiq has `basic` and `pinch`).
     #[arg(long)]
     pub mode: Option<String>,
-    /// Keep at most N candidates (the best; fewer are scored).
-    #[arg(long)]
+    /// Keep at most N candidates (the best; fewer are scored). Default 32
+    /// (`flexgrasp_core::grasp::DEFAULT_MAX_CANDIDATES`).
+    #[arg(long, conflicts_with = "all")]
     pub max: Option<usize>,
+    /// Score and return every candidate (the thesis's whole heap).
+    #[arg(long)]
+    pub all: bool,
     /// Angle tolerance (degrees; default 8 for two fingers, 16 for three).
     #[arg(long)]
     pub tolerance_deg: Option<f64>,
@@ -159,7 +163,11 @@ pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> 
         args.friction
     );
     options.friction.coefficient = args.friction;
-    options.max_candidates = args.max;
+    if args.all {
+        options.max_candidates = None;
+    } else if let Some(max) = args.max {
+        options.max_candidates = Some(max);
+    }
     options.require_force_closure = !args.keep_unstable;
     if args.thesis_order {
         options.order = CandidateOrder::Thesis;
@@ -207,10 +215,16 @@ struct BenchCase {
     faces: usize,
     gripper: &'static str,
     mode: String,
+    /// Candidates returned by default (at most `DEFAULT_MAX_CANDIDATES`).
     candidates: usize,
-    /// Prepare the BVH + geometric search + the best 10 scored.
-    heap_top10_ms: f64,
-    /// The same with every candidate scored.
+    /// Candidates passing the geometric tests (the thesis's whole heap).
+    geometric: usize,
+    /// Candidates scored exactly (6-D hull) for the default result.
+    scored: usize,
+    /// The default call as the CLI makes it: prepare the BVH + geometric search + the best
+    /// `DEFAULT_MAX_CANDIDATES` scored and ordered.
+    heap_ms: f64,
+    /// The same with every candidate scored (`--all`).
     heap_all_ms: f64,
 }
 
@@ -239,31 +253,40 @@ fn time_case(
 ) -> anyhow::Result<BenchCase> {
     let (gripper, mode_index) = gripper_and_mode(choice, Some(mode))?;
     let fingers = gripper.spec().modes[mode_index].fingers.len();
-    let run = |max: Option<usize>| -> (f64, usize) {
+    let run = |max: Option<usize>| -> (f64, usize, usize, usize) {
         let options = GraspOptions {
             max_candidates: max,
             ..GraspOptions::for_fingers(fingers)
         };
         let mut times = Vec::with_capacity(repeats);
-        let mut count = 0;
+        let (mut count, mut geometric, mut scored) = (0, 0, 0);
         for _ in 0..repeats {
             let start = Instant::now();
             let found = GraspMesh::new(mesh)
                 .and_then(|m| find_candidates(&m, &gripper, mode_index, &options));
             times.push(elapsed_ms(start));
-            count = found.map(|f| f.candidates.len()).unwrap_or(0);
+            if let Ok(found) = found {
+                count = found.candidates.len();
+                geometric = found.stats.geometric;
+                scored = found.stats.geometric
+                    - found.stats.unscored
+                    - found.stats.not_force_closure.min(found.stats.geometric);
+            }
         }
-        (median(times), count)
+        (median(times), count, geometric, scored)
     };
-    let (heap_top10_ms, _) = run(Some(10));
-    let (heap_all_ms, candidates) = run(None);
+    let (heap_ms, candidates, geometric, scored) =
+        run(GraspOptions::for_fingers(fingers).max_candidates);
+    let (heap_all_ms, _, _, _) = run(None);
     Ok(BenchCase {
         object: name.to_string(),
         faces: mesh.face_count(),
         gripper: choice.builtin_name(),
         mode: mode.to_string(),
         candidates,
-        heap_top10_ms,
+        geometric,
+        scored,
+        heap_ms,
         heap_all_ms,
     })
 }
@@ -305,17 +328,26 @@ pub(crate) fn run_bench(args: &BenchGraspsArgs, out: &mut dyn Write) -> anyhow::
         )?);
     }
     let folder = args.meshes.clone().unwrap_or_else(default_meshes_folder);
+    // The real meshes with every gripper that fits them: two fingers, the Festo's three jaws
+    // and the Robotiq's grip (one finger against two).
+    let grippers: &[(GripperChoice, &str)] = &[
+        (GripperChoice::TwoFinger, "pinch"),
+        (GripperChoice::ThreeFinger, "three_jaw"),
+        (GripperChoice::Robotiq, "basic"),
+    ];
     for (label, relative) in MESH_CASES {
         let path = folder.join(relative);
         let (loaded, _) = load_file(&path, None, &LoadOptions::default())
             .with_context(|| format!("benchmark mesh {}", path.display()))?;
-        cases.push(time_case(
-            &format!("{label} {relative}"),
-            &loaded.mesh,
-            GripperChoice::TwoFinger,
-            "pinch",
-            repeats,
-        )?);
+        for &(choice, mode) in grippers {
+            cases.push(time_case(
+                &format!("{label} {relative}"),
+                &loaded.mesh,
+                choice,
+                mode,
+                repeats,
+            )?);
+        }
     }
     let report = BenchReport {
         benchmark: "grasps",
@@ -329,8 +361,16 @@ pub(crate) fn run_bench(args: &BenchGraspsArgs, out: &mut dyn Write) -> anyhow::
         for c in &report.cases {
             writeln!(
                 out,
-                "{:>50} {:>7} faces {:>22}/{:<9}: {:>5} candidates | top 10 {:8.3} ms | all {:8.3} ms",
-                c.object, c.faces, c.gripper, c.mode, c.candidates, c.heap_top10_ms, c.heap_all_ms
+                "{:>50} {:>7} faces {:>22}/{:<9}: {:>3} of {:>5} candidates ({:>4} scored) | default {:8.3} ms | all {:8.3} ms",
+                c.object,
+                c.faces,
+                c.gripper,
+                c.mode,
+                c.candidates,
+                c.geometric,
+                c.scored,
+                c.heap_ms,
+                c.heap_all_ms
             )?;
         }
     }

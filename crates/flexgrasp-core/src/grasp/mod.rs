@@ -71,9 +71,14 @@ pub struct GraspOptions {
     pub clearance_m: f64,
     /// Plane orientations tried about each face's normal by the three-finger searches.
     pub plane_samples: usize,
-    /// Keep at most this many candidates (the best ones).
+    /// Keep at most this many candidates (the best ones; default
+    /// [`DEFAULT_MAX_CANDIDATES`]); `None` scores and returns every candidate.
     pub max_candidates: Option<usize>,
 }
+
+/// Candidates kept by default: a planner tries the first few dozen (IK, then paths) before
+/// giving up, and fewer are scored (the rest wait in the heap, [`SearchStats::unscored`]).
+pub const DEFAULT_MAX_CANDIDATES: usize = 32;
 
 impl GraspOptions {
     /// Defaults for two-finger grasps: 8° of parallelism (the built-in objects' facets are
@@ -88,7 +93,7 @@ impl GraspOptions {
             check_pads: true,
             clearance_m: 0.001,
             plane_samples: 4,
-            max_candidates: None,
+            max_candidates: Some(DEFAULT_MAX_CANDIDATES),
         }
     }
 
@@ -273,6 +278,9 @@ pub struct GraspMesh<'a> {
     trimesh: TriMesh,
     centre: DVec3,
     radius_m: f64,
+    /// Whether any face is forbidden (the pad check is skipped otherwise; counting them per
+    /// contact was O(n) each).
+    any_forbidden: bool,
 }
 
 impl std::fmt::Debug for GraspMesh<'_> {
@@ -304,6 +312,7 @@ impl<'a> GraspMesh<'a> {
             trimesh,
             centre,
             radius_m,
+            any_forbidden: mesh.forbidden().iter().any(|&f| f),
         })
     }
 
@@ -340,6 +349,11 @@ impl<'a> GraspMesh<'a> {
 
     pub(crate) fn centroid(&self, face: usize) -> DVec3 {
         self.mesh.centroids()[face].as_dvec3()
+    }
+
+    /// Whether any face of the mesh is forbidden.
+    pub fn any_forbidden(&self) -> bool {
+        self.any_forbidden
     }
 
     pub(crate) fn forbidden(&self, face: usize) -> bool {
@@ -400,10 +414,19 @@ pub fn find_candidates(
     }
 }
 
-/// A candidate waiting in the lazy heap: its key (an upper bound of epsilon until `exact`).
+/// How far a pending candidate's key is computed: a coarse upper bound of its epsilon, a refined
+/// one, or epsilon itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Level {
+    Coarse,
+    Refined,
+    Exact,
+}
+
+/// A candidate waiting in the lazy heap: its key (an upper bound of epsilon until `Exact`).
 struct Pending {
     key: f64,
-    exact: bool,
+    level: Level,
     index: usize,
     faces: Vec<usize>,
 }
@@ -420,23 +443,31 @@ impl PartialOrd for Pending {
     }
 }
 impl Ord for Pending {
-    /// Larger key first; at equal keys exact ones, then smaller face indices.
+    /// Larger key first; at equal keys the more exact ones, then smaller face indices.
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.key
             .total_cmp(&other.key)
-            .then(self.exact.cmp(&other.exact))
+            .then(self.level.cmp(&other.level))
             .then_with(|| other.faces.cmp(&self.faces))
     }
 }
+
+/// Added to the bounds so that the joggle of the exact hull (1e-7 of the wrenches' scale) never
+/// puts an exact epsilon above its bound.
+const BOUND_MARGIN: f64 = 1e-6;
 
 /// Scores geometric candidates (force closure, epsilon) and orders them best first, keeping at
 /// most `options.max_candidates`.
 ///
 /// The 6-D hull behind epsilon costs tens of microseconds, so candidates are scored lazily, as
-/// the thesis pops its heap: ordered by quality, the heap holds a cheap upper bound of each
-/// candidate's epsilon (the wrench space's extent along the 12 coordinate directions) and a
-/// candidate is scored exactly only when its bound reaches the top; ordered by the thesis's key,
-/// candidates are scored in key order. Either way only as many are scored as it takes to fill
+/// the thesis pops its heap. Pairs whose contact line leaves a friction cone are dropped first by
+/// the closed-form test ([`quality::pair_may_be_force_closure`]). Ordered by quality, the heap
+/// holds an upper bound of each candidate's epsilon: first a coarse one (the wrench space's
+/// extent along the 12 coordinate directions and the torques about the contact normals), refined
+/// when it reaches the top (hyperplane hops towards the nearest facet,
+/// [`quality::epsilon_upper_bound`], usually within a few percent), and the candidate is scored
+/// exactly only when its refined bound reaches the top; ordered by the thesis's key, candidates
+/// are scored in key order. Either way only as many are scored as it takes to fill
 /// `max_candidates`; the rest are counted in [`SearchStats::unscored`].
 pub(crate) fn rank(
     mesh: &GraspMesh<'_>,
@@ -446,16 +477,7 @@ pub(crate) fn rank(
 ) -> Vec<GraspCandidate> {
     let limit = options.max_candidates.unwrap_or(usize::MAX);
     let score = |candidate: &mut GraspCandidate| {
-        let contacts: Vec<Contact> = candidate
-            .contacts
-            .iter()
-            .zip(&candidate.normals)
-            .map(|(&point, &outward_normal)| Contact {
-                point,
-                outward_normal,
-            })
-            .collect();
-        let quality = mesh.quality(&contacts, &options.friction);
+        let quality = mesh.quality(&contacts_of(candidate), &options.friction);
         candidate.quality = quality.epsilon;
         candidate.force_closure = quality.force_closure;
         quality.force_closure || !options.require_force_closure
@@ -463,32 +485,48 @@ pub(crate) fn rank(
     let mut out = Vec::new();
     match options.order {
         CandidateOrder::Quality => {
-            let mut heap: std::collections::BinaryHeap<Pending> = candidates
-                .iter()
-                .enumerate()
-                .map(|(index, c)| Pending {
-                    key: epsilon_bound(mesh, c, &options.friction),
-                    exact: false,
+            let mut heap = std::collections::BinaryHeap::with_capacity(candidates.len());
+            for (index, c) in candidates.iter_mut().enumerate() {
+                if !pair_may_be_force_closure(c, &options.friction) {
+                    c.quality = 0.0;
+                    c.force_closure = false;
+                    if options.require_force_closure {
+                        stats.not_force_closure += 1;
+                        continue;
+                    }
+                }
+                heap.push(Pending {
+                    key: coarse_bound(mesh, c, &options.friction) + BOUND_MARGIN,
+                    level: Level::Coarse,
                     index,
                     faces: c.faces.clone(),
-                })
-                .collect();
+                });
+            }
             while out.len() < limit {
                 let Some(mut top) = heap.pop() else { break };
-                if top.exact {
-                    out.push(top.index);
-                    continue;
-                }
-                let candidate = &mut candidates[top.index];
-                if score(candidate) {
-                    top.key = candidate.quality;
-                    top.exact = true;
-                    heap.push(top);
-                } else {
-                    stats.not_force_closure += 1;
+                match top.level {
+                    Level::Exact => out.push(top.index),
+                    Level::Coarse => {
+                        let candidate = &candidates[top.index];
+                        top.key = top
+                            .key
+                            .min(refined_bound(mesh, candidate, &options.friction) + BOUND_MARGIN);
+                        top.level = Level::Refined;
+                        heap.push(top);
+                    }
+                    Level::Refined => {
+                        let candidate = &mut candidates[top.index];
+                        if score(candidate) {
+                            top.key = candidate.quality;
+                            top.level = Level::Exact;
+                            heap.push(top);
+                        } else {
+                            stats.not_force_closure += 1;
+                        }
+                    }
                 }
             }
-            stats.unscored = heap.iter().filter(|p| !p.exact).count();
+            stats.unscored = heap.iter().filter(|p| p.level != Level::Exact).count();
         }
         CandidateOrder::Thesis => {
             let mut order: Vec<usize> = (0..candidates.len()).collect();
@@ -523,15 +561,9 @@ pub(crate) fn rank(
         .collect()
 }
 
-/// An upper bound of a candidate's epsilon: the smallest support of its primitive wrenches over a
-/// fixed set of unit directions (the ± coordinate axes and 64 quasi-random ones; 0 when the
-/// origin is outside along one of them).
-fn epsilon_bound(
-    mesh: &GraspMesh<'_>,
-    candidate: &GraspCandidate,
-    friction: &FrictionModel,
-) -> f64 {
-    let contacts: Vec<Contact> = candidate
+/// The candidate's contacts.
+fn contacts_of(candidate: &GraspCandidate) -> Vec<Contact> {
+    candidate
         .contacts
         .iter()
         .zip(&candidate.normals)
@@ -539,35 +571,87 @@ fn epsilon_bound(
             point,
             outward_normal,
         })
-        .collect();
-    let wrenches = quality::primitive_wrenches(&contacts, friction, mesh.centre, mesh.radius_m);
-    let mut bound = f64::INFINITY;
-    for k in 0..6 {
-        let (lo, hi) = wrenches
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), w| {
-                (lo.min(w[k]), hi.max(w[k]))
-            });
-        bound = bound.min(hi).min(-lo);
-    }
-    // The torques about the contact normals (for a pair: about the contact line, resisted only by
-    // the pads' torsion) are usually the weakest.
+        .collect()
+}
+
+/// The closed-form pair test for a pair candidate (`true` for triples).
+fn pair_may_be_force_closure(candidate: &GraspCandidate, friction: &FrictionModel) -> bool {
+    candidate.contacts.len() != 2
+        || quality::pair_may_be_force_closure(&contacts_of(candidate), friction)
+}
+
+/// Directions tried for the bounds: the ± coordinate axes and the ± torques about each contact
+/// normal (for a pair, about the contact line, resisted only by the pads' torsion: usually the
+/// weakest).
+fn bound_axes(candidate: &GraspCandidate) -> Vec<[f64; 6]> {
+    let axes = (0..12).map(|k| {
+        let mut d = [0.0; 6];
+        d[k / 2] = if k % 2 == 0 { 1.0 } else { -1.0 };
+        d
+    });
     let about_normals = candidate.normals.iter().flat_map(|n| {
         let n = n.normalize_or_zero();
         [1.0, -1.0].map(|sign| [0.0, 0.0, 0.0, sign * n.x, sign * n.y, sign * n.z])
     });
-    let directions: Vec<[f64; 6]> = about_normals
-        .chain(bound_directions().iter().copied())
+    axes.chain(about_normals).collect()
+}
+
+/// A coarse upper bound of a candidate's epsilon: the smallest support of its primitive wrenches
+/// over [`bound_axes`] (0 when the origin is outside along one of them). Loose (often 3–10×),
+/// but a few hundred nanoseconds.
+fn coarse_bound(mesh: &GraspMesh<'_>, candidate: &GraspCandidate, friction: &FrictionModel) -> f64 {
+    let wrenches = quality::primitive_wrenches(
+        &contacts_of(candidate),
+        friction,
+        mesh.centre,
+        mesh.radius_m,
+    );
+    bound_axes(candidate)
+        .iter()
+        .map(|d| quality::support(&wrenches, d))
+        .fold(f64::INFINITY, f64::min)
+        .max(0.0)
+}
+
+/// A tight upper bound of a candidate's epsilon: from the best [`BOUND_STARTS`] of
+/// [`bound_axes`] and 16 fixed quasi-random directions, [`BOUND_HOPS`] hyperplane hops towards
+/// the nearest facet ([`quality::epsilon_upper_bound`]).
+fn refined_bound(
+    mesh: &GraspMesh<'_>,
+    candidate: &GraspCandidate,
+    friction: &FrictionModel,
+) -> f64 {
+    let wrenches = quality::primitive_wrenches(
+        &contacts_of(candidate),
+        friction,
+        mesh.centre,
+        mesh.radius_m,
+    );
+    let mut directions = bound_axes(candidate);
+    directions.extend(bound_directions().iter().take(16).copied());
+    let mut supports: Vec<(f64, usize)> = directions
+        .iter()
+        .enumerate()
+        .map(|(i, direction)| (quality::support(&wrenches, direction), i))
         .collect();
-    for direction in &directions {
-        let support = wrenches
-            .iter()
-            .map(|w| w.iter().zip(direction).map(|(a, b)| a * b).sum::<f64>())
-            .fold(f64::NEG_INFINITY, f64::max);
-        bound = bound.min(support);
+    supports.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let mut bound = supports.first().map_or(f64::INFINITY, |s| s.0);
+    for &(_, i) in supports.iter().take(BOUND_STARTS) {
+        if bound <= 0.0 {
+            break;
+        }
+        bound = bound.min(quality::epsilon_upper_bound(
+            &wrenches,
+            &directions[i],
+            BOUND_HOPS,
+        ));
     }
     bound.max(0.0)
 }
+
+/// Directions the refined bound starts from, and hyperplane hops from each.
+const BOUND_STARTS: usize = 2;
+const BOUND_HOPS: usize = 6;
 
 /// 64 unit directions in 6-D from a fixed quasi-random sequence (Gaussian by Box–Muller).
 fn bound_directions() -> &'static [[f64; 6]] {

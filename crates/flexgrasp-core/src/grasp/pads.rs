@@ -51,7 +51,7 @@ pub fn forbidden_under_pad(
     outward: DVec3,
     pad: &PadFootprint,
 ) -> bool {
-    if mesh.mesh().forbidden_count() == 0 || pad.radius_m <= 0.0 {
+    if !mesh.any_forbidden() || pad.radius_m <= 0.0 {
         return false;
     }
     let n = outward.normalize_or_zero();

@@ -117,6 +117,12 @@ pub fn grasp_quality(
     centre: DVec3,
     length_m: f64,
 ) -> Quality {
+    if contacts.len() == 2 && !pair_may_be_force_closure(contacts, friction) {
+        return Quality {
+            force_closure: false,
+            epsilon: 0.0,
+        };
+    }
     let wrenches = primitive_wrenches(contacts, friction, centre, length_m);
     match hull_epsilon(&wrenches) {
         Some(epsilon) if epsilon > MIN_EPSILON => Quality {
@@ -128,6 +134,97 @@ pub fn grasp_quality(
             epsilon: 0.0,
         },
     }
+}
+
+/// Whether `direction` (any length) lies strictly inside the polyhedral friction cone of
+/// [`primitive_wrenches`] about the unit `inward` normal.
+fn inside_cone(direction: DVec3, inward: DVec3, friction: &FrictionModel) -> bool {
+    let edges = friction.cone_edges.max(3);
+    let (t1, t2) = inward.any_orthonormal_pair();
+    let along = direction.dot(inward);
+    if along <= 0.0 {
+        return false;
+    }
+    // The cone's section at unit normal force is the regular polygon with vertices at
+    // μ (cos 2πk/m, sin 2πk/m); its sides are at μ cos(π/m) from the centre.
+    let (x, y) = (direction.dot(t1) / along, direction.dot(t2) / along);
+    let apothem = friction.coefficient * (std::f64::consts::PI / edges as f64).cos();
+    (0..edges).all(|k| {
+        let angle = std::f64::consts::PI * (2 * k + 1) as f64 / edges as f64;
+        let (sin, cos) = angle.sin_cos();
+        x * cos + y * sin < apothem
+    })
+}
+
+/// The closed-form force-closure test of two contacts (Nguyen 1988): two soft-finger contacts
+/// are force closure if and only if the line joining them lies strictly inside both friction
+/// cones (here the polyhedral ones); two point contacts (no torsional patch) never are, nor are
+/// frictionless ones. `false` means certainly not force closure; `true` that the 6-D test
+/// decides (it agrees but for points within the joggle of a cone's boundary).
+pub fn pair_may_be_force_closure(contacts: &[Contact], friction: &FrictionModel) -> bool {
+    let [a, b] = contacts else {
+        return true;
+    };
+    let line = b.point - a.point;
+    if line.length_squared() <= 1e-24 {
+        return true;
+    }
+    if friction.coefficient <= 0.0 || friction.patch_radius_m <= 0.0 {
+        return false;
+    }
+    let inward = |c: &Contact| -c.outward_normal.normalize_or_zero();
+    inside_cone(line, inward(a), friction) && inside_cone(-line, inward(b), friction)
+}
+
+/// The support `max_i ⟨points_i, u⟩` of the points in direction `u`.
+pub fn support(points: &[Wrench], u: &Wrench) -> f64 {
+    points
+        .iter()
+        .map(|p| dot(p, u))
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// An upper bound of [`hull_epsilon`] (0 when the origin is shown outside) by hopping between
+/// hyperplanes: from the unit direction `start`, the plane through the six points of largest
+/// support gives a new direction (its normal), whose support bounds epsilon from above (the
+/// ball of radius epsilon lies inside the hull, so every support is at least epsilon); `hops`
+/// times. Near the nearest facet the six points are that facet's, and the bound is exact.
+pub fn epsilon_upper_bound(points: &[Wrench], start: &Wrench, hops: usize) -> f64 {
+    let mut u = *start;
+    let mut bound = support(points, &u);
+    if points.len() < D {
+        return bound.max(0.0);
+    }
+    let scale = points
+        .iter()
+        .flat_map(|p| p.iter())
+        .fold(0.0_f64, |m, v| m.max(v.abs()));
+    let mut order: Vec<(f64, usize)> = Vec::with_capacity(points.len());
+    for _ in 0..hops {
+        if bound <= 0.0 {
+            break;
+        }
+        order.clear();
+        order.extend(points.iter().enumerate().map(|(i, p)| (dot(p, &u), i)));
+        order.select_nth_unstable_by(D - 1, |a, b| b.0.total_cmp(&a.0));
+        let top: [usize; D] = std::array::from_fn(|k| order[k].1);
+        let origin = points[top[0]];
+        let rows: [Wrench; D - 1] = std::array::from_fn(|k| sub(&points[top[k + 1]], &origin));
+        let Some(mut normal) = null_vector(rows, 1e-12 * scale) else {
+            break;
+        };
+        if dot(&normal, &u) < 0.0 {
+            normal = normal.map(|v| -v);
+        }
+        let h = support(points, &normal);
+        if h >= bound - 1e-12 * scale {
+            bound = bound.min(h);
+            break;
+        }
+        bound = h;
+        u = normal;
+    }
+    bound.max(0.0)
 }
 
 /// A facet of the 6-D hull: its vertices (sorted point indices) and its outward plane
@@ -228,9 +325,154 @@ fn mix(state: &mut u64) -> f64 {
     (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
 }
 
+/// The joggled copy of `points` and their scale (largest coordinate), or `None` when there are
+/// too few or they are all zero.
+fn joggled(points: &[Wrench]) -> Option<(Vec<Wrench>, f64)> {
+    if points.len() <= D {
+        return None;
+    }
+    let scale = points
+        .iter()
+        .flat_map(|p| p.iter())
+        .fold(0.0_f64, |m, v| m.max(v.abs()));
+    if !(scale.is_finite() && scale > 0.0) {
+        return None;
+    }
+    let mut state = 0x5EED_u64;
+    let points = points
+        .iter()
+        .map(|p| p.map(|v| v + JOGGLE * scale * mix(&mut state)))
+        .collect();
+    Some((points, scale))
+}
+
+/// An initial simplex: the farthest point from the origin, then repeatedly the point farthest
+/// from the affine hull of those chosen (Gram–Schmidt on the differences); `None` when the points
+/// span fewer than 6 dimensions beyond the joggle (some wrench is then unresisted).
+fn initial_simplex(points: &[Wrench], scale: f64) -> Option<[usize; D + 1]> {
+    let first = (0..points.len())
+        .max_by(|&a, &b| dot(&points[a], &points[a]).total_cmp(&dot(&points[b], &points[b])))?;
+    let mut simplex = [first; D + 1];
+    let mut basis: [Wrench; D] = [[0.0; D]; D];
+    for k in 0..D {
+        let mut best: Option<(f64, usize, Wrench)> = None;
+        for (i, point) in points.iter().enumerate() {
+            if simplex[..=k].contains(&i) {
+                continue;
+            }
+            let mut residual = sub(point, &points[first]);
+            for b in &basis[..k] {
+                let along = dot(&residual, b);
+                for (r, b) in residual.iter_mut().zip(b) {
+                    *r -= along * b;
+                }
+            }
+            let length = dot(&residual, &residual).sqrt();
+            if best.as_ref().is_none_or(|(l, _, _)| length > *l) {
+                best = Some((length, i, residual));
+            }
+        }
+        let (length, index, residual) = best?;
+        if length < 1e-7 * scale {
+            return None;
+        }
+        simplex[k + 1] = index;
+        basis[k] = residual.map(|v| v / length);
+    }
+    Some(simplex)
+}
+
 /// The distance from the origin to the nearest facet of the convex hull of `points` when the
 /// origin is strictly inside it; `None` when it is not, or when the points do not span 6-D.
+///
+/// Only the part of the hull near the origin is built, as the expanding-polytope algorithm (EPA)
+/// does for penetration depths: starting from a simplex of the points, the current polytope's
+/// facet nearest the origin is tested against the points' support in its normal direction; if no
+/// point lies beyond it (within 1e-10 of the scale) it is a facet of the full hull and, as the
+/// polytope lies inside the hull, the nearest one; else the support point is added
+/// (beneath–beyond) and the search goes on. A nearest facet with the origin on its inner side
+/// only at or below zero distance proves the origin outside. Far fewer facets are built than for
+/// the whole hull.
 pub fn hull_epsilon(points: &[Wrench]) -> Option<f64> {
+    if points.len() > 128 {
+        return hull_epsilon_full(points);
+    }
+    let (points, scale) = joggled(points)?;
+    let tiny = 1e-12 * scale;
+    let visible_eps = 1e-12 * scale;
+    let converged = 1e-10 * scale;
+    let simplex = initial_simplex(&points, scale)?;
+    let interior: Wrench = std::array::from_fn(|k| {
+        simplex.iter().map(|&i| points[i][k]).sum::<f64>() / (D + 1) as f64
+    });
+    let mut facets: Vec<Facet> = Vec::with_capacity(64);
+    for skip in 0..=D {
+        let mut vertices = [0; D];
+        let mut n = 0;
+        for (k, &index) in simplex.iter().enumerate() {
+            if k != skip {
+                vertices[n] = index;
+                n += 1;
+            }
+        }
+        facets.push(facet(&points, vertices, &interior, tiny)?);
+    }
+    // Ridges by the bit mask of their five vertices (at most 128 points).
+    let mut ridges: Vec<(u128, [usize; D - 1])> = Vec::with_capacity(64);
+    loop {
+        let nearest = facets.iter().min_by(|a, b| a.offset.total_cmp(&b.offset))?;
+        let (index, support) = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (i, dot(&nearest.normal, p)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))?;
+        if support - nearest.offset <= converged {
+            let epsilon = nearest.offset;
+            return (epsilon > 0.0).then_some(epsilon);
+        }
+        let point = points[index];
+        ridges.clear();
+        facets.retain(|f| {
+            let visible = dot(&f.normal, &point) - f.offset > visible_eps;
+            if visible {
+                for skip in 0..D {
+                    let mut ridge = [0; D - 1];
+                    let mut mask = 0u128;
+                    let mut n = 0;
+                    for (k, &v) in f.vertices.iter().enumerate() {
+                        if k != skip {
+                            ridge[n] = v;
+                            mask |= 1u128 << v;
+                            n += 1;
+                        }
+                    }
+                    ridges.push((mask, ridge));
+                }
+            }
+            !visible
+        });
+        // Ridges seen once bound the visible region (the horizon); ridges seen twice lie inside.
+        ridges.sort_unstable_by_key(|r| r.0);
+        let mut i = 0;
+        while i < ridges.len() {
+            let mut j = i + 1;
+            while j < ridges.len() && ridges[j].0 == ridges[i].0 {
+                j += 1;
+            }
+            if j - i == 1 {
+                let mut vertices = [0; D];
+                vertices[..D - 1].copy_from_slice(&ridges[i].1);
+                vertices[D - 1] = index;
+                facets.push(facet(&points, vertices, &interior, tiny)?);
+            }
+            i = j;
+        }
+    }
+}
+
+/// [`hull_epsilon`] by building the whole hull (beneath–beyond over every point): for more than
+/// 128 points, and as the reference in tests.
+fn hull_epsilon_full(points: &[Wrench]) -> Option<f64> {
     if points.len() <= D {
         return None;
     }
@@ -476,6 +718,96 @@ mod tests {
             .collect();
         let epsilon = hull_epsilon(&corners).expect("inside");
         assert!((epsilon - 1.0).abs() < 1e-5, "{epsilon}");
+    }
+
+    /// A random unit vector.
+    fn unit(state: &mut u64) -> DVec3 {
+        loop {
+            let v = DVec3::new(mix(state), mix(state), mix(state));
+            if v.length() > 0.05 && v.length() < 0.5 {
+                return v.normalize();
+            }
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_partial_hull_agrees_with_the_whole_hull() {
+        let mut state = 11u64;
+        // Random point clouds around the origin.
+        for n in [8, 12, 18, 30, 60] {
+            for _ in 0..10 {
+                let points: Vec<Wrench> = (0..n)
+                    .map(|_| std::array::from_fn(|_| mix(&mut state) + 0.1))
+                    .collect();
+                let (fast, full) = (hull_epsilon(&points), hull_epsilon_full(&points));
+                match (fast, full) {
+                    (Some(a), Some(b)) => assert!((a - b).abs() < 1e-8, "{n}: {a} vs {b}"),
+                    (None, None) => {}
+                    other => panic!("{n}: {other:?}"),
+                }
+            }
+        }
+        // Wrenches of random pairs and triples of contacts on a 5 cm ball.
+        let friction = FrictionModel::default();
+        for count in [2, 3] {
+            for _ in 0..100 {
+                let contacts: Vec<Contact> = (0..count)
+                    .map(|_| {
+                        let n = unit(&mut state);
+                        Contact {
+                            point: 0.025 * n,
+                            outward_normal: (n + 0.3 * unit(&mut state)).normalize(),
+                        }
+                    })
+                    .collect();
+                let wrenches = primitive_wrenches(&contacts, &friction, DVec3::ZERO, RADIUS);
+                let (fast, full) = (hull_epsilon(&wrenches), hull_epsilon_full(&wrenches));
+                match (fast, full) {
+                    (Some(a), Some(b)) => assert!((a - b).abs() < 1e-8, "{a} vs {b}"),
+                    (None, None) => {}
+                    (a, b) => {
+                        // Only at the boundary, within the joggle.
+                        let e = a.or(b).unwrap_or(0.0);
+                        assert!(e < 1e-6, "{a:?} vs {b:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_closed_form_pair_test_agrees_with_the_wrench_hull() {
+        let mut state = 5u64;
+        let friction = FrictionModel::default();
+        let (mut inside, mut outside) = (0, 0);
+        for _ in 0..2000 {
+            // Nearly antipodal contacts across a 5 cm box, tilted and sheared at random.
+            let a = DVec3::new(0.025, 0.02 * mix(&mut state), 0.02 * mix(&mut state));
+            let b = DVec3::new(-0.025, 0.02 * mix(&mut state), 0.02 * mix(&mut state));
+            let tilt = |state: &mut u64, n: DVec3| (n + 0.8 * mix(state) * unit(state)).normalize();
+            let contacts = [
+                Contact {
+                    point: a,
+                    outward_normal: tilt(&mut state, DVec3::X),
+                },
+                Contact {
+                    point: b,
+                    outward_normal: tilt(&mut state, -DVec3::X),
+                },
+            ];
+            let closed = pair_may_be_force_closure(&contacts, &friction);
+            let wrenches = primitive_wrenches(&contacts, &friction, DVec3::ZERO, RADIUS);
+            let hull = hull_epsilon(&wrenches).is_some_and(|e| e > MIN_EPSILON);
+            if closed {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+            assert_eq!(closed, hull, "{contacts:?}");
+        }
+        assert!(inside > 200 && outside > 200, "{inside} / {outside}");
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
