@@ -9,6 +9,7 @@ mod mesh_command;
 mod plan_command;
 mod render_command;
 mod robot_commands;
+mod task_command;
 
 use std::ffi::OsString;
 use std::io::Write;
@@ -35,6 +36,12 @@ enum Command {
     Grasps(grasps_command::GraspsArgs),
     /// Joint-space motion planning: collision-free paths for start/goal queries in a scene.
     PlanJoints(plan_command::PlanJointsArgs),
+    /// Plan a whole pick and place: grasp, inverse kinematics, every stage's path.
+    Plan(task_command::PlanArgs),
+    /// Generate a grasp dataset for a mesh and a gripper (thesis 4.2).
+    Dataset(task_command::DatasetArgs),
+    /// Reproduce the thesis's timing tables 5.1-5.7 and 6.1 on the built-in objects and scenes.
+    Experiment(task_command::ExperimentArgs),
     /// Render a mesh off screen (grid, axes, red forbidden faces) into a PNG.
     Render(render_command::RenderArgs),
     /// Run a benchmark and report timings.
@@ -57,6 +64,9 @@ where
         Command::Ik(args) => robot_commands::run_ik(&args, out),
         Command::Grasps(args) => grasps_command::run(&args, out),
         Command::PlanJoints(args) => plan_command::run(&args, out),
+        Command::Plan(args) => task_command::run_plan(&args, out),
+        Command::Dataset(args) => task_command::run_dataset(&args, out),
+        Command::Experiment(args) => task_command::run_experiment(&args, out),
         Command::Render(args) => render_command::run(&args, out),
         Command::Bench { which } => bench::run(&which, out),
     }

@@ -39,16 +39,25 @@ pub struct DatasetOptions {
     pub friction: FrictionModel,
     /// Keep grasps without force closure (the thesis's behaviour; off by default).
     pub keep_without_force_closure: bool,
+    /// Every gripper part must stay this far (m) from the object's red faces (the scenes'
+    /// padding, so that stored grasps pass the planner's collision checks).
+    pub red_clearance_m: f64,
+    /// Grid points outside the object are kept when within this distance (m) of its surface,
+    /// and the grid covers the bounding box grown by it: a TCP just outside a short feature (a
+    /// bulb's cap) still closes the fingers on it. The thesis kept inside points only (0).
+    pub surface_margin_m: f64,
 }
 
 impl Default for DatasetOptions {
     fn default() -> Self {
         Self {
-            points_per_axis: 5,
+            points_per_axis: 7,
             angle_step_rad: 45f64.to_radians(),
             mode: 0,
             friction: FrictionModel::default(),
             keep_without_force_closure: false,
+            red_clearance_m: 0.01,
+            surface_margin_m: 0.01,
         }
     }
 }
@@ -74,6 +83,9 @@ pub struct DatasetGrasp {
     pub quality: f64,
     /// Whether the contacts are force closure.
     pub force_closure: bool,
+    /// Opening between the first two contacts (m; kept for CSV, which stores no contacts).
+    #[serde(default)]
+    pub width_m: f64,
 }
 
 impl DatasetGrasp {
@@ -89,7 +101,7 @@ impl DatasetGrasp {
     pub fn width_m(&self) -> f64 {
         match (self.contacts.first(), self.contacts.get(1)) {
             (Some(a), Some(b)) => DVec3::from_array(*a).distance(DVec3::from_array(*b)),
-            _ => 0.0,
+            _ => self.width_m,
         }
     }
 }
@@ -139,6 +151,7 @@ pub struct Generator<'a> {
     options: DatasetOptions,
     points: Vec<DVec3>,
     orientations: Vec<DQuat>,
+    forbidden: Option<parry3d::shape::TriMesh>,
 }
 
 impl<'a> Generator<'a> {
@@ -166,8 +179,12 @@ impl<'a> Generator<'a> {
         let grasp_mesh = GraspMesh::new(mesh)?;
         let object = GraspObject::new(mesh)
             .map_err(|e| DatasetError::Mesh(GraspError::BadMesh(e.to_string())))?;
+        let margin = options.surface_margin_m.max(0.0);
         let (lo, hi) = mesh.bounds();
-        let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
+        let (lo, hi) = (
+            lo.as_dvec3() - DVec3::splat(margin),
+            hi.as_dvec3() + DVec3::splat(margin),
+        );
         let n = options.points_per_axis;
         let at = |i: usize, lo: f64, hi: f64| {
             // Cell centres, so that no point lies on the surface.
@@ -178,7 +195,7 @@ impl<'a> Generator<'a> {
             for j in 0..n {
                 for k in 0..n {
                     let p = DVec3::new(at(i, lo.x, hi.x), at(j, lo.y, hi.y), at(k, lo.z, hi.z));
-                    if inside(&grasp_mesh, p) {
+                    if inside(&grasp_mesh, p) || near_surface(&grasp_mesh, p, margin) {
                         points.push(p);
                     }
                 }
@@ -204,6 +221,7 @@ impl<'a> Generator<'a> {
             }
         }
         Ok(Self {
+            forbidden: crate::task::forbidden_mesh(mesh),
             gripper,
             mesh: grasp_mesh,
             object,
@@ -267,16 +285,27 @@ impl<'a> Generator<'a> {
             return None;
         }
         let travels = closure.travels();
-        // Nothing but the pads may touch the object.
+        // Nothing but the pads may touch the object, nothing may come near a red face.
         let trimesh = self.mesh.trimesh();
         for shape in self.gripper.shapes(mode, &travels) {
-            if matches!(shape.part, GripperPart::Pad { .. }) {
-                continue;
-            }
             let Some((shape_from_parry, parry)) = shape.geometry.parry_shape() else {
                 continue;
             };
             let pose = parry_pose(&(*object_from_tcp * shape.tcp_from_shape)) * shape_from_parry;
+            if let Some(red) = &self.forbidden
+                && parry3d::query::distance(
+                    &pose,
+                    parry.as_ref(),
+                    &parry3d::math::Pose::IDENTITY,
+                    red,
+                )
+                .is_ok_and(|d| f64::from(d.distance) < self.options.red_clearance_m)
+            {
+                return None;
+            }
+            if matches!(shape.part, GripperPart::Pad { .. }) {
+                continue;
+            }
             if parry3d::query::intersection_test(
                 &pose,
                 parry.as_ref(),
@@ -306,7 +335,12 @@ impl<'a> Generator<'a> {
             return None;
         }
         let (_, rotation, translation) = object_from_tcp.to_scale_rotation_translation();
+        let width_m = match (contacts.first(), contacts.get(1)) {
+            (Some(a), Some(b)) => a.point.distance(b.point),
+            _ => 0.0,
+        };
         Some(DatasetGrasp {
+            width_m,
             position: translation.to_array(),
             quaternion_xyzw: rotation.to_array(),
             mode,
@@ -339,6 +373,12 @@ fn inside(mesh: &GraspMesh<'_>, p: DVec3) -> bool {
         }
     }
     crossings % 2 == 1
+}
+
+/// Whether `p` lies within `margin` of the mesh's surface.
+fn near_surface(mesh: &GraspMesh<'_>, p: DVec3, margin: f64) -> bool {
+    use parry3d::query::PointQuery;
+    margin > 0.0 && f64::from(mesh.trimesh().distance_to_local_point(p.as_vec3(), false)) <= margin
 }
 
 /// Generates the whole dataset of `mesh` on one thread (see [`Generator::run`] to split it).
@@ -395,6 +435,7 @@ impl Dataset {
             for k in 0..3 {
                 cells.push(g.faces.get(k).map_or_else(String::new, usize::to_string));
             }
+            cells.push(format!("{:.6}", g.width_m()));
             cells.push(format!("{:.6e}", g.quality));
             let _ = writeln!(out, "{}", cells.join(","));
         }
@@ -420,10 +461,10 @@ impl Dataset {
                 continue;
             }
             let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-            if cells.len() != 24 {
+            if cells.len() != 25 {
                 return Err(DatasetError::Csv {
                     line: line_no,
-                    message: format!("{} columns, expected 24", cells.len()),
+                    message: format!("{} columns, expected 25", cells.len()),
                 });
             }
             let number = |i: usize| -> Result<f64, DatasetError> {
@@ -457,7 +498,8 @@ impl Dataset {
                 contacts: Vec::new(),
                 normals: Vec::new(),
                 faces,
-                quality: number(23)?,
+                width_m: number(23)?,
+                quality: number(24)?,
                 force_closure: true,
             });
         }
@@ -473,7 +515,7 @@ impl Dataset {
 const TRIANGLE_M: f64 = 0.05;
 
 /// The CSV header: the thesis's triangle points, then ours.
-pub const CSV_HEADER: &str = "p1_x,p1_y,p1_z,p2_x,p2_y,p2_z,p3_x,p3_y,p3_z,tcp_x,tcp_y,tcp_z,qx,qy,qz,qw,mode,travel_0,travel_1,travel_2,face_0,face_1,face_2,quality";
+pub const CSV_HEADER: &str = "p1_x,p1_y,p1_z,p2_x,p2_y,p2_z,p3_x,p3_y,p3_z,tcp_x,tcp_y,tcp_z,qx,qy,qz,qw,mode,travel_0,travel_1,travel_2,face_0,face_1,face_2,width_m,quality";
 
 #[cfg(test)]
 mod tests {

@@ -9,7 +9,9 @@
 //! (no pad over a red face), then the stage planner. **Dataset** (thesis 4.2): the stored grasps,
 //! ordered by their clearance from the scene's obstacles, tried in order. The first grasp whose
 //! whole task plans wins; a grasp failing at IK or at a stage makes way for the next, within the
-//! budget. Errors say what failed and how often, so a user knows what to change.
+//! budget. Grasps are tried by approach class first — from above (within 45° of vertical), then
+//! tilted down, then sideways — and in the algorithm's order within a class. Errors say what
+//! failed and how often, so a user knows what to change.
 
 use std::collections::BTreeMap;
 
@@ -78,6 +80,10 @@ pub struct TaskOptions {
     /// The largest upward component of the approach direction (an approach with a larger one
     /// comes from below the object and is dropped).
     pub max_approach_rise: f64,
+    /// Analytical grasps are also tried with the TCP pulled back along the approach by these
+    /// distances (m; 0 first): the pads still cover the contacts, the finger tips stay clear of
+    /// what lies beyond them (a bulb's glass under its cap).
+    pub depth_offsets_m: Vec<f64>,
 }
 
 impl Default for TaskOptions {
@@ -92,6 +98,7 @@ impl Default for TaskOptions {
                 ..PickPlaceOptions::default()
             },
             max_approach_rise: 0.2,
+            depth_offsets_m: vec![0.0, 0.008, 0.016],
         }
     }
 }
@@ -330,6 +337,7 @@ pub fn plan_task(
     let grasp_object = GraspObject::new(mesh)
         .map_err(|e| TaskError::NoCandidates(GraspError::BadMesh(e.to_string())))?;
     let approach_axis = gripper.approach_axis();
+    let forbidden = forbidden_mesh(mesh);
     let modes: Vec<usize> = match request.mode {
         Some(m) => vec![m],
         None => (0..gripper.mode_count()).collect(),
@@ -368,20 +376,26 @@ pub fn plan_task(
             candidates = found.len();
             for (mode, candidate) in &found {
                 for pose in tcp_poses(candidate, &gripper, *mode, options.rotation_steps) {
-                    attempts.push((
-                        world_from_object * pose.object_from_tcp,
-                        Some(Attempt {
-                            object_from_tcp: pose.object_from_tcp,
-                            mode: *mode,
-                            travels: Vec::new(),
-                            contacts: candidate.contacts.clone(),
-                            normals: candidate.normals.clone(),
-                            faces: candidate.faces.clone(),
-                            width_m: candidate.width_m,
-                            quality: candidate.quality,
-                            force_closure: candidate.force_closure,
-                        }),
-                    ));
+                    for &depth in &options.depth_offsets_m {
+                        // Pulled back along the approach: the pads still cover the contacts, the
+                        // finger tips stay clear of what lies beyond them.
+                        let object_from_tcp = pose.object_from_tcp
+                            * DAffine3::from_translation(-depth * approach_axis);
+                        attempts.push((
+                            world_from_object * object_from_tcp,
+                            Some(Attempt {
+                                object_from_tcp,
+                                mode: *mode,
+                                travels: Vec::new(),
+                                contacts: candidate.contacts.clone(),
+                                normals: candidate.normals.clone(),
+                                faces: candidate.faces.clone(),
+                                width_m: candidate.width_m,
+                                quality: candidate.quality,
+                                force_closure: candidate.force_closure,
+                            }),
+                        ));
+                    }
                 }
             }
         }
@@ -435,6 +449,33 @@ pub fn plan_task(
                 .collect();
         }
     }
+    // Approach classes first (from above within 45°, then tilted down, then the rest), the
+    // algorithm's order (quality, or clearance) within each: top-down grasps reach the table
+    // from the most arm configurations, and an unreachable grasp costs a full IK search.
+    let class_of = |world_from_tcp: &DAffine3| {
+        let z = world_from_tcp
+            .transform_vector3(approach_axis)
+            .normalize_or_zero()
+            .z;
+        if z < -0.7 {
+            0
+        } else if z < -0.2 {
+            1
+        } else {
+            2
+        }
+    };
+    // Reach: the arm's wrist point (the origin of the second-last moving joint's link) must be
+    // within the shoulder-to-wrist length of the shoulder (the second moving joint's origin);
+    // grasps beyond it are dropped without IK, those near the limit tried last.
+    let reach = Reach::of(&world, &gripper);
+    attempts.retain(|(world_from_tcp, _)| reach.ratio(world_from_tcp) <= 1.0);
+    attempts.sort_by_key(|(world_from_tcp, _)| {
+        (
+            usize::from(reach.ratio(world_from_tcp) > 0.9),
+            class_of(world_from_tcp),
+        )
+    });
     let candidates_secs = budget.elapsed_secs() - started;
 
     // Try them in order.
@@ -449,6 +490,7 @@ pub fn plan_task(
         if tried >= options.max_tries {
             break;
         }
+
         if let Some(reason) = budget.exhausted(0) {
             return Err(exhausted(reason, tried, "grasp selection", budget));
         }
@@ -481,6 +523,21 @@ pub fn plan_task(
                     continue;
                 }
             }
+        }
+        // The gripper alone against the object, before any IK: nothing but the pads inside it,
+        // nothing within the padding of a red face.
+        if let Err(what) = clear_of_object(
+            &gripper,
+            attempt.mode,
+            &attempt.travels,
+            &attempt.object_from_tcp,
+            &grasp_mesh,
+            forbidden.as_ref(),
+            resolved.scene.padding,
+        ) {
+            closing += 1;
+            last = format!("closing: {what}");
+            continue;
         }
         tried += 1;
         let task = PickPlace {
@@ -561,6 +618,106 @@ pub fn plan_task(
         stages,
         last,
     })
+}
+
+/// The object's forbidden faces as one parry3d mesh, if it has any.
+pub(crate) fn forbidden_mesh(mesh: &crate::mesh::TriangleMesh) -> Option<parry3d::shape::TriMesh> {
+    let mut vertices = Vec::new();
+    let mut triangles = Vec::new();
+    for (face, &red) in mesh.forbidden().iter().enumerate() {
+        if red {
+            let base = vertices.len() as u32;
+            vertices.extend(mesh.face_vertices(face));
+            triangles.push([base, base + 1, base + 2]);
+        }
+    }
+    if triangles.is_empty() {
+        return None;
+    }
+    parry3d::shape::TriMesh::new(vertices, triangles).ok()
+}
+
+/// Checks the gripper at `object_from_tcp` (fingers at `travels`) against the object alone: no
+/// part but the pads inside the object, no part within `padding_m` of a red face.
+fn clear_of_object(
+    gripper: &Gripper,
+    mode: usize,
+    travels: &[f64],
+    object_from_tcp: &DAffine3,
+    mesh: &GraspMesh<'_>,
+    forbidden: Option<&parry3d::shape::TriMesh>,
+    padding_m: f64,
+) -> Result<(), String> {
+    use crate::gripper::GripperPart;
+    let identity = parry3d::math::Pose::IDENTITY;
+    for shape in gripper.shapes(mode, travels) {
+        let Some((shape_from_parry, parry)) = shape.geometry.parry_shape() else {
+            continue;
+        };
+        let pose = crate::robot::geometry::parry_pose(&(*object_from_tcp * shape.tcp_from_shape))
+            * shape_from_parry;
+        let name = match shape.part {
+            GripperPart::Body => "the gripper body".to_owned(),
+            GripperPart::Pad { finger } => format!("pad {finger}"),
+            GripperPart::Finger { finger } => format!("finger {finger}"),
+        };
+        if !matches!(shape.part, GripperPart::Pad { .. })
+            && parry3d::query::intersection_test(&pose, parry.as_ref(), &identity, mesh.trimesh())
+                .is_ok_and(|hit| hit.intersecting)
+        {
+            return Err(format!("{name} would be inside the object"));
+        }
+        if let Some(red) = forbidden
+            && parry3d::query::distance(&pose, parry.as_ref(), &identity, red)
+                .is_ok_and(|d| f64::from(d.distance) < padding_m)
+        {
+            return Err(format!("{name} would touch a red face"));
+        }
+    }
+    Ok(())
+}
+
+/// The arm's reach, for ordering grasps: shoulder and wrist points at the zero configuration.
+struct Reach {
+    shoulder: DVec3,
+    length_m: f64,
+    flange_from_wrist: DVec3,
+    tcp_from_flange: DAffine3,
+}
+
+impl Reach {
+    fn of(world: &CollisionWorld, gripper: &Gripper) -> Self {
+        let robot = world.robot();
+        let zero = vec![0.0; robot.dof()];
+        let frames = robot.forward_kinematics(&zero).unwrap_or_default();
+        let origin_of = |variable: usize| {
+            robot
+                .variable_joint(variable)
+                .and_then(|j| frames.get(robot.joints()[j].child))
+                .map_or(DVec3::ZERO, |f| f.translation)
+        };
+        let shoulder = origin_of(1.min(robot.dof().saturating_sub(1)));
+        let wrist = origin_of(robot.dof().saturating_sub(2));
+        let flange = frames
+            .get(world.mount_link())
+            .copied()
+            .unwrap_or(DAffine3::IDENTITY);
+        Self {
+            shoulder,
+            length_m: shoulder.distance(wrist).max(1e-6),
+            flange_from_wrist: flange.inverse().transform_point3(wrist),
+            tcp_from_flange: gripper.flange_from_tcp().inverse(),
+        }
+    }
+
+    /// Shoulder-to-wrist distance over the arm's length for the TCP at `world_from_tcp`.
+    fn ratio(&self, world_from_tcp: &DAffine3) -> f64 {
+        let world_from_flange = *world_from_tcp * self.tcp_from_flange;
+        world_from_flange
+            .transform_point3(self.flange_from_wrist)
+            .distance(self.shoulder)
+            / self.length_m
+    }
 }
 
 fn count_failure(

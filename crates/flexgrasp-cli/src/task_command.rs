@@ -1,0 +1,795 @@
+//! `flexgrasp plan`, `flexgrasp dataset` and `flexgrasp experiment`: whole pick-and-place tasks,
+//! grasp datasets, and the thesis's timing experiments (tables 5.1–5.7 and 6.1) on our objects
+//! and scenes.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::Args;
+use flexgrasp_core::dataset::{Dataset, DatasetOptions, Generator};
+use flexgrasp_core::gripper::Gripper;
+use flexgrasp_core::mesh::load::LoadOptions;
+use flexgrasp_core::planning::Budget;
+use flexgrasp_core::planning::trajectory::Trajectory;
+use flexgrasp_core::scene::ResolvedScene;
+use flexgrasp_core::task::{
+    Algorithm, Goal, TaskError, TaskOptions, TaskPlan, TaskRequest, plan_task,
+};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::elapsed_ms;
+use crate::mesh_command::load_file;
+use crate::plan_command::load_scene;
+
+/// The built-in gripper for a command-line name (`two-finger`, `three-finger`, `robotiq`, or the
+/// built-in file names).
+pub(crate) fn gripper_by_name(name: &str) -> anyhow::Result<&'static str> {
+    Ok(match name {
+        "two-finger" | "two_finger_adaptive" => "two_finger_adaptive",
+        "three-finger" | "three_finger_parallel" => "three_finger_parallel",
+        "robotiq" | "robotiq_three_finger" => "robotiq_three_finger",
+        other => bail!("unknown gripper '{other}': expected two-finger, three-finger or robotiq"),
+    })
+}
+
+/// Arguments of `flexgrasp plan`.
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// The scene (JSON or Klamp't XML).
+    #[arg(long, value_name = "S.json")]
+    pub scene: PathBuf,
+    /// The object to move (its name in the scene).
+    #[arg(long)]
+    pub object: String,
+    /// The goal (its name in the scene, e.g. a).
+    #[arg(long)]
+    pub goal: String,
+    /// The gripper (two-finger, three-finger, robotiq; default: the scene robot's).
+    #[arg(long)]
+    pub gripper: Option<String>,
+    /// analytical or dataset.
+    #[arg(long, default_value = "analytical")]
+    pub algorithm: String,
+    /// The dataset (CSV or JSON from `flexgrasp dataset`) for --algorithm dataset; made on the
+    /// fly when not given.
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// The robot (its name in the scene; default: the first).
+    #[arg(long)]
+    pub robot: Option<String>,
+    /// Seed of the planners.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Time limit (s).
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    pub timeout_secs: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `flexgrasp dataset`.
+#[derive(Debug, Args)]
+pub struct DatasetArgs {
+    /// The mesh (OBJ, OFF, STL) in its own frame.
+    pub mesh: PathBuf,
+    /// The gripper (two-finger, three-finger, robotiq).
+    #[arg(long)]
+    pub gripper: String,
+    /// Where to write the grasps: .csv (thesis-compatible columns first) or .json.
+    #[arg(long, value_name = "F.csv")]
+    pub out: PathBuf,
+    /// The gripper mode (index).
+    #[arg(long, default_value_t = 0)]
+    pub mode: usize,
+    /// Grid points per axis of the bounding box.
+    #[arg(long, default_value_t = 7)]
+    pub points: usize,
+    /// Orientation step (degrees).
+    #[arg(long, default_value_t = 45.0)]
+    pub angle_step_deg: f64,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `flexgrasp experiment`.
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Runs per measurement (the thesis: ten).
+    #[arg(long, default_value_t = 10)]
+    pub runs: usize,
+    /// Folder of the scenes (default: the repository's assets/scenes).
+    #[arg(long)]
+    pub scenes: Option<PathBuf>,
+    /// Print the tables as Markdown.
+    #[arg(long)]
+    pub markdown: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct PoseJson {
+    position: [f64; 3],
+    quaternion_xyzw: [f64; 4],
+}
+
+impl From<&glam::DAffine3> for PoseJson {
+    fn from(a: &glam::DAffine3) -> Self {
+        let (_, r, t) = a.to_scale_rotation_translation();
+        Self {
+            position: t.to_array(),
+            quaternion_xyzw: r.to_array(),
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct GraspJson {
+    contacts: Vec<[f64; 3]>,
+    normals: Vec<[f64; 3]>,
+    faces: Vec<usize>,
+    width_m: f64,
+    quality: f64,
+    force_closure: bool,
+    mode: usize,
+    /// Finger travels at contact (m from open).
+    travels: Vec<f64>,
+    /// The TCP at the grasp, in the world.
+    pose: PoseJson,
+    /// The TCP in the object's frame.
+    object_from_tcp: PoseJson,
+}
+
+#[derive(Debug, Serialize)]
+struct StageJson {
+    name: &'static str,
+    robot: String,
+    path: Vec<Vec<f64>>,
+    /// Finger travels at the end of the stage (m from open).
+    gripper: Vec<f64>,
+    /// Finger travels at its start.
+    gripper_start: Vec<f64>,
+    /// The object held (its index), if any.
+    holding: Option<usize>,
+    /// Playback time at full speed within the joint velocity limits (s).
+    duration_secs: f64,
+}
+
+#[derive(Debug, Serialize, Default)]
+struct TimingsJson {
+    candidates: f64,
+    ik: f64,
+    transit: f64,
+    transfer: f64,
+    retract: f64,
+    total: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct PlanJson {
+    success: bool,
+    error: String,
+    error_kind: &'static str,
+    algorithm: String,
+    seed: u64,
+    grasp: Option<GraspJson>,
+    stages: Vec<StageJson>,
+    timings_ms: TimingsJson,
+    candidates: usize,
+    candidates_tried: usize,
+    /// Where the object ends.
+    placed: Option<PoseJson>,
+}
+
+/// A dataset read from `path` (CSV or JSON by extension).
+fn read_dataset(path: &std::path::Path, gripper: &str, object: &str) -> anyhow::Result<Dataset> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).with_context(|| format!("{name}: cannot read"))?;
+    if path.extension().is_some_and(|e| e == "json") {
+        serde_json::from_str(&text).with_context(|| format!("{name}: not a dataset"))
+    } else {
+        Dataset::from_csv(&text, gripper, object).with_context(|| name.clone())
+    }
+}
+
+/// Generates a dataset over all threads (rayon), reporting progress with `progress(done, total)`.
+fn generate_parallel(
+    generator: &Generator<'_>,
+    gripper: &str,
+    object: &str,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Dataset {
+    let total = generator.pose_count();
+    let chunk = 2048;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let grasps: Vec<_> = (0..total.div_ceil(chunk))
+        .into_par_iter()
+        .flat_map_iter(|c| {
+            let range = c * chunk..((c + 1) * chunk).min(total);
+            let n = range.len();
+            let out = generator.run(range, &mut |_| true);
+            let so_far = done.fetch_add(n, std::sync::atomic::Ordering::Relaxed) + n;
+            progress(so_far, total);
+            out
+        })
+        .collect();
+    Dataset::from_grasps(gripper, object, grasps)
+}
+
+/// The object's dataset made on the fly for `plan --algorithm dataset` without `--dataset`.
+fn dataset_for(
+    resolved: &ResolvedScene,
+    object: usize,
+    gripper: &Gripper,
+) -> anyhow::Result<Dataset> {
+    let generator = Generator::new(
+        &resolved.object_meshes[object],
+        gripper,
+        DatasetOptions::default(),
+    )?;
+    Ok(generate_parallel(
+        &generator,
+        gripper.name(),
+        &resolved.scene.objects[object].name,
+        &|_, _| {},
+    ))
+}
+
+/// Plans one task with a wall-clock budget.
+fn run_task(
+    resolved: &ResolvedScene,
+    request: &TaskRequest,
+    algorithm: Algorithm<'_>,
+    seed: u64,
+    timeout_secs: f64,
+) -> Result<TaskPlan, TaskError> {
+    let mut options = TaskOptions::default();
+    options.pick_place.seed = seed;
+    let began = Instant::now();
+    let clock = move || began.elapsed().as_secs_f64();
+    let budget = Budget::timed(timeout_secs, &clock);
+    plan_task(resolved, request, algorithm, &options, &budget)
+}
+
+fn plan_json(
+    result: Result<TaskPlan, TaskError>,
+    resolved: &ResolvedScene,
+    algorithm: &str,
+    seed: u64,
+) -> PlanJson {
+    match result {
+        Ok(plan) => {
+            let robots = &resolved.scene.robots;
+            let stages = plan
+                .stages
+                .iter()
+                .map(|s| {
+                    let model = robots.iter().position(|r| r.name == s.robot).and_then(|i| {
+                        flexgrasp_core::collision::CollisionRobot::from_scene(&resolved.scene, i)
+                            .ok()
+                    });
+                    let duration_secs = model
+                        .and_then(|r| Trajectory::for_robot(&s.path, &r.model, 1.0).ok())
+                        .map_or(0.0, |t| t.duration_secs());
+                    StageJson {
+                        name: s.name,
+                        robot: s.robot.clone(),
+                        path: s.path.clone(),
+                        gripper: s.gripper_end.clone(),
+                        gripper_start: s.gripper_start.clone(),
+                        holding: s.holding,
+                        duration_secs,
+                    }
+                })
+                .collect();
+            let g = &plan.grasp;
+            let t = &plan.timings;
+            PlanJson {
+                success: true,
+                error: String::new(),
+                error_kind: "",
+                algorithm: algorithm.to_owned(),
+                seed,
+                grasp: Some(GraspJson {
+                    contacts: g.contacts.iter().map(|c| c.to_array()).collect(),
+                    normals: g.normals.iter().map(|c| c.to_array()).collect(),
+                    faces: g.faces.clone(),
+                    width_m: g.width_m,
+                    quality: g.quality,
+                    force_closure: g.force_closure,
+                    mode: g.mode,
+                    travels: g.travels.clone(),
+                    pose: (&g.world_from_tcp).into(),
+                    object_from_tcp: (&g.object_from_tcp).into(),
+                }),
+                stages,
+                timings_ms: TimingsJson {
+                    candidates: t.candidates_secs * 1e3,
+                    ik: t.ik_secs * 1e3,
+                    transit: t.transit_secs * 1e3,
+                    transfer: t.transfer_secs * 1e3,
+                    retract: t.retract_secs * 1e3,
+                    total: t.total_secs * 1e3,
+                },
+                candidates: plan.candidates,
+                candidates_tried: plan.candidates_tried,
+                placed: Some((&plan.world_from_object_placed).into()),
+            }
+        }
+        Err(e) => PlanJson {
+            success: false,
+            error: e.to_string(),
+            error_kind: e.kind(),
+            algorithm: algorithm.to_owned(),
+            seed,
+            grasp: None,
+            stages: Vec::new(),
+            timings_ms: TimingsJson::default(),
+            candidates: 0,
+            candidates_tried: 0,
+            placed: None,
+        },
+    }
+}
+
+pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    if !(args.timeout_secs.is_finite() && args.timeout_secs > 0.0) {
+        bail!(
+            "--timeout-secs {}: must be a positive number of seconds",
+            args.timeout_secs
+        );
+    }
+    let gripper = args.gripper.as_deref().map(gripper_by_name).transpose()?;
+    let resolved = load_scene(&args.scene)?;
+    let request = TaskRequest {
+        object: args.object.clone(),
+        goal: Goal::Named(args.goal.clone()),
+        robot: args.robot.clone(),
+        gripper: gripper.map(str::to_owned),
+        mode: None,
+    };
+    let began = Instant::now();
+    let result = match args.algorithm.as_str() {
+        "analytical" => run_task(
+            &resolved,
+            &request,
+            Algorithm::Analytical,
+            args.seed,
+            args.timeout_secs,
+        ),
+        "dataset" => {
+            let object = resolved
+                .scene
+                .object_index(&args.object)
+                .with_context(|| format!("no object '{}' in the scene", args.object))?;
+            let gripper_name = match gripper {
+                Some(g) => g.to_owned(),
+                None => resolved
+                    .scene
+                    .robots
+                    .first()
+                    .and_then(|r| r.gripper.clone())
+                    .context("the scene's robot has no gripper: give --gripper")?,
+            };
+            let built = Gripper::builtin(&gripper_name).context("unknown gripper")?;
+            let dataset = match &args.dataset {
+                Some(path) => read_dataset(path, &gripper_name, &args.object)?,
+                None => dataset_for(&resolved, object, &built)?,
+            };
+            run_task(
+                &resolved,
+                &request,
+                Algorithm::Dataset(&dataset),
+                args.seed,
+                args.timeout_secs,
+            )
+        }
+        other => bail!("unknown algorithm '{other}': expected analytical or dataset"),
+    };
+    let report = plan_json(result, &resolved, &args.algorithm, args.seed);
+    if args.json {
+        serde_json::to_writer(&mut *out, &report)?;
+        writeln!(out)?;
+    } else if report.success {
+        let t = &report.timings_ms;
+        writeln!(
+            out,
+            "planned in {:.1} ms (candidates {:.1}, IK {:.1}, transit {:.1}, transfer {:.1}, retract {:.1}); {} of {} candidates tried",
+            t.total,
+            t.candidates,
+            t.ik,
+            t.transit,
+            t.transfer,
+            t.retract,
+            report.candidates_tried,
+            report.candidates
+        )?;
+        if let Some(g) = &report.grasp {
+            writeln!(
+                out,
+                "grasp: faces {:?}, width {:.4} m, quality {:.4}",
+                g.faces, g.width_m, g.quality
+            )?;
+        }
+        for s in &report.stages {
+            writeln!(
+                out,
+                "  {:>9} ({}): {} waypoints, {:.2} s",
+                s.name,
+                s.robot,
+                s.path.len(),
+                s.duration_secs
+            )?;
+        }
+    } else {
+        writeln!(
+            out,
+            "failed after {:.1} ms: {}",
+            elapsed_ms(began),
+            report.error
+        )?;
+    }
+    if !report.success && !args.json {
+        bail!("{}", report.error);
+    }
+    Ok(())
+}
+
+#[derive(Debug, Serialize)]
+struct DatasetJson {
+    grasps: usize,
+    poses: usize,
+    points_inside: usize,
+    orientations: usize,
+    time_ms: f64,
+    threads: usize,
+    out: String,
+}
+
+pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let gripper_name = gripper_by_name(&args.gripper)?;
+    let gripper = Gripper::builtin(gripper_name).context("built-in gripper")?;
+    let (loaded, _) = load_file(&args.mesh, None, &LoadOptions::default())?;
+    let options = DatasetOptions {
+        points_per_axis: args.points,
+        angle_step_rad: args.angle_step_deg.to_radians(),
+        mode: args.mode,
+        ..DatasetOptions::default()
+    };
+    let generator = Generator::new(&loaded.mesh, &gripper, options)
+        .with_context(|| args.mesh.display().to_string())?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()?;
+    let object = args.mesh.display().to_string();
+    let began = Instant::now();
+    let quiet = args.json;
+    let last_percent = std::sync::atomic::AtomicUsize::new(0);
+    let progress = |done: usize, total: usize| {
+        let percent = 100 * done / total.max(1);
+        if !quiet && percent >= last_percent.load(std::sync::atomic::Ordering::Relaxed) + 10 {
+            last_percent.store(percent, std::sync::atomic::Ordering::Relaxed);
+            eprintln!("dataset: {percent} % of {total} poses");
+        }
+    };
+    let dataset = pool.install(|| generate_parallel(&generator, gripper_name, &object, &progress));
+    let time_ms = elapsed_ms(began);
+    let text = if args.out.extension().is_some_and(|e| e == "json") {
+        serde_json::to_string_pretty(&dataset)?
+    } else {
+        dataset.to_csv()
+    };
+    std::fs::write(&args.out, text)
+        .with_context(|| format!("{}: cannot write", args.out.display()))?;
+    let report = DatasetJson {
+        grasps: dataset.grasps.len(),
+        poses: generator.pose_count(),
+        points_inside: generator.points().len(),
+        orientations: generator.orientation_count(),
+        time_ms,
+        threads: pool.current_num_threads(),
+        out: args.out.display().to_string(),
+    };
+    if args.json {
+        serde_json::to_writer(&mut *out, &report)?;
+        writeln!(out)?;
+    } else {
+        writeln!(
+            out,
+            "{} grasps of {} poses ({} points × {} orientations) in {:.0} ms on {} threads → {}",
+            report.grasps,
+            report.poses,
+            report.points_inside,
+            report.orientations,
+            report.time_ms,
+            report.threads,
+            report.out
+        )?;
+    }
+    Ok(())
+}
+
+/// min / average / max of a series (s), as the thesis's tables give them.
+#[derive(Debug, Serialize, Clone, Copy)]
+struct Spread {
+    min: f64,
+    average: f64,
+    max: f64,
+}
+
+fn spread(values: &[f64]) -> Option<Spread> {
+    if values.is_empty() {
+        return None;
+    }
+    Some(Spread {
+        min: values.iter().copied().fold(f64::INFINITY, f64::min),
+        average: values.iter().sum::<f64>() / values.len() as f64,
+        max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    })
+}
+
+#[derive(Debug, Serialize)]
+struct ExperimentRow {
+    table: &'static str,
+    scenario: &'static str,
+    algorithm: &'static str,
+    gripper: &'static str,
+    object: &'static str,
+    faces: usize,
+    /// Heap creation (candidate search) or dataset generation (s).
+    heap_secs: Option<Spread>,
+    /// Candidates in the heap (analytical) or grasps in the dataset.
+    heap_length: usize,
+    /// The task after the heap: IK and paths (s), successful runs only.
+    grasp_search_secs: Option<Spread>,
+    runs: usize,
+    successes: usize,
+    /// The first failure, if any run failed.
+    failure: Option<String>,
+}
+
+/// The thesis's objects and their grippers (tables 5.1–5.7).
+const OBJECTS: [(&str, &str); 6] = [
+    ("cube", "two_finger_adaptive"),
+    ("flashlight", "two_finger_adaptive"),
+    ("bottle", "two_finger_adaptive"),
+    ("light_bulb", "two_finger_adaptive"),
+    ("cylinder", "three_finger_parallel"),
+    ("sphere", "three_finger_parallel"),
+];
+
+/// The scenario scenes (tables 5.2/5.3, 5.4/5.5, 5.6/5.7).
+const SCENARIOS: [(&str, &str, &str, &str); 3] = [
+    ("simple", "simple.json", "5.2", "5.3"),
+    ("average (near wall)", "near_wall.json", "5.4", "5.5"),
+    ("hard (in box)", "in_box.json", "5.6", "5.7"),
+];
+
+/// The scene with its one object replaced by built-in `object` at the same place. The light
+/// bulb stands on its glass, cap up (as in an egg-crate pack), and is placed so: upright, its
+/// 2.65 cm cap is lower than the pads reach above the table's padding.
+fn with_object(base: &str, object: &str) -> anyhow::Result<ResolvedScene> {
+    let mut scene = flexgrasp_core::scene::Scene::from_json(base)?;
+    let first = scene
+        .objects
+        .first_mut()
+        .context("the scene has no object")?;
+    first.name = object.to_owned();
+    first.shape = serde_json::from_value(serde_json::json!({ "builtin": object }))?;
+    if object == "light_bulb" {
+        let height = flexgrasp_core::shapes::BuiltinObject::LightBulb
+            .mesh()
+            .bounds()
+            .1
+            .z;
+        let flipped = glam::Quat::from_rotation_x(std::f32::consts::PI);
+        first.pose.position.z += height;
+        first.pose.rotation = flipped;
+        // It is placed the way it stands.
+        for goal in scene.goals.values_mut() {
+            goal.position.z += height;
+            goal.rotation = flipped;
+        }
+    }
+    Ok(scene.resolve_builtin()?)
+}
+
+pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let runs = args.runs.max(1);
+    let folder = args.scenes.clone().unwrap_or_else(|| {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes")
+    });
+    let mut rows = Vec::new();
+    // Table 5.1: dataset generation per object.
+    let mut datasets = Vec::new();
+    for (object, gripper_name) in OBJECTS {
+        let gripper = Gripper::builtin(gripper_name).context("gripper")?;
+        let builtin = flexgrasp_core::shapes::BuiltinObject::from_file_stem(object)
+            .with_context(|| format!("built-in {object}"))?;
+        let mesh = builtin.mesh();
+        let mut times = Vec::new();
+        let mut dataset = Dataset::default();
+        for _ in 0..runs {
+            let began = Instant::now();
+            let generator = Generator::new(&mesh, &gripper, DatasetOptions::default())?;
+            dataset = generate_parallel(&generator, gripper_name, object, &|_, _| {});
+            times.push(began.elapsed().as_secs_f64());
+        }
+        rows.push(ExperimentRow {
+            table: "5.1",
+            scenario: "dataset generation",
+            algorithm: "dataset",
+            gripper: gripper_name,
+            object,
+            faces: mesh.face_count(),
+            heap_secs: spread(&times),
+            heap_length: dataset.grasps.len(),
+            grasp_search_secs: None,
+            runs,
+            successes: runs,
+            failure: None,
+        });
+        datasets.push(dataset);
+    }
+    for (scenario, file, analytical_table, dataset_table) in SCENARIOS {
+        let base = std::fs::read_to_string(folder.join(file))
+            .with_context(|| format!("{}: cannot read", folder.join(file).display()))?;
+        for (k, (object, gripper_name)) in OBJECTS.iter().enumerate() {
+            let resolved = with_object(&base, object)?;
+            let request = TaskRequest {
+                object: (*object).to_owned(),
+                goal: Goal::Named("a".into()),
+                robot: None,
+                gripper: Some((*gripper_name).to_owned()),
+                mode: None,
+            };
+            for (table, algorithm) in [(analytical_table, "analytical"), (dataset_table, "dataset")]
+            {
+                let mut heap = Vec::new();
+                let mut search = Vec::new();
+                let mut heap_length = 0;
+                let mut failure = None;
+                for run in 0..runs {
+                    let result = if algorithm == "analytical" {
+                        run_task(&resolved, &request, Algorithm::Analytical, run as u64, 30.0)
+                    } else {
+                        run_task(
+                            &resolved,
+                            &request,
+                            Algorithm::Dataset(&datasets[k]),
+                            run as u64,
+                            30.0,
+                        )
+                    };
+                    match result {
+                        Ok(plan) => {
+                            heap.push(plan.timings.candidates_secs);
+                            search.push(plan.timings.total_secs - plan.timings.candidates_secs);
+                            heap_length = plan.candidates;
+                        }
+                        Err(e) => {
+                            failure.get_or_insert_with(|| e.to_string());
+                        }
+                    }
+                }
+                rows.push(ExperimentRow {
+                    table,
+                    scenario,
+                    algorithm,
+                    gripper: gripper_name,
+                    object,
+                    faces: resolved.object_meshes[0].face_count(),
+                    heap_secs: if algorithm == "analytical" {
+                        spread(&heap)
+                    } else {
+                        None
+                    },
+                    heap_length,
+                    grasp_search_secs: spread(&search),
+                    runs,
+                    successes: search.len(),
+                    failure,
+                });
+            }
+        }
+    }
+    if args.json {
+        serde_json::to_writer(
+            &mut *out,
+            &serde_json::json!({ "experiment": "thesis", "runs": runs, "rows": rows }),
+        )?;
+        writeln!(out)?;
+    }
+    if args.markdown || !args.json {
+        write_markdown(&rows, out)?;
+    }
+    Ok(())
+}
+
+fn write_markdown(rows: &[ExperimentRow], out: &mut dyn Write) -> anyhow::Result<()> {
+    let cell = |s: Option<Spread>| {
+        s.map_or_else(
+            || "— | — | —".to_owned(),
+            |s| format!("{:.4} | {:.4} | {:.4}", s.min, s.average, s.max),
+        )
+    };
+    let mut tables: Vec<&str> = Vec::new();
+    for r in rows {
+        if !tables.contains(&r.table) {
+            tables.push(r.table);
+        }
+    }
+    for table in tables {
+        let mine: Vec<&ExperimentRow> = rows.iter().filter(|r| r.table == table).collect();
+        let Some(first) = mine.first() else { continue };
+        writeln!(
+            out,
+            "\n### Table {table}: {} — {} ({} runs)\n",
+            first.algorithm, first.scenario, first.runs
+        )?;
+        if table == "5.1" {
+            writeln!(
+                out,
+                "| object | gripper | faces | min [s] | average [s] | max [s] | valid grasps |"
+            )?;
+            writeln!(out, "|---|---|---|---|---|---|---|")?;
+            for r in &mine {
+                writeln!(
+                    out,
+                    "| {} | {} | {} | {} | {} |",
+                    r.object,
+                    r.gripper,
+                    r.faces,
+                    cell(r.heap_secs),
+                    r.heap_length
+                )?;
+            }
+        } else {
+            writeln!(
+                out,
+                "| object | gripper | faces | heap min [s] | heap average [s] | heap max [s] | heap length | search min [s] | search average [s] | search max [s] | solved |"
+            )?;
+            writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|")?;
+            for r in &mine {
+                writeln!(
+                    out,
+                    "| {} | {} | {} | {} | {} | {} | {}/{} |",
+                    r.object,
+                    r.gripper,
+                    r.faces,
+                    cell(r.heap_secs),
+                    r.heap_length,
+                    cell(r.grasp_search_secs),
+                    r.successes,
+                    r.runs
+                )?;
+            }
+            for r in mine.iter().filter(|r| r.failure.is_some()) {
+                writeln!(
+                    out,
+                    "\n{} failed: {}",
+                    r.object,
+                    r.failure.as_deref().unwrap_or("")
+                )?;
+            }
+        }
+    }
+    // Table 6.1: heap lengths of the simple scenario.
+    writeln!(
+        out,
+        "\n### Table 6.1: heap length\n\n| object | heap length |\n|---|---|"
+    )?;
+    for r in rows.iter().filter(|r| r.table == "5.2") {
+        writeln!(out, "| {} | {} |", r.object, r.heap_length)?;
+    }
+    Ok(())
+}
