@@ -48,6 +48,9 @@
 pub mod app;
 pub mod controls;
 pub mod objects;
+pub mod planner;
+pub mod scene_view;
+pub mod scenes;
 #[cfg(target_arch = "wasm32")]
 pub mod viewer;
 #[cfg(target_arch = "wasm32")]

@@ -1,0 +1,343 @@
+//! The page's task choices: the built-in scenes (embedded from `assets/scenes/`), grippers,
+//! algorithms and goals, and the page's mesh as plain data that crosses the worker boundary.
+//!
+//! Everything here is platform-free and serialisable; it builds the [`ResolvedScene`] that both
+//! the page (for drawing) and the planning worker (for planning) use, with the object the user
+//! chose (and painted) in place of the scene's own.
+
+use flexgrasp_core::mesh::{Rgba, TriangleMesh};
+use flexgrasp_core::scene::{ResolvedScene, Scene};
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// A built-in scene of the "Scene" list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SceneKey {
+    /// Thesis 5.2.1: a cube on a table.
+    #[default]
+    Simple,
+    /// Thesis 5.2.2: a bottle next to a wall.
+    NearWall,
+    /// Thesis 5.2.3: a cylinder in an open box.
+    InBox,
+    /// Stacking cubes (the scene file is not in the repository yet: the option is disabled).
+    BuildStructure,
+    /// Thesis 5.5: two arms and conveyors.
+    IndustryLine,
+}
+
+impl SceneKey {
+    /// Every scene, in the order of the page's list.
+    pub const ALL: [SceneKey; 5] = [
+        SceneKey::Simple,
+        SceneKey::NearWall,
+        SceneKey::InBox,
+        SceneKey::BuildStructure,
+        SceneKey::IndustryLine,
+    ];
+
+    /// The name in the URL and the option value.
+    pub fn name(self) -> &'static str {
+        match self {
+            SceneKey::Simple => "simple",
+            SceneKey::NearWall => "near_wall",
+            SceneKey::InBox => "in_box",
+            SceneKey::BuildStructure => "build_structure",
+            SceneKey::IndustryLine => "industry_line",
+        }
+    }
+
+    /// The label in the list.
+    pub fn label(self) -> &'static str {
+        match self {
+            SceneKey::Simple => "Simple",
+            SceneKey::NearWall => "Near wall",
+            SceneKey::InBox => "In box",
+            SceneKey::BuildStructure => "Build structure",
+            SceneKey::IndustryLine => "Industry line",
+        }
+    }
+
+    /// The scene called `name`.
+    pub fn from_name(name: &str) -> Option<SceneKey> {
+        Self::ALL.into_iter().find(|key| key.name() == name)
+    }
+
+    /// The scene's JSON, if the repository has it.
+    pub fn json(self) -> Option<&'static str> {
+        Some(match self {
+            SceneKey::Simple => include_str!("../../../assets/scenes/simple.json"),
+            SceneKey::NearWall => include_str!("../../../assets/scenes/near_wall.json"),
+            SceneKey::InBox => include_str!("../../../assets/scenes/in_box.json"),
+            SceneKey::IndustryLine => include_str!("../../../assets/scenes/industry_line.json"),
+            SceneKey::BuildStructure => return None,
+        })
+    }
+
+    /// Whether the page can plan in it.
+    pub fn available(self) -> bool {
+        self.json().is_some()
+    }
+
+    /// The scene, parsed and resolved with its own objects.
+    pub fn resolve(self) -> Result<ResolvedScene, String> {
+        let json = self
+            .json()
+            .ok_or_else(|| format!("the {} scene is not available yet", self.label()))?;
+        Scene::from_json(json)
+            .and_then(|scene| scene.resolve_builtin())
+            .map_err(|error| format!("the {} scene cannot be read: {error}", self.label()))
+    }
+}
+
+/// A built-in gripper of the "Gripper" list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperKey {
+    /// The two-finger adaptive gripper.
+    #[default]
+    TwoFingerAdaptive,
+    /// The Festo-like three-finger parallel gripper.
+    ThreeFingerParallel,
+    /// The Robotiq three-finger gripper (basic and pinch modes).
+    RobotiqThreeFinger,
+}
+
+impl GripperKey {
+    /// Every gripper, in the order of the page's list.
+    pub const ALL: [GripperKey; 3] = [
+        GripperKey::TwoFingerAdaptive,
+        GripperKey::ThreeFingerParallel,
+        GripperKey::RobotiqThreeFinger,
+    ];
+
+    /// The core's built-in name (also the URL and option value).
+    pub fn name(self) -> &'static str {
+        match self {
+            GripperKey::TwoFingerAdaptive => "two_finger_adaptive",
+            GripperKey::ThreeFingerParallel => "three_finger_parallel",
+            GripperKey::RobotiqThreeFinger => "robotiq_three_finger",
+        }
+    }
+
+    /// The label in the list.
+    pub fn label(self) -> &'static str {
+        match self {
+            GripperKey::TwoFingerAdaptive => "Two-finger adaptive",
+            GripperKey::ThreeFingerParallel => "Three-finger parallel",
+            GripperKey::RobotiqThreeFinger => "Robotiq three-finger",
+        }
+    }
+
+    /// The gripper called `name`.
+    pub fn from_name(name: &str) -> Option<GripperKey> {
+        Self::ALL.into_iter().find(|key| key.name() == name)
+    }
+}
+
+/// The grasp planner of the "Algorithm" list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AlgorithmKey {
+    /// Face pairs and triples of the mesh (thesis 4.3).
+    #[default]
+    Analytical,
+    /// A grasp dataset generated for the object and gripper (thesis 4.2).
+    Dataset,
+}
+
+impl AlgorithmKey {
+    /// Both, in the order of the page's list.
+    pub const ALL: [AlgorithmKey; 2] = [AlgorithmKey::Analytical, AlgorithmKey::Dataset];
+
+    /// The CLI's name (also the URL and option value).
+    pub fn name(self) -> &'static str {
+        match self {
+            AlgorithmKey::Analytical => "analytical",
+            AlgorithmKey::Dataset => "dataset",
+        }
+    }
+
+    /// The label in the list.
+    pub fn label(self) -> &'static str {
+        match self {
+            AlgorithmKey::Analytical => "Analytical",
+            AlgorithmKey::Dataset => "Dataset",
+        }
+    }
+
+    /// The algorithm called `name`.
+    pub fn from_name(name: &str) -> Option<AlgorithmKey> {
+        Self::ALL.into_iter().find(|key| key.name() == name)
+    }
+}
+
+/// Where the object goes: a named goal of the scene or a point clicked on the table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalChoice {
+    /// A scene goal, `a` … `d`.
+    Named(String),
+    /// A custom goal: the object's base at this point (m, world), upright.
+    Custom([f64; 3]),
+}
+
+impl Default for GoalChoice {
+    fn default() -> Self {
+        GoalChoice::Named("a".to_owned())
+    }
+}
+
+impl GoalChoice {
+    /// `a` … `d`, or `custom`.
+    pub fn label(&self) -> String {
+        match self {
+            GoalChoice::Named(name) => name.clone(),
+            GoalChoice::Custom(_) => "custom".to_owned(),
+        }
+    }
+}
+
+/// The named goals the page offers.
+pub const GOAL_NAMES: [&str; 4] = ["a", "b", "c", "d"];
+
+/// A triangle mesh as flat arrays (what crosses the worker boundary).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct MeshData {
+    /// x, y, z per vertex (m).
+    pub positions: Vec<f32>,
+    /// Three vertex indices per face.
+    pub triangles: Vec<u32>,
+    /// r, g, b, a per face.
+    pub colors: Vec<f32>,
+    /// Per face: forbidden (painted red).
+    pub forbidden: Vec<bool>,
+}
+
+impl MeshData {
+    /// The arrays of `mesh`.
+    pub fn from_mesh(mesh: &TriangleMesh) -> MeshData {
+        MeshData {
+            positions: mesh.positions().iter().flat_map(|p| p.to_array()).collect(),
+            triangles: mesh.triangles().iter().flatten().copied().collect(),
+            colors: mesh.colors().iter().flat_map(|c| c.0).collect(),
+            forbidden: mesh.forbidden().to_vec(),
+        }
+    }
+
+    /// The mesh again; arrays of the wrong length, indices out of range or coordinates that are
+    /// not finite are refused with a reason (never a panic).
+    pub fn to_mesh(&self) -> Result<TriangleMesh, String> {
+        let faces = self.forbidden.len();
+        if self.positions.len() % 3 != 0
+            || self.triangles.len() != 3 * faces
+            || self.colors.len() != 4 * faces
+        {
+            return Err("the mesh arrays have inconsistent lengths".to_owned());
+        }
+        if faces == 0 {
+            return Err("the mesh has no faces".to_owned());
+        }
+        if self.positions.iter().any(|v| !v.is_finite()) {
+            return Err("the mesh has coordinates that are not finite".to_owned());
+        }
+        let vertices = self.positions.len() / 3;
+        if self.triangles.iter().any(|&i| i as usize >= vertices) {
+            return Err("the mesh has a vertex index out of range".to_owned());
+        }
+        let positions = self
+            .positions
+            .chunks_exact(3)
+            .map(|p| Vec3::new(p[0], p[1], p[2]))
+            .collect();
+        let triangles = self
+            .triangles
+            .chunks_exact(3)
+            .map(|t| [t[0], t[1], t[2]])
+            .collect();
+        let colors = self
+            .colors
+            .chunks_exact(4)
+            .map(|c| Rgba([c[0], c[1], c[2], c[3]]))
+            .collect();
+        Ok(TriangleMesh::from_clean_parts(
+            positions,
+            triangles,
+            colors,
+            self.forbidden.clone(),
+        ))
+    }
+}
+
+/// `mesh` moved so that it rests on z = 0 with its footprint centred on the origin (how scene
+/// objects stand on their pose); meshes already standing so (the built-ins) are returned as
+/// they are, bit for bit.
+pub fn standing(mesh: TriangleMesh) -> TriangleMesh {
+    let (min, max) = mesh.bounds();
+    let offset = Vec3::new(-0.5 * (min.x + max.x), -0.5 * (min.y + max.y), -min.z);
+    if offset.abs().max_element() < 1e-4 {
+        return mesh;
+    }
+    let (positions, triangles, colors, forbidden) = mesh.into_parts();
+    let positions = positions.into_iter().map(|p| p + offset).collect();
+    TriangleMesh::from_clean_parts(positions, triangles, colors, forbidden)
+}
+
+/// `resolved` with its first object replaced by `mesh` (standing on the object's pose).
+pub fn with_object(mut resolved: ResolvedScene, mesh: TriangleMesh) -> ResolvedScene {
+    if let Some(first) = resolved.object_meshes.first_mut() {
+        *first = standing(mesh);
+    }
+    resolved
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_available_scene_resolves_with_an_object_and_goals_a_to_d() {
+        for key in SceneKey::ALL {
+            if !key.available() {
+                continue;
+            }
+            let resolved = key.resolve().expect("resolves");
+            assert!(!resolved.object_meshes.is_empty(), "{key:?}");
+            for goal in GOAL_NAMES {
+                assert!(resolved.scene.goals.contains_key(goal), "{key:?} {goal}");
+            }
+            assert_eq!(SceneKey::from_name(key.name()), Some(key));
+        }
+    }
+
+    #[test]
+    fn mesh_data_round_trips_and_refuses_bad_arrays() {
+        let mesh = flexgrasp_core::shapes::BuiltinObject::Bottle.mesh();
+        let data = MeshData::from_mesh(&mesh);
+        let back = data.to_mesh().expect("valid");
+        assert_eq!(back.positions(), mesh.positions());
+        assert_eq!(back.forbidden(), mesh.forbidden());
+        let mut bad = data.clone();
+        bad.triangles[0] = u32::MAX;
+        assert!(bad.to_mesh().is_err());
+        let mut bad = data.clone();
+        bad.positions[1] = f32::NAN;
+        assert!(bad.to_mesh().is_err());
+        let mut bad = data;
+        bad.colors.pop();
+        assert!(bad.to_mesh().is_err());
+        assert!(MeshData::default().to_mesh().is_err());
+    }
+
+    #[test]
+    fn built_in_objects_already_stand_and_others_are_moved_onto_the_pose() {
+        let cube = flexgrasp_core::shapes::BuiltinObject::Cube.mesh();
+        assert_eq!(standing(cube.clone()).positions(), cube.positions());
+        let lifted = cube.transformed(&flexgrasp_core::math::Pose::from_position(Vec3::new(
+            0.3, -0.2, 0.5,
+        )));
+        let (min, max) = standing(lifted).bounds();
+        assert!(min.z.abs() < 1e-6 && (min.x + max.x).abs() < 1e-6);
+    }
+}
