@@ -41,12 +41,17 @@ pub struct PlanArgs {
     /// The scene (JSON or Klamp't XML).
     #[arg(long, value_name = "S.json")]
     pub scene: PathBuf,
-    /// The object to move (its name in the scene).
+    /// The object to move (its name in the scene); several, comma-separated, for a sequence
+    /// (e.g. cube1,cube2,cube3 to build a tower).
     #[arg(long)]
     pub object: String,
-    /// The goal (its name in the scene, e.g. a).
+    /// The goal (its name in the scene, e.g. a); one per object.
     #[arg(long)]
     pub goal: String,
+    /// Stacking: the held object may touch the other objects (object-object collisions off,
+    /// as the thesis did while building a structure).
+    #[arg(long)]
+    pub stack: bool,
     /// The gripper (two-finger, three-finger, robotiq; default: the scene robot's).
     #[arg(long)]
     pub gripper: Option<String>,
@@ -108,6 +113,9 @@ pub struct ExperimentArgs {
     /// Folder of the scenes (default: the repository's assets/scenes).
     #[arg(long)]
     pub scenes: Option<PathBuf>,
+    /// Dataset grid points per axis (default 7, as `flexgrasp dataset`).
+    #[arg(long, default_value_t = 7)]
+    pub dataset_points: usize,
     /// Print the tables as Markdown.
     #[arg(long)]
     pub markdown: bool,
@@ -188,6 +196,18 @@ struct PlanJson {
     candidates_tried: usize,
     /// Where the object ends.
     placed: Option<PoseJson>,
+    /// The second robot's grasp in a handover.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    taker_grasp: Option<GraspJson>,
+}
+
+#[derive(Debug, Serialize)]
+struct SequenceJson {
+    success: bool,
+    error: String,
+    error_kind: &'static str,
+    tasks: Vec<PlanJson>,
+    timings_ms: TimingsJson,
 }
 
 /// A dataset read from `path` (CSV or JSON by extension).
@@ -260,6 +280,66 @@ fn run_task(
     plan_task(resolved, request, algorithm, &options, &budget)
 }
 
+fn grasp_json(g: &flexgrasp_core::task::ChosenGrasp) -> GraspJson {
+    GraspJson {
+        contacts: g.contacts.iter().map(|c| c.to_array()).collect(),
+        normals: g.normals.iter().map(|c| c.to_array()).collect(),
+        faces: g.faces.clone(),
+        width_m: g.width_m,
+        quality: g.quality,
+        force_closure: g.force_closure,
+        mode: g.mode,
+        travels: g.travels.clone(),
+        pose: (&g.world_from_tcp).into(),
+        object_from_tcp: (&g.object_from_tcp).into(),
+    }
+}
+
+/// The stages as JSON, each with its playback duration.
+fn stages_json(
+    stages: &[flexgrasp_core::planning::pick_place::Stage],
+    resolved: &ResolvedScene,
+) -> Vec<StageJson> {
+    let robots = &resolved.scene.robots;
+    stages
+        .iter()
+        .map(|s| {
+            let model = robots.iter().position(|r| r.name == s.robot).and_then(|i| {
+                flexgrasp_core::collision::CollisionRobot::from_scene(&resolved.scene, i).ok()
+            });
+            let duration_secs = model
+                .and_then(|r| Trajectory::for_robot(&s.path, &r.model, 1.0).ok())
+                .map_or(0.0, |t| t.duration_secs());
+            StageJson {
+                name: s.name,
+                robot: s.robot.clone(),
+                path: s.path.clone(),
+                gripper: s.gripper_end.clone(),
+                gripper_start: s.gripper_start.clone(),
+                holding: s.holding,
+                duration_secs,
+            }
+        })
+        .collect()
+}
+
+fn failed_json(error: &TaskError, algorithm: &str, seed: u64) -> PlanJson {
+    PlanJson {
+        success: false,
+        error: error.to_string(),
+        error_kind: error.kind(),
+        algorithm: algorithm.to_owned(),
+        seed,
+        grasp: None,
+        stages: Vec::new(),
+        timings_ms: TimingsJson::default(),
+        candidates: 0,
+        candidates_tried: 0,
+        placed: None,
+        taker_grasp: None,
+    }
+}
+
 fn plan_json(
     result: Result<TaskPlan, TaskError>,
     resolved: &ResolvedScene,
@@ -268,30 +348,6 @@ fn plan_json(
 ) -> PlanJson {
     match result {
         Ok(plan) => {
-            let robots = &resolved.scene.robots;
-            let stages = plan
-                .stages
-                .iter()
-                .map(|s| {
-                    let model = robots.iter().position(|r| r.name == s.robot).and_then(|i| {
-                        flexgrasp_core::collision::CollisionRobot::from_scene(&resolved.scene, i)
-                            .ok()
-                    });
-                    let duration_secs = model
-                        .and_then(|r| Trajectory::for_robot(&s.path, &r.model, 1.0).ok())
-                        .map_or(0.0, |t| t.duration_secs());
-                    StageJson {
-                        name: s.name,
-                        robot: s.robot.clone(),
-                        path: s.path.clone(),
-                        gripper: s.gripper_end.clone(),
-                        gripper_start: s.gripper_start.clone(),
-                        holding: s.holding,
-                        duration_secs,
-                    }
-                })
-                .collect();
-            let g = &plan.grasp;
             let t = &plan.timings;
             PlanJson {
                 success: true,
@@ -299,19 +355,8 @@ fn plan_json(
                 error_kind: "",
                 algorithm: algorithm.to_owned(),
                 seed,
-                grasp: Some(GraspJson {
-                    contacts: g.contacts.iter().map(|c| c.to_array()).collect(),
-                    normals: g.normals.iter().map(|c| c.to_array()).collect(),
-                    faces: g.faces.clone(),
-                    width_m: g.width_m,
-                    quality: g.quality,
-                    force_closure: g.force_closure,
-                    mode: g.mode,
-                    travels: g.travels.clone(),
-                    pose: (&g.world_from_tcp).into(),
-                    object_from_tcp: (&g.object_from_tcp).into(),
-                }),
-                stages,
+                grasp: Some(grasp_json(&plan.grasp)),
+                stages: stages_json(&plan.stages, resolved),
                 timings_ms: TimingsJson {
                     candidates: t.candidates_secs * 1e3,
                     ik: t.ik_secs * 1e3,
@@ -323,22 +368,76 @@ fn plan_json(
                 candidates: plan.candidates,
                 candidates_tried: plan.candidates_tried,
                 placed: Some((&plan.world_from_object_placed).into()),
+                taker_grasp: None,
             }
         }
-        Err(e) => PlanJson {
-            success: false,
-            error: e.to_string(),
-            error_kind: e.kind(),
-            algorithm: algorithm.to_owned(),
-            seed,
-            grasp: None,
-            stages: Vec::new(),
-            timings_ms: TimingsJson::default(),
-            candidates: 0,
-            candidates_tried: 0,
-            placed: None,
-        },
+        Err(e) => failed_json(&e, algorithm, seed),
     }
+}
+
+/// The dataset `plan --algorithm dataset` uses for `object`.
+fn plan_dataset(
+    args: &PlanArgs,
+    resolved: &ResolvedScene,
+    object: &str,
+    gripper: Option<&str>,
+) -> anyhow::Result<Dataset> {
+    let index = resolved
+        .scene
+        .object_index(object)
+        .with_context(|| format!("no object '{object}' in the scene"))?;
+    let gripper_name = match gripper {
+        Some(g) => g.to_owned(),
+        None => resolved
+            .scene
+            .robots
+            .first()
+            .and_then(|r| r.gripper.clone())
+            .context("the scene's robot has no gripper: give --gripper")?,
+    };
+    let built = Gripper::builtin(&gripper_name).context("unknown gripper")?;
+    match &args.dataset {
+        Some(path) => read_dataset(path, &gripper_name, object),
+        None => dataset_for(resolved, index, &built),
+    }
+}
+
+fn print_plan(report: &PlanJson, out: &mut dyn Write) -> anyhow::Result<()> {
+    if !report.success {
+        writeln!(out, "failed: {}", report.error)?;
+        return Ok(());
+    }
+    let t = &report.timings_ms;
+    writeln!(
+        out,
+        "planned in {:.1} ms (candidates {:.1}, IK {:.1}, transit {:.1}, transfer {:.1}, retract {:.1}); {} of {} candidates tried",
+        t.total,
+        t.candidates,
+        t.ik,
+        t.transit,
+        t.transfer,
+        t.retract,
+        report.candidates_tried,
+        report.candidates
+    )?;
+    if let Some(g) = &report.grasp {
+        writeln!(
+            out,
+            "grasp: faces {:?}, width {:.4} m, quality {:.4}",
+            g.faces, g.width_m, g.quality
+        )?;
+    }
+    for s in &report.stages {
+        writeln!(
+            out,
+            "  {:>9} ({}): {} waypoints, {:.2} s",
+            s.name,
+            s.robot,
+            s.path.len(),
+            s.duration_secs
+        )?;
+    }
+    Ok(())
 }
 
 pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<()> {
@@ -348,97 +447,160 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             args.timeout_secs
         );
     }
+    if !matches!(args.algorithm.as_str(), "analytical" | "dataset") {
+        bail!(
+            "unknown algorithm '{}': expected analytical or dataset",
+            args.algorithm
+        );
+    }
     let gripper = args.gripper.as_deref().map(gripper_by_name).transpose()?;
     let resolved = load_scene(&args.scene)?;
-    let request = TaskRequest {
-        object: args.object.clone(),
-        goal: Goal::Named(args.goal.clone()),
-        robot: args.robot.clone(),
-        gripper: gripper.map(str::to_owned),
-        mode: None,
-    };
+    let objects: Vec<&str> = args.object.split(',').map(str::trim).collect();
+    let goals: Vec<&str> = args.goal.split(',').map(str::trim).collect();
+    if objects.len() != goals.len() {
+        bail!(
+            "{} objects but {} goals: give one goal per object",
+            objects.len(),
+            goals.len()
+        );
+    }
+    let mut options = TaskOptions::default();
+    options.pick_place.seed = args.seed;
+    if args.stack {
+        options.collision.filter.object_object = false;
+    }
     let began = Instant::now();
-    let result = match args.algorithm.as_str() {
-        "analytical" => run_task(
-            &resolved,
-            &request,
-            Algorithm::Analytical,
-            args.seed,
-            args.timeout_secs,
-        ),
-        "dataset" => {
-            let object = resolved
-                .scene
-                .object_index(&args.object)
-                .with_context(|| format!("no object '{}' in the scene", args.object))?;
-            let gripper_name = match gripper {
-                Some(g) => g.to_owned(),
-                None => resolved
-                    .scene
-                    .robots
-                    .first()
-                    .and_then(|r| r.gripper.clone())
-                    .context("the scene's robot has no gripper: give --gripper")?,
-            };
-            let built = Gripper::builtin(&gripper_name).context("unknown gripper")?;
-            let dataset = match &args.dataset {
-                Some(path) => read_dataset(path, &gripper_name, &args.object)?,
-                None => dataset_for(&resolved, object, &built)?,
-            };
-            run_task(
-                &resolved,
-                &request,
-                Algorithm::Dataset(&dataset),
-                args.seed,
-                args.timeout_secs,
-            )
-        }
-        other => bail!("unknown algorithm '{other}': expected analytical or dataset"),
+    let clock = move || began.elapsed().as_secs_f64();
+    let budget = Budget::timed(args.timeout_secs, &clock);
+    let scene = &resolved.scene;
+    let handover = objects.len() == 1
+        && args.robot.is_none()
+        && scene.robots.len() >= 2
+        && scene.goals.contains_key("handover");
+    let dataset = if args.algorithm == "dataset" {
+        Some(plan_dataset(args, &resolved, objects[0], gripper)?)
+    } else {
+        None
     };
-    let report = plan_json(result, &resolved, &args.algorithm, args.seed);
+    let algorithm = match &dataset {
+        Some(d) => Algorithm::Dataset(d),
+        None => Algorithm::Analytical,
+    };
+    if handover {
+        if dataset.is_some() {
+            bail!("the handover plans with the analytical algorithm only");
+        }
+        let result = flexgrasp_core::task::plan_handover_task(
+            &resolved,
+            objects[0],
+            &Goal::Named(goals[0].to_owned()),
+            0,
+            1,
+            &options,
+            &budget,
+        );
+        let report = match result {
+            Ok(plan) => PlanJson {
+                success: true,
+                error: String::new(),
+                error_kind: "",
+                algorithm: args.algorithm.clone(),
+                seed: args.seed,
+                grasp: Some(grasp_json(&plan.giver_grasp)),
+                stages: stages_json(&plan.stages, &resolved),
+                timings_ms: TimingsJson {
+                    total: plan.total_secs * 1e3,
+                    ..TimingsJson::default()
+                },
+                candidates: plan.pairs_tried,
+                candidates_tried: plan.pairs_tried,
+                placed: None,
+                taker_grasp: Some(grasp_json(&plan.taker_grasp)),
+            },
+            Err(e) => failed_json(&e, &args.algorithm, args.seed),
+        };
+        return finish(args.json, &report, out, |r, o| print_plan(r, o));
+    }
+    let requests: Vec<TaskRequest> = objects
+        .iter()
+        .zip(&goals)
+        .map(|(o, g)| TaskRequest {
+            object: (*o).to_owned(),
+            goal: Goal::Named((*g).to_owned()),
+            robot: args.robot.clone(),
+            gripper: gripper.map(str::to_owned),
+            mode: None,
+        })
+        .collect();
+    if requests.len() == 1 {
+        let result = plan_task(&resolved, &requests[0], algorithm, &options, &budget);
+        let report = plan_json(result, &resolved, &args.algorithm, args.seed);
+        return finish(args.json, &report, out, |r, o| print_plan(r, o));
+    }
+    let result =
+        flexgrasp_core::task::plan_sequence(&resolved, &requests, algorithm, &options, &budget);
+    let total = began.elapsed().as_secs_f64() * 1e3;
+    let report = match result {
+        Ok(plans) => SequenceJson {
+            success: true,
+            error: String::new(),
+            error_kind: "",
+            tasks: plans
+                .into_iter()
+                .map(|p| plan_json(Ok(p), &resolved, &args.algorithm, args.seed))
+                .collect(),
+            timings_ms: TimingsJson {
+                total,
+                ..TimingsJson::default()
+            },
+        },
+        Err(e) => SequenceJson {
+            success: false,
+            error: e.to_string(),
+            error_kind: e.error.kind(),
+            tasks: e
+                .planned
+                .iter()
+                .cloned()
+                .map(|p| plan_json(Ok(p), &resolved, &args.algorithm, args.seed))
+                .collect(),
+            timings_ms: TimingsJson {
+                total,
+                ..TimingsJson::default()
+            },
+        },
+    };
+    let success = report.success;
+    let error = report.error.clone();
     if args.json {
         serde_json::to_writer(&mut *out, &report)?;
         writeln!(out)?;
-    } else if report.success {
-        let t = &report.timings_ms;
-        writeln!(
-            out,
-            "planned in {:.1} ms (candidates {:.1}, IK {:.1}, transit {:.1}, transfer {:.1}, retract {:.1}); {} of {} candidates tried",
-            t.total,
-            t.candidates,
-            t.ik,
-            t.transit,
-            t.transfer,
-            t.retract,
-            report.candidates_tried,
-            report.candidates
-        )?;
-        if let Some(g) = &report.grasp {
-            writeln!(
-                out,
-                "grasp: faces {:?}, width {:.4} m, quality {:.4}",
-                g.faces, g.width_m, g.quality
-            )?;
-        }
-        for s in &report.stages {
-            writeln!(
-                out,
-                "  {:>9} ({}): {} waypoints, {:.2} s",
-                s.name,
-                s.robot,
-                s.path.len(),
-                s.duration_secs
-            )?;
-        }
     } else {
-        writeln!(
-            out,
-            "failed after {:.1} ms: {}",
-            elapsed_ms(began),
-            report.error
-        )?;
+        for (k, task) in report.tasks.iter().enumerate() {
+            writeln!(out, "task {k}:")?;
+            print_plan(task, out)?;
+        }
+        if !success {
+            bail!("{error}");
+        }
     }
-    if !report.success && !args.json {
+    Ok(())
+}
+
+/// Prints `report` (JSON, or text through `text`); a failure is an error in text mode.
+fn finish(
+    json: bool,
+    report: &PlanJson,
+    out: &mut dyn Write,
+    text: impl Fn(&PlanJson, &mut dyn Write) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    if json {
+        serde_json::to_writer(&mut *out, report)?;
+        writeln!(out)?;
+        return Ok(());
+    }
+    text(report, out)?;
+    if !report.success {
         bail!("{}", report.error);
     }
     Ok(())
@@ -620,7 +782,11 @@ pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyh
         let mut dataset = Dataset::default();
         for _ in 0..runs {
             let began = Instant::now();
-            let generator = Generator::new(&mesh, &gripper, DatasetOptions::default())?;
+            let options = DatasetOptions {
+                points_per_axis: args.dataset_points,
+                ..DatasetOptions::default()
+            };
+            let generator = Generator::new(&mesh, &gripper, options)?;
             dataset = generate_parallel(&generator, gripper_name, object, &|_, _| {});
             times.push(began.elapsed().as_secs_f64());
         }

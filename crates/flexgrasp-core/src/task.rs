@@ -69,7 +69,7 @@ pub struct TaskRequest {
 pub struct TaskOptions {
     /// Collision settings.
     pub collision: CollisionOptions,
-    /// Candidate search settings (default: by the mode's finger count).
+    /// Candidate search settings (default: by the mode's finger count, every candidate kept).
     pub grasp: Option<GraspOptions>,
     /// Rotations tried about a pair's contact line.
     pub rotation_steps: usize,
@@ -206,11 +206,13 @@ pub enum TaskError {
     EmptyDataset(String),
     /// Every grasp was tried and failed.
     #[error(
-        "no grasp could be executed: {tried} tried ({closing} did not close on the object or put a pad on a red face, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
+        "no grasp could be executed: {tried} tried ({beyond_reach} beyond the arm's reach, {closing} did not close on the object or came near a red face, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
     )]
     AllFailed {
         /// Grasps (TCP poses) considered.
         tried: usize,
+        /// Dropped because the arm's wrist could not get there.
+        beyond_reach: usize,
         /// Failing the closing model or touching red faces.
         closing: usize,
         /// Approaching from below.
@@ -357,9 +359,12 @@ pub fn plan_task(
                     .modes
                     .get(mode)
                     .map_or(2, |m| m.fingers.len());
-                let grasp_options = options
-                    .grasp
-                    .unwrap_or_else(|| GraspOptions::for_fingers(fingers));
+                let grasp_options = options.grasp.unwrap_or_else(|| GraspOptions {
+                    // Every candidate: the best by quality are not always the ones the arm
+                    // can reach (a sphere's best triples lie in tilted planes).
+                    max_candidates: None,
+                    ..GraspOptions::for_fingers(fingers)
+                });
                 match find_candidates(&grasp_mesh, &gripper, mode, &grasp_options) {
                     Ok(c) => found.extend(c.candidates.into_iter().map(|c| (mode, c))),
                     Err(e) => {
@@ -469,7 +474,9 @@ pub fn plan_task(
     // within the shoulder-to-wrist length of the shoulder (the second moving joint's origin);
     // grasps beyond it are dropped without IK, those near the limit tried last.
     let reach = Reach::of(&world, &gripper);
+    let before_reach = attempts.len();
     attempts.retain(|(world_from_tcp, _)| reach.ratio(world_from_tcp) <= 1.0);
+    let beyond_reach = before_reach - attempts.len();
     attempts.sort_by_key(|(world_from_tcp, _)| {
         (
             usize::from(reach.ratio(world_from_tcp) > 0.9),
@@ -611,7 +618,8 @@ pub fn plan_task(
         .map(|(stage, n)| format!(", {n} failed at {stage}"))
         .collect();
     Err(TaskError::AllFailed {
-        tried: tried + closing + below,
+        tried: tried + closing + below + beyond_reach,
+        beyond_reach,
         closing,
         below,
         ik,
@@ -762,6 +770,337 @@ pub fn placed_pose(plan: &TaskPlan) -> Pose {
     pose_from_affine(&plan.world_from_object_placed)
 }
 
+/// A task of a sequence that failed, and which.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("task {index} ({object} to {goal}): {error}")]
+pub struct SequenceError {
+    /// The failing task's position in the sequence (0-based).
+    pub index: usize,
+    /// Its object.
+    pub object: String,
+    /// Its goal, in words.
+    pub goal: String,
+    /// Why it failed.
+    pub error: TaskError,
+    /// The tasks planned before it.
+    pub planned: Vec<TaskPlan>,
+}
+
+/// Plans `requests` one after the other (thesis 5.4, building a structure): each task starts
+/// where the last one left the world — every object placed so far stands where it was put — and
+/// the robot starts each at home. `options.collision.filter.object_object` decides whether the
+/// held object may touch the others (off while stacking).
+pub fn plan_sequence(
+    resolved: &ResolvedScene,
+    requests: &[TaskRequest],
+    algorithm: Algorithm<'_>,
+    options: &TaskOptions,
+    budget: &Budget<'_>,
+) -> Result<Vec<TaskPlan>, Box<SequenceError>> {
+    let mut current = resolved.clone();
+    let mut plans: Vec<TaskPlan> = Vec::with_capacity(requests.len());
+    for (index, request) in requests.iter().enumerate() {
+        let mut options = options.clone();
+        options.pick_place.seed = options.pick_place.seed.wrapping_add(1000 * index as u64);
+        match plan_task(&current, request, algorithm, &options, budget) {
+            Ok(plan) => {
+                current.scene.objects[plan.object].pose = placed_pose(&plan);
+                plans.push(plan);
+            }
+            Err(error) => {
+                return Err(Box::new(SequenceError {
+                    index,
+                    object: request.object.clone(),
+                    goal: match &request.goal {
+                        Goal::Named(name) => name.clone(),
+                        Goal::Pose(p) => format!("{:?}", p.position),
+                    },
+                    error,
+                    planned: plans,
+                }));
+            }
+        }
+    }
+    Ok(plans)
+}
+
+/// A handover task planned: the grasps of both robots and the stages in execution order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandoverPlan {
+    /// The giver's grasp (TCP in the object frame, and the closing).
+    pub giver_grasp: ChosenGrasp,
+    /// The taker's grasp.
+    pub taker_grasp: ChosenGrasp,
+    /// Every stage of both robots, in the order they run (each names its robot).
+    pub stages: Vec<Stage>,
+    /// Total planning time (s, by the budget's clock).
+    pub total_secs: f64,
+    /// Grasp pairs tried.
+    pub pairs_tried: usize,
+}
+
+/// Plans the thesis's industry line (5.5): `giver` picks `object` (analytical grasps), presents
+/// it at the scene goal `handover`, `taker` takes it with a grasp whose gripper stays clear of
+/// the giver's (both in the object's frame), and places it at `goal`. Grasp pairs are tried best
+/// first (sum of qualities) until one plans.
+pub fn plan_handover_task(
+    resolved: &ResolvedScene,
+    object_name: &str,
+    goal: &Goal,
+    giver: usize,
+    taker: usize,
+    options: &TaskOptions,
+    budget: &Budget<'_>,
+) -> Result<HandoverPlan, TaskError> {
+    use crate::planning::pick_place::{Handover, plan_handover};
+    let started = budget.elapsed_secs();
+    let scene = &resolved.scene;
+    let object = scene
+        .object_index(object_name)
+        .ok_or_else(|| TaskError::UnknownObject {
+            name: object_name.to_owned(),
+            known: names(scene.objects.iter().map(|o| o.name.as_str())),
+        })?;
+    let named = |name: &str| {
+        scene
+            .goals
+            .get(name)
+            .map(affine_from_pose)
+            .ok_or_else(|| TaskError::UnknownGoal {
+                name: name.to_owned(),
+                known: names(scene.goals.keys().map(String::as_str)),
+            })
+    };
+    let world_from_object_handover = named("handover")?;
+    let world_from_object_place = match goal {
+        Goal::Named(name) => named(name)?,
+        Goal::Pose(pose) => affine_from_pose(pose),
+    };
+    let robots = (0..scene.robots.len())
+        .map(|i| CollisionRobot::from_scene(scene, i))
+        .collect::<Result<Vec<_>, _>>()?;
+    for index in [giver, taker] {
+        if index >= robots.len() {
+            return Err(TaskError::UnknownRobot {
+                name: format!("#{index}"),
+            });
+        }
+    }
+    let gripper_of = |i: usize| {
+        robots[i]
+            .gripper
+            .clone()
+            .ok_or_else(|| TaskError::Gripper(format!("robot '{}' has no gripper", robots[i].name)))
+    };
+    let (giver_gripper, taker_gripper) = (gripper_of(giver)?, gripper_of(taker)?);
+    let mesh = &resolved.object_meshes[object];
+    let grasp_mesh = GraspMesh::new(mesh).map_err(TaskError::NoCandidates)?;
+    let grasp_object = GraspObject::new(mesh)
+        .map_err(|e| TaskError::NoCandidates(GraspError::BadMesh(e.to_string())))?;
+    let forbidden = forbidden_mesh(mesh);
+    let world_from_object = affine_from_pose(&scene.objects[object].pose);
+    // Closed, collision-free (against the object) TCP poses of one gripper, best first.
+    let poses = |gripper: &Gripper| -> Result<Vec<(Attempt, f64)>, TaskError> {
+        let fingers = gripper.spec().modes.first().map_or(2, |m| m.fingers.len());
+        let grasp_options = options.grasp.unwrap_or_else(|| GraspOptions {
+            // Every candidate: the best by quality are not always the ones the arm
+            // can reach (a sphere's best triples lie in tilted planes).
+            max_candidates: None,
+            ..GraspOptions::for_fingers(fingers)
+        });
+        let found = find_candidates(&grasp_mesh, gripper, 0, &grasp_options)
+            .map_err(TaskError::NoCandidates)?;
+        let mut out = Vec::new();
+        for candidate in &found.candidates {
+            for pose in tcp_poses(candidate, gripper, 0, options.rotation_steps) {
+                let Ok(closure) = verify(gripper, 0, &grasp_mesh, &grasp_object, &pose) else {
+                    continue;
+                };
+                let travels = closure.travels();
+                if clear_of_object(
+                    gripper,
+                    0,
+                    &travels,
+                    &pose.object_from_tcp,
+                    &grasp_mesh,
+                    forbidden.as_ref(),
+                    scene.padding,
+                )
+                .is_err()
+                {
+                    continue;
+                }
+                out.push((
+                    Attempt {
+                        object_from_tcp: pose.object_from_tcp,
+                        mode: 0,
+                        travels,
+                        contacts: closure.fingers.iter().map(|f| f.point.as_dvec3()).collect(),
+                        normals: closure
+                            .fingers
+                            .iter()
+                            .map(|f| f.normal.as_dvec3())
+                            .collect(),
+                        faces: closure.fingers.iter().map(|f| f.face).collect(),
+                        width_m: candidate.width_m,
+                        quality: candidate.quality,
+                        force_closure: candidate.force_closure,
+                    },
+                    candidate.quality,
+                ));
+            }
+        }
+        Ok(out)
+    };
+    let approach_z = |gripper: &Gripper, world_from_object: &DAffine3, a: &Attempt| {
+        (*world_from_object * a.object_from_tcp)
+            .transform_vector3(gripper.approach_axis())
+            .normalize_or_zero()
+            .z
+    };
+    // The giver picks from above; the taker must not come from above (the giver is there).
+    let mut giver_poses = poses(&giver_gripper)?;
+    giver_poses.retain(|(a, _)| approach_z(&giver_gripper, &world_from_object, a) < -0.7);
+    let mut taker_poses = poses(&taker_gripper)?;
+    taker_poses.retain(|(a, _)| approach_z(&taker_gripper, &world_from_object_handover, a) > -0.3);
+    let giver_reach = Reach::of(
+        &CollisionWorld::new(resolved, robots.clone(), giver, options.collision)?,
+        &giver_gripper,
+    );
+    let taker_reach = Reach::of(
+        &CollisionWorld::new(resolved, robots.clone(), taker, options.collision)?,
+        &taker_gripper,
+    );
+    giver_poses.retain(|(a, _)| {
+        giver_reach.ratio(&(world_from_object * a.object_from_tcp)) <= 0.95
+            && giver_reach.ratio(&(world_from_object_handover * a.object_from_tcp)) <= 0.95
+    });
+    taker_poses.retain(|(a, _)| {
+        taker_reach.ratio(&(world_from_object_handover * a.object_from_tcp)) <= 0.95
+            && taker_reach.ratio(&(world_from_object_place * a.object_from_tcp)) <= 0.95
+    });
+    let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
+    for (i, (g, gq)) in giver_poses.iter().enumerate() {
+        for (j, (t, tq)) in taker_poses.iter().enumerate() {
+            if grippers_apart(&giver_gripper, g, &taker_gripper, t, scene.padding) {
+                pairs.push((i, j, gq + tq));
+            }
+        }
+    }
+    pairs.sort_by(|a, b| b.2.total_cmp(&a.2));
+    let mut last = String::from("no pair of grasps keeps the two grippers apart");
+    let mut tried = 0;
+    for (i, j, _) in pairs.into_iter().take(options.max_tries) {
+        if let Some(reason) = budget.exhausted(0) {
+            return Err(exhausted(reason, tried, "handover", budget));
+        }
+        tried += 1;
+        let (g, _) = &giver_poses[i];
+        let (t, _) = &taker_poses[j];
+        let task = Handover {
+            object,
+            giver,
+            taker,
+            giver_task: PickPlace {
+                object,
+                world_from_tcp_grasp: world_from_object * g.object_from_tcp,
+                gripper_mode: g.mode,
+                closed_travels: g.travels.clone(),
+                world_from_object_place: world_from_object_handover,
+                home: robots[giver].model.home().to_vec(),
+            },
+            world_from_object_handover,
+            object_from_taker_tcp: t.object_from_tcp,
+            taker_mode: t.mode,
+            taker_travels: t.travels.clone(),
+            world_from_object_place,
+            taker_home: robots[taker].model.home().to_vec(),
+        };
+        let pick_place = PickPlaceOptions {
+            seed: options.pick_place.seed.wrapping_add(tried as u64),
+            ..options.pick_place.clone()
+        };
+        match plan_handover(
+            resolved,
+            &robots,
+            &task,
+            options.collision,
+            &pick_place,
+            budget,
+        ) {
+            Ok(stages) => {
+                let chosen = |a: &Attempt, world_from_object: DAffine3| ChosenGrasp {
+                    contacts: a.contacts.clone(),
+                    normals: a.normals.clone(),
+                    faces: a.faces.clone(),
+                    width_m: a.width_m,
+                    quality: a.quality,
+                    force_closure: a.force_closure,
+                    mode: a.mode,
+                    travels: a.travels.clone(),
+                    object_from_tcp: a.object_from_tcp,
+                    world_from_tcp: world_from_object * a.object_from_tcp,
+                };
+                return Ok(HandoverPlan {
+                    giver_grasp: chosen(g, world_from_object),
+                    taker_grasp: chosen(t, world_from_object_handover),
+                    stages,
+                    total_secs: budget.elapsed_secs() - started,
+                    pairs_tried: tried,
+                });
+            }
+            Err(e) => {
+                if let StageFailure::Plan(PlanError::TimedOut { .. }) = e.failure {
+                    return Err(exhausted(Exhausted::Timeout, tried, e.stage, budget));
+                }
+                last = e.to_string();
+            }
+        }
+    }
+    Err(TaskError::AllFailed {
+        tried,
+        beyond_reach: 0,
+        closing: 0,
+        below: 0,
+        ik: 0,
+        stages: String::new(),
+        last,
+    })
+}
+
+/// Whether two grippers holding one object (TCPs in its frame, fingers closed) stay more than
+/// `padding_m` apart.
+fn grippers_apart(
+    a: &Gripper,
+    grasp_a: &Attempt,
+    b: &Gripper,
+    grasp_b: &Attempt,
+    padding_m: f64,
+) -> bool {
+    let placed = |gripper: &Gripper, grasp: &Attempt| {
+        gripper
+            .shapes(grasp.mode, &grasp.travels)
+            .into_iter()
+            .filter_map(|shape| {
+                let (shape_from_parry, parry) = shape.geometry.parry_shape()?;
+                Some((
+                    crate::robot::geometry::parry_pose(
+                        &(grasp.object_from_tcp * shape.tcp_from_shape),
+                    ) * shape_from_parry,
+                    parry,
+                ))
+            })
+            .collect::<Vec<_>>()
+    };
+    let (shapes_a, shapes_b) = (placed(a, grasp_a), placed(b, grasp_b));
+    shapes_a.iter().all(|(pa, sa)| {
+        shapes_b.iter().all(|(pb, sb)| {
+            parry3d::query::distance(pa, sa.as_ref(), pb, sb.as_ref())
+                .is_ok_and(|d| f64::from(d.distance) > padding_m)
+        })
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -899,5 +1238,51 @@ mod tests {
         let e = e.expect_err("3 m away");
         assert_eq!(e.kind(), "all_failed", "{e}");
         assert!(e.to_string().contains("failed at transfer"), "{e}");
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn three_cubes_make_a_tower() {
+        let resolved = resolved(include_str!("../../../assets/scenes/build_structure.json"));
+        let requests: Vec<TaskRequest> = [("cube1", "a"), ("cube2", "b"), ("cube3", "c")]
+            .iter()
+            .map(|(o, g)| request(o, g))
+            .collect();
+        let mut options = TaskOptions::default();
+        options.collision.filter.object_object = false;
+        let plans = plan_sequence(
+            &resolved,
+            &requests,
+            Algorithm::Analytical,
+            &options,
+            &Budget::iterations(u64::MAX),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(plans.len(), 3);
+        for (plan, goal) in plans.iter().zip(["a", "b", "c"]) {
+            check_plan(&resolved, plan, goal);
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn industry_line_hands_the_bar_over() {
+        let resolved = resolved(include_str!("../../../assets/scenes/industry_line.json"));
+        let plan = plan_handover_task(
+            &resolved,
+            "bar",
+            &Goal::Named("b".into()),
+            0,
+            1,
+            &TaskOptions::default(),
+            &Budget::iterations(u64::MAX),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(plan.stages.len(), 17);
+        assert!(plan.stages.iter().any(|s| s.robot == "left"));
+        assert!(plan.stages.iter().any(|s| s.robot == "right"));
+        for grasp in [&plan.giver_grasp, &plan.taker_grasp] {
+            assert!(grasp.force_closure);
+        }
     }
 }

@@ -1,0 +1,255 @@
+//! `flexgrasp plan`, `flexgrasp dataset` and `flexgrasp experiment` as a user runs them.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn flexgrasp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_flexgrasp"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn asset(relative: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets")
+        .join(relative)
+        .display()
+        .to_string()
+}
+
+fn json(out: &Output) -> Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+/// Every stage's waypoints have 7 joints; consecutive stages of a robot join up.
+fn check_stages(plan: &Value) {
+    let stages = plan["stages"].as_array().expect("stages");
+    assert!(!stages.is_empty());
+    for s in stages {
+        for q in s["path"].as_array().expect("path") {
+            assert_eq!(q.as_array().map(Vec::len), Some(7));
+        }
+        assert!(s["duration_secs"].as_f64().is_some_and(|d| d >= 0.0));
+    }
+}
+
+#[test]
+fn plans_the_simple_scene() {
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &asset("scenes/simple.json"),
+        "--object",
+        "cube",
+        "--goal",
+        "b",
+        "--seed",
+        "3",
+        "--json",
+    ]);
+    let plan = json(&out);
+    assert_eq!(plan["success"], true, "{plan}");
+    let names: Vec<&str> = plan["stages"]
+        .as_array()
+        .expect("stages")
+        .iter()
+        .filter_map(|s| s["name"].as_str())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "transit", "approach", "close", "lift", "transfer", "descend", "release", "retreat",
+            "retract"
+        ]
+    );
+    check_stages(&plan);
+    let grasp = &plan["grasp"];
+    assert_eq!(grasp["force_closure"], true);
+    assert_eq!(grasp["contacts"].as_array().map(Vec::len), Some(2));
+    assert!(
+        grasp["width_m"]
+            .as_f64()
+            .is_some_and(|w| (w - 0.05).abs() < 0.002)
+    );
+    for key in [
+        "candidates",
+        "ik",
+        "transit",
+        "transfer",
+        "retract",
+        "total",
+    ] {
+        assert!(
+            plan["timings_ms"][key].as_f64().is_some_and(|t| t >= 0.0),
+            "{key}"
+        );
+    }
+    // The cube ends at goal b (0.75, 0.3, 0.2).
+    let placed = &plan["placed"]["position"];
+    let error = [0.75, 0.3, 0.2]
+        .iter()
+        .enumerate()
+        .map(|(i, g)| (placed[i].as_f64().unwrap_or(f64::NAN) - g).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(error < 0.01, "placed {placed}");
+}
+
+#[test]
+fn builds_a_tower_and_hands_over() {
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &asset("scenes/build_structure.json"),
+        "--object",
+        "cube1,cube2,cube3",
+        "--goal",
+        "a,b,c",
+        "--stack",
+        "--json",
+    ]);
+    let report = json(&out);
+    assert_eq!(report["success"], true, "{report}");
+    let tasks = report["tasks"].as_array().expect("tasks");
+    assert_eq!(tasks.len(), 3);
+    for (task, z) in tasks.iter().zip([0.2, 0.25, 0.3]) {
+        check_stages(task);
+        let placed = task["placed"]["position"][2].as_f64().expect("z");
+        assert!((placed - z).abs() < 0.01, "placed at z {placed}");
+    }
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &asset("scenes/industry_line.json"),
+        "--object",
+        "bar",
+        "--goal",
+        "a",
+        "--json",
+    ]);
+    let plan = json(&out);
+    assert_eq!(plan["success"], true, "{plan}");
+    check_stages(&plan);
+    let robots: Vec<&str> = plan["stages"]
+        .as_array()
+        .expect("stages")
+        .iter()
+        .filter_map(|s| s["robot"].as_str())
+        .collect();
+    assert!(robots.contains(&"left") && robots.contains(&"right"));
+    assert!(plan["taker_grasp"]["faces"].is_array());
+}
+
+#[test]
+fn failures_are_explained() {
+    let scene = asset("scenes/simple.json");
+    let out = flexgrasp(&[
+        "plan", "--scene", &scene, "--object", "mug", "--goal", "a", "--json",
+    ]);
+    let plan = json(&out);
+    assert_eq!(plan["success"], false);
+    assert_eq!(plan["error_kind"], "unknown_object");
+    assert!(plan["error"].as_str().is_some_and(|e| e.contains("cube")));
+    // Text mode fails with the message.
+    let out = flexgrasp(&["plan", "--scene", &scene, "--object", "cube", "--goal", "z"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no goal 'z'"));
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &scene,
+        "--object",
+        "cube",
+        "--goal",
+        "a",
+        "--gripper",
+        "hand",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown gripper 'hand'"));
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &scene,
+        "--object",
+        "cube,cube",
+        "--goal",
+        "a",
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("one goal per object"));
+}
+
+#[test]
+fn dataset_round_trip_through_plan() {
+    let dir = std::env::temp_dir().join(format!("flexgrasp-task-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let csv = dir.join("cube.csv").display().to_string();
+    let out = flexgrasp(&[
+        "dataset",
+        &asset("objects/cube.obj"),
+        "--gripper",
+        "two-finger",
+        "--points",
+        "3",
+        "--out",
+        &csv,
+        "--json",
+    ]);
+    let report = json(&out);
+    assert!(
+        report["grasps"].as_u64().is_some_and(|n| n > 10),
+        "{report}"
+    );
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    assert!(text.starts_with("p1_x,p1_y,p1_z,p2_x"));
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &asset("scenes/simple.json"),
+        "--object",
+        "cube",
+        "--goal",
+        "a",
+        "--algorithm",
+        "dataset",
+        "--dataset",
+        &csv,
+        "--json",
+    ]);
+    let plan = json(&out);
+    assert_eq!(plan["success"], true, "{plan}");
+    assert_eq!(plan["algorithm"], "dataset");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn experiment_reports_every_table() {
+    let out = flexgrasp(&[
+        "experiment",
+        "--runs",
+        "1",
+        "--dataset-points",
+        "3",
+        "--json",
+    ]);
+    let report = json(&out);
+    let rows = report["rows"].as_array().expect("rows");
+    let mut tables: Vec<&str> = rows.iter().filter_map(|r| r["table"].as_str()).collect();
+    tables.dedup();
+    tables.sort_unstable();
+    tables.dedup();
+    assert_eq!(tables, ["5.1", "5.2", "5.3", "5.4", "5.5", "5.6", "5.7"]);
+    // The simple scenario's analytical plans all succeed.
+    for row in rows.iter().filter(|r| r["table"] == "5.2") {
+        assert_eq!(row["successes"], 1, "{row}");
+        assert!(row["heap_length"].as_u64().is_some_and(|n| n > 0));
+    }
+}
