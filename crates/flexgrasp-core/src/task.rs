@@ -1285,4 +1285,58 @@ mod tests {
             assert!(grasp.force_closure);
         }
     }
+
+    /// Each example scene's own task plans, and its free-space stages pass a fresh collision
+    /// check: transit in the scene as it was, retract in the scene as the task left it.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn every_scene_task_plans_and_its_paths_check() {
+        use crate::collision::CollisionWorld;
+        for (text, object, goal) in [
+            (
+                include_str!("../../../assets/scenes/simple.json"),
+                "cube",
+                "a",
+            ),
+            (
+                include_str!("../../../assets/scenes/near_wall.json"),
+                "bottle",
+                "b",
+            ),
+            (
+                include_str!("../../../assets/scenes/in_box.json"),
+                "cylinder",
+                "c",
+            ),
+            (
+                include_str!("../../../assets/scenes/table_wall.json"),
+                "cube",
+                "b",
+            ),
+        ] {
+            let resolved = resolved(text);
+            let plan = plan_task(
+                &resolved,
+                &request(object, goal),
+                Algorithm::Analytical,
+                &TaskOptions::default(),
+                &Budget::iterations(u64::MAX),
+            )
+            .unwrap_or_else(|e| panic!("{}: {e}", resolved.scene.name));
+            check_plan(&resolved, &plan, goal);
+            let before =
+                CollisionWorld::from_scene(&resolved, CollisionOptions::default()).expect("world");
+            if let Err(c) = before.check_path(&plan.stages[0].path) {
+                panic!("{}: transit collides: {c}", resolved.scene.name);
+            }
+            let mut after = resolved.clone();
+            after.scene.objects[plan.object].pose = placed_pose(&plan);
+            let after =
+                CollisionWorld::from_scene(&after, CollisionOptions::default()).expect("world");
+            let retract = plan.stages.last().expect("retract");
+            if let Err(c) = after.check_path(&retract.path) {
+                panic!("{}: retract collides: {c}", resolved.scene.name);
+            }
+        }
+    }
 }

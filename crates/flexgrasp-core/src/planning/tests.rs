@@ -40,6 +40,36 @@ fn benchmark_queries_are_hard() {
     }
 }
 
+/// Every planner solves the first queries of every example scene.
+#[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+#[cfg_attr(not(target_arch = "wasm32"), test)]
+fn every_planner_solves_every_scene() {
+    for (scene, queries) in [
+        (
+            include_str!("../../../../assets/scenes/simple.json"),
+            include_str!("../../../../assets/scenes/simple_queries.json"),
+        ),
+        (
+            include_str!("../../../../assets/scenes/near_wall.json"),
+            include_str!("../../../../assets/scenes/near_wall_queries.json"),
+        ),
+        (
+            include_str!("../../../../assets/scenes/in_box.json"),
+            include_str!("../../../../assets/scenes/in_box_queries.json"),
+        ),
+    ] {
+        let world = world(scene);
+        let set: QuerySet = serde_json::from_str(queries).expect("queries parse");
+        for kind in PlannerKind::ALL {
+            for (k, query) in set.queries.iter().take(2).enumerate() {
+                let planned = plan(&world, kind, query, k as u64)
+                    .unwrap_or_else(|e| panic!("{kind} query {k}: {e}"));
+                assert!(world.check_path(&planned.path).is_ok());
+            }
+        }
+    }
+}
+
 /// The other scenes' query sets hold free configurations of their scene.
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
 #[cfg_attr(not(target_arch = "wasm32"), test)]
