@@ -495,6 +495,21 @@ pub(crate) fn rank(
                         continue;
                     }
                 }
+                // Pairs are scored at once: their epsilon has a closed form
+                // ([`quality::grasp_quality`]) cheaper than the bounds.
+                if c.contacts.len() == 2 {
+                    if score(c) {
+                        heap.push(Pending {
+                            key: c.quality,
+                            level: Level::Exact,
+                            index,
+                            faces: c.faces.clone(),
+                        });
+                    } else {
+                        stats.not_force_closure += 1;
+                    }
+                    continue;
+                }
                 heap.push(Pending {
                     key: coarse_bound(mesh, c, &options.friction) + BOUND_MARGIN,
                     level: Level::Coarse,

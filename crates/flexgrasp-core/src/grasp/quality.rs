@@ -123,8 +123,13 @@ pub fn grasp_quality(
             epsilon: 0.0,
         };
     }
-    let wrenches = primitive_wrenches(contacts, friction, centre, length_m);
-    match hull_epsilon(&wrenches) {
+    let epsilon = match contacts {
+        [a, b] if pair_structure_applies(friction) => {
+            pair_epsilon(a, b, friction, centre, length_m)
+        }
+        _ => hull_epsilon(&primitive_wrenches(contacts, friction, centre, length_m)),
+    };
+    match epsilon {
         Some(epsilon) if epsilon > MIN_EPSILON => Quality {
             force_closure: true,
             epsilon,
@@ -134,6 +139,226 @@ pub fn grasp_quality(
             epsilon: 0.0,
         },
     }
+}
+
+/// Whether [`pair_epsilon`] applies: 4-edged cones, friction and a torsional patch (each
+/// contact's six wrenches then form an octahedron).
+fn pair_structure_applies(friction: &FrictionModel) -> bool {
+    friction.cone_edges == 4
+        && friction.coefficient > 0.0
+        && friction.patch_radius_m > 0.0
+        && friction.coefficient.is_finite()
+        && friction.patch_radius_m.is_finite()
+}
+
+/// The exact Ferrari–Canny epsilon of two soft-finger contacts with 4-edged cones, without a
+/// 6-D hull (about 20× faster than [`hull_epsilon`], and free of its joggle).
+///
+/// Contact `i`'s six primitive wrenches are `a_i ± c_i1`, `a_i ± c_i2` (cone edges) and
+/// `a_i ± c_i3` (torsion), where `a_i` is the wrench of the unit normal force, `c_i1`, `c_i2` of
+/// μ times the tangents and `c_i3` the torsion limit about the normal: an octahedron. Epsilon is
+/// `1 / max |u|` over the polar polytope `{u : w · u ≤ 1 for every wrench w}`, whose vertices
+/// are found in the coordinates `z = M u = (x_1, y_11, y_12, y_13, x_2, y_21, y_22, y_23)`
+/// (`x_i = a_i · u`, `y_ij = c_ij · u`): the polar polytope is `{x_i + max_j |y_ij| ≤ 1}`
+/// intersected with the 6-D range of `M`. Each contact's set `{x + |y|_∞ ≤ 1}` is a cone with an
+/// apex (`x = 1, y = 0`: the facet contains the whole octahedron), 8 rays (`y = σ (1 − x)`:
+/// an octahedron triangle) and 12 two-faces (two `|y_j|` at `1 − x`: an edge); a vertex of the
+/// polar polytope lies on (apex, two-face), (ray, ray) or (two-face, apex), 88 combinations,
+/// each a 2 × 2 linear system (the two linear conditions of the range of `M`). `None` when the
+/// wrenches do not span 6-D or no vertex is found (then the caller's force-closure test has
+/// failed); the caller decides force closure with [`pair_may_be_force_closure`] first.
+fn pair_epsilon(
+    a: &Contact,
+    b: &Contact,
+    friction: &FrictionModel,
+    centre: DVec3,
+    length_m: f64,
+) -> Option<f64> {
+    let mu = friction.coefficient;
+    let torsion = 2.0 / 3.0 * friction.coefficient * friction.patch_radius_m;
+    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
+    // The rows of M.
+    let mut rows = [[0.0; D]; 8];
+    for (k, contact) in [a, b].into_iter().enumerate() {
+        let inward = -contact.outward_normal.normalize_or_zero();
+        let (t1, t2) = inward.any_orthonormal_pair();
+        let arm = contact.point - centre;
+        let wrench = |force: DVec3, extra_torque: DVec3| -> Wrench {
+            let torque = (arm.cross(force) + extra_torque) * scale;
+            [force.x, force.y, force.z, torque.x, torque.y, torque.z]
+        };
+        rows[4 * k] = wrench(inward, DVec3::ZERO);
+        rows[4 * k + 1] = wrench(mu * t1, DVec3::ZERO);
+        rows[4 * k + 2] = wrench(mu * t2, DVec3::ZERO);
+        rows[4 * k + 3] = wrench(DVec3::ZERO, torsion * inward);
+    }
+    // P = (MᵀM)⁻¹ Mᵀ (6 × 8): u = P z for z in the range of M.
+    let mut gram = [[0.0; D]; D];
+    for (i, gram_row) in gram.iter_mut().enumerate() {
+        for (j, value) in gram_row.iter_mut().enumerate() {
+            *value = rows.iter().map(|r| r[i] * r[j]).sum();
+        }
+    }
+    let inverse = invert6(gram)?;
+    // Columns of P, one per z coordinate.
+    let p: [Wrench; 8] = std::array::from_fn(|k| {
+        std::array::from_fn(|i| (0..D).map(|j| inverse[i][j] * rows[k][j]).sum())
+    });
+    // The two linear conditions of range(M): an orthonormal basis of null(Mᵀ), from the columns
+    // of I − M P.
+    let mut complement: [[f64; 8]; 8] = std::array::from_fn(|col| {
+        std::array::from_fn(|row| {
+            let identity = if row == col { 1.0 } else { 0.0 };
+            identity - dot(&rows[row], &p[col])
+        })
+    });
+    let mut conditions = [[0.0; 8]; 2];
+    for condition in &mut conditions {
+        let norm = |v: &[f64; 8]| v.iter().map(|x| x * x).sum::<f64>();
+        let best = complement
+            .iter()
+            .copied()
+            .max_by(|x, y| norm(x).total_cmp(&norm(y)))?;
+        let length = norm(&best).sqrt();
+        if length < 1e-6 {
+            return None;
+        }
+        *condition = best.map(|v| v / length);
+        for column in &mut complement {
+            let along: f64 = column
+                .iter()
+                .zip(condition.iter())
+                .map(|(x, y)| x * y)
+                .sum();
+            for (x, y) in column.iter_mut().zip(condition.iter()) {
+                *x -= along * y;
+            }
+        }
+    }
+    // Column k of W (the conditions) and of P, combined with signs.
+    type Combined = ([f64; 2], Wrench);
+    let combine = |terms: &[(usize, f64)]| -> Combined {
+        let mut w = [0.0; 2];
+        let mut u = [0.0; D];
+        for &(k, sign) in terms {
+            w[0] += sign * conditions[0][k];
+            w[1] += sign * conditions[1][k];
+            for (ui, pi) in u.iter_mut().zip(&p[k]) {
+                *ui += sign * pi;
+            }
+        }
+        (w, u)
+    };
+    // The largest |u|² over the vertices: z = z0 + s e + t f with W z = 0, where (s, t) must lie
+    // on the faces, not only on their affine hulls (`feasible`).
+    let mut best_norm2: f64 = 0.0;
+    let mut found = false;
+    let mut vertex = |(w0, u0): ([f64; 2], Wrench),
+                      (we, ue): ([f64; 2], Wrench),
+                      (wf, uf): ([f64; 2], Wrench),
+                      free_bound: bool| {
+        let det = we[0] * wf[1] - we[1] * wf[0];
+        let size = (we[0].hypot(we[1])) * (wf[0].hypot(wf[1]));
+        if det.abs() <= 1e-12 * size || det.is_nan() {
+            return;
+        }
+        let s = (-w0[0] * wf[1] + w0[1] * wf[0]) / det;
+        let t = (-we[0] * w0[1] + we[1] * w0[0]) / det;
+        let feasible = if free_bound {
+            s <= 1.0 + TOLERANCE && t.abs() <= (1.0 - s) + TOLERANCE
+        } else {
+            s <= 1.0 + TOLERANCE && t <= 1.0 + TOLERANCE
+        };
+        if !feasible {
+            return;
+        }
+        let u: Wrench = std::array::from_fn(|i| u0[i] + s * ue[i] + t * uf[i]);
+        found = true;
+        best_norm2 = best_norm2.max(dot(&u, &u));
+    };
+    const TOLERANCE: f64 = 1e-12;
+    let signs = |bits: usize| [0, 1, 2].map(|j| if bits >> j & 1 == 1 { -1.0 } else { 1.0 });
+    // (ray σ, ray τ): y_1 = σ (1 − x_1), y_2 = τ (1 − x_2); per contact, the parts of z0 and of
+    // the ray's direction.
+    let rays = |base: usize| -> [(Combined, Combined); 8] {
+        std::array::from_fn(|bits| {
+            let sigma = signs(bits);
+            let offset: [(usize, f64); 3] = std::array::from_fn(|j| (base + 1 + j, sigma[j]));
+            let direction: [(usize, f64); 4] = std::array::from_fn(|j| {
+                if j == 0 {
+                    (base, 1.0)
+                } else {
+                    (base + j, -sigma[j - 1])
+                }
+            });
+            (combine(&offset), combine(&direction))
+        })
+    };
+    let (first, second) = (rays(0), rays(4));
+    for &((w1, u1), e) in &first {
+        for &((w2, u2), f) in &second {
+            let w0 = [w1[0] + w2[0], w1[1] + w2[1]];
+            let u0: Wrench = std::array::from_fn(|i| u1[i] + u2[i]);
+            vertex((w0, u0), e, f, false);
+        }
+    }
+    // (apex, two-face) both ways: x_i = 1, y_i = 0; two of y_k at ±(1 − x_k), the third free.
+    for (apex, other) in [(0usize, 4usize), (4, 0)] {
+        for free in 0..3 {
+            let [j, k] = match free {
+                0 => [1, 2],
+                1 => [0, 2],
+                _ => [0, 1],
+            };
+            for bits in 0..4 {
+                let (sj, sk) = (
+                    if bits & 1 == 1 { -1.0 } else { 1.0 },
+                    if bits & 2 == 2 { -1.0 } else { 1.0 },
+                );
+                let z0 = combine(&[(apex, 1.0), (other + 1 + j, sj), (other + 1 + k, sk)]);
+                let e = combine(&[(other, 1.0), (other + 1 + j, -sj), (other + 1 + k, -sk)]);
+                let f = combine(&[(other + 1 + free, 1.0)]);
+                vertex(z0, e, f, true);
+            }
+        }
+    }
+    (found && best_norm2 > 0.0).then(|| 1.0 / best_norm2.sqrt())
+}
+
+/// The inverse of a 6 × 6 matrix (Gauss–Jordan with partial pivoting), `None` when (nearly)
+/// singular.
+fn invert6(mut m: [[f64; D]; D]) -> Option<[[f64; D]; D]> {
+    let mut inverse: [[f64; D]; D] =
+        std::array::from_fn(|i| std::array::from_fn(|j| if i == j { 1.0 } else { 0.0 }));
+    let size = m
+        .iter()
+        .flat_map(|r| r.iter())
+        .fold(0.0_f64, |a, v| a.max(v.abs()));
+    for c in 0..D {
+        let pivot = (c..D).max_by(|&x, &y| m[x][c].abs().total_cmp(&m[y][c].abs()))?;
+        if m[pivot][c].abs() <= 1e-14 * size || m[pivot][c].is_nan() {
+            return None;
+        }
+        m.swap(c, pivot);
+        inverse.swap(c, pivot);
+        let factor = 1.0 / m[c][c];
+        for j in 0..D {
+            m[c][j] *= factor;
+            inverse[c][j] *= factor;
+        }
+        for r in 0..D {
+            if r != c {
+                let k = m[r][c];
+                if k != 0.0 {
+                    for j in 0..D {
+                        m[r][j] -= k * m[c][j];
+                        inverse[r][j] -= k * inverse[c][j];
+                    }
+                }
+            }
+        }
+    }
+    Some(inverse)
 }
 
 /// Whether `direction` (any length) lies strictly inside the polyhedral friction cone of
@@ -808,6 +1033,99 @@ mod tests {
             assert_eq!(closed, hull, "{contacts:?}");
         }
         assert!(inside > 200 && outside > 200, "{inside} / {outside}");
+    }
+
+    /// Epsilon by every 6-subset of the points whose plane has all points on one side (no
+    /// joggle): the reference for the pair formula.
+    fn brute_force_epsilon(points: &[Wrench]) -> Option<f64> {
+        let n = points.len();
+        let mut best = f64::INFINITY;
+        let mut subset: [usize; D] = std::array::from_fn(|i| i);
+        loop {
+            let origin = points[subset[0]];
+            let rows: [Wrench; D - 1] =
+                std::array::from_fn(|k| sub(&points[subset[k + 1]], &origin));
+            if let Some(normal) = null_vector(rows, 1e-13) {
+                let offset = dot(&normal, &origin);
+                let sides: Vec<f64> = points.iter().map(|p| dot(&normal, p) - offset).collect();
+                if sides.iter().all(|&s| s <= 1e-12) {
+                    best = best.min(offset);
+                } else if sides.iter().all(|&s| s >= -1e-12) {
+                    best = best.min(-offset);
+                }
+            }
+            let mut i = D;
+            let mut advanced = false;
+            while i > 0 {
+                i -= 1;
+                if subset[i] < n - D + i {
+                    subset[i] += 1;
+                    for j in i + 1..D {
+                        subset[j] = subset[j - 1] + 1;
+                    }
+                    advanced = true;
+                    break;
+                }
+            }
+            if !advanced {
+                break;
+            }
+        }
+        (best > 0.0 && best.is_finite()).then_some(best)
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_pair_formula_equals_the_hull_on_random_pairs() {
+        let mut state = 17u64;
+        let mut compared = 0;
+        for round in 0..600 {
+            let friction = FrictionModel {
+                coefficient: [0.5, 0.3, 0.9][round % 3],
+                patch_radius_m: [0.005, 0.002, 0.01][round / 3 % 3],
+                ..FrictionModel::default()
+            };
+            // Nearly antipodal contacts across a box of random width, off the centre at random.
+            let width = 0.01 + 0.08 * (mix(&mut state) + 0.5);
+            let offset = DVec3::new(0.0, 0.03 * mix(&mut state), 0.03 * mix(&mut state));
+            let a = DVec3::new(0.5 * width, 0.01 * mix(&mut state), 0.01 * mix(&mut state));
+            let b = DVec3::new(-0.5 * width, 0.01 * mix(&mut state), 0.01 * mix(&mut state));
+            let tilt = |state: &mut u64, n: DVec3| (n + 0.4 * mix(state) * unit(state)).normalize();
+            let mut contacts = [
+                Contact {
+                    point: a + offset,
+                    outward_normal: tilt(&mut state, DVec3::X),
+                },
+                Contact {
+                    point: b + offset,
+                    outward_normal: tilt(&mut state, -DVec3::X),
+                },
+            ];
+            // Some exactly antipodal, on the centre line (degenerate hulls).
+            if round % 10 == 0 {
+                contacts[0].point = DVec3::new(0.5 * width, 0.0, 0.0);
+                contacts[1].point = DVec3::new(-0.5 * width, 0.0, 0.0);
+                contacts[0].outward_normal = DVec3::X;
+                contacts[1].outward_normal = -DVec3::X;
+            }
+            if !pair_may_be_force_closure(&contacts, &friction) {
+                continue;
+            }
+            let length = 0.03 + 0.1 * (mix(&mut state) + 0.5);
+            let wrenches = primitive_wrenches(&contacts, &friction, DVec3::ZERO, length);
+            let exact = brute_force_epsilon(&wrenches).expect("force closure");
+            let fast = pair_epsilon(&contacts[0], &contacts[1], &friction, DVec3::ZERO, length)
+                .expect("pair epsilon");
+            assert!(
+                (fast - exact).abs() <= 1e-9 * exact,
+                "{contacts:?}: {fast} vs {exact}"
+            );
+            // The joggled hull agrees within its joggle.
+            let hull = hull_epsilon(&wrenches).expect("hull");
+            assert!((hull - exact).abs() <= 1e-6, "{hull} vs {exact}");
+            compared += 1;
+        }
+        assert!(compared > 300, "{compared}");
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
