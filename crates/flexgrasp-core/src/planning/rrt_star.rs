@@ -316,23 +316,8 @@ impl Planner for RrtStar {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::collision::{CollisionOptions, CollisionWorld};
     use crate::planning::path_length;
-    use crate::planning::queries::{Query, QuerySet};
-    use crate::scene::Scene;
-
-    fn table_wall_world() -> CollisionWorld {
-        let text = include_str!("../../../../assets/scenes/table_wall.json");
-        let scene = Scene::from_json(text).expect("scene parses");
-        let resolved = scene.resolve_builtin().expect("built-in scene");
-        CollisionWorld::from_scene(&resolved, CollisionOptions::default()).expect("world")
-    }
-
-    fn table_wall_queries() -> Vec<Query> {
-        let text = include_str!("../../../../assets/scenes/table_wall_queries.json");
-        let set: QuerySet = serde_json::from_str(text).expect("queries parse");
-        set.queries
-    }
+    use crate::planning::tests::{table_wall_queries, table_wall_world};
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]

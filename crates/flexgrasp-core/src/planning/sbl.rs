@@ -417,22 +417,7 @@ impl Sbl {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::collision::{CollisionOptions, CollisionWorld};
-    use crate::planning::queries::{Query, QuerySet};
-    use crate::scene::Scene;
-
-    fn table_wall_world() -> CollisionWorld {
-        let text = include_str!("../../../../assets/scenes/table_wall.json");
-        let scene = Scene::from_json(text).expect("scene parses");
-        let resolved = scene.resolve_builtin().expect("built-in scene");
-        CollisionWorld::from_scene(&resolved, CollisionOptions::default()).expect("world")
-    }
-
-    fn table_wall_queries() -> Vec<Query> {
-        let text = include_str!("../../../../assets/scenes/table_wall_queries.json");
-        let set: QuerySet = serde_json::from_str(text).expect("queries parse");
-        set.queries
-    }
+    use crate::planning::tests::{table_wall_queries, table_wall_world};
 
     /// A candidate path through the wall: its colliding edge is cut (with the subtree below),
     /// the free part stays, and the search still finds a checked path.

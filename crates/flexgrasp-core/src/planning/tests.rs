@@ -23,6 +23,16 @@ fn queries() -> Vec<Query> {
     set.queries
 }
 
+/// The benchmark scene's world (for the planners' own tests).
+pub(super) fn table_wall_world() -> CollisionWorld {
+    world(TABLE_WALL)
+}
+
+/// The benchmark queries (for the planners' own tests).
+pub(super) fn table_wall_queries() -> Vec<Query> {
+    queries()
+}
+
 /// The committed benchmark queries are what the generator gives, free, and blocked.
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
 #[cfg_attr(not(target_arch = "wasm32"), test)]
