@@ -10,6 +10,7 @@
 //! the scene and path planning (the `planning` module and the task planner use these
 //! candidates), nor the dataset planner.
 
+pub(crate) mod bvh;
 pub mod pads;
 pub mod pose;
 pub mod quality;
@@ -276,6 +277,7 @@ pub enum GraspError {
 pub struct GraspMesh<'a> {
     mesh: &'a TriangleMesh,
     trimesh: TriMesh,
+    bvh: bvh::FlatBvh,
     centre: DVec3,
     radius_m: f64,
     /// Whether any face is forbidden (the pad check is skipped otherwise; counting them per
@@ -310,6 +312,7 @@ impl<'a> GraspMesh<'a> {
         Ok(Self {
             mesh,
             trimesh,
+            bvh: bvh::FlatBvh::new(mesh),
             centre,
             radius_m,
             any_forbidden: mesh.forbidden().iter().any(|&f| f),
@@ -336,6 +339,11 @@ impl<'a> GraspMesh<'a> {
     /// The parry3d mesh (with its BVH) of the object.
     pub fn trimesh(&self) -> &TriMesh {
         &self.trimesh
+    }
+
+    /// The flat BVH the search's rays use.
+    pub(crate) fn bvh(&self) -> &bvh::FlatBvh {
+        &self.bvh
     }
 
     /// Quality of `contacts` on this object.

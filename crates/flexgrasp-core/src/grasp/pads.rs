@@ -94,10 +94,13 @@ pub(crate) fn approach_blocked(
     reach_m: f64,
 ) -> bool {
     let start = point + outward * 1e-5;
-    let ray = parry3d::query::Ray::new(start.as_vec3(), outward.as_vec3());
-    use parry3d::query::RayCast;
-    mesh.trimesh()
-        .cast_local_ray(&ray, reach_m as f32, false)
+    mesh.bvh()
+        .cast(
+            start.as_vec3(),
+            outward.as_vec3(),
+            reach_m as f32,
+            super::bvh::Culling::None,
+        )
         .is_some()
 }
 

@@ -19,8 +19,8 @@
 use std::collections::HashSet;
 
 use glam::DVec3;
-use parry3d::query::{Ray, RayCast, RayCullingMode};
 
+use super::bvh::Culling;
 use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
 use super::{
     CandidateLayout, Candidates, GraspCandidate, GraspError, GraspMesh, GraspOptions, SearchStats,
@@ -118,28 +118,24 @@ fn anchor(n: DVec3) -> DVec3 {
 
 /// The first face a ray leaves the object through: (face, point).
 fn exit(mesh: &GraspMesh<'_>, origin: DVec3, direction: DVec3) -> Option<(usize, DVec3)> {
-    let ray = Ray::new(origin.as_vec3(), direction.as_vec3());
-    let hit = mesh.trimesh().cast_local_ray_with_culling(
-        &ray,
+    let (face, t) = mesh.bvh().cast(
+        origin.as_vec3(),
+        direction.as_vec3(),
         f32::MAX,
-        RayCullingMode::IgnoreFrontfaces,
+        Culling::OnlyBackFaces,
     )?;
-    Some((
-        hit.subshape as usize,
-        origin + direction * f64::from(hit.time_of_impact),
-    ))
+    Some((face, origin + direction * f64::from(t)))
 }
 
 /// The first face a ray enters the object through: (face, point).
 fn entry(mesh: &GraspMesh<'_>, origin: DVec3, direction: DVec3) -> Option<(usize, DVec3)> {
-    let ray = Ray::new(origin.as_vec3(), direction.as_vec3());
-    let hit = mesh
-        .trimesh()
-        .cast_local_ray_and_get_normal(&ray, f32::MAX, false)?;
-    Some((
-        hit.subshape as usize,
-        origin + direction * f64::from(hit.time_of_impact),
-    ))
+    let (face, t) = mesh.bvh().cast(
+        origin.as_vec3(),
+        direction.as_vec3(),
+        f32::MAX,
+        Culling::None,
+    )?;
+    Some((face, origin + direction * f64::from(t)))
 }
 
 fn triangle_area(a: DVec3, b: DVec3, c: DVec3) -> f64 {

@@ -13,7 +13,9 @@
 use std::collections::HashSet;
 
 use glam::DVec3;
-use parry3d::query::{Ray, RayCast, RayCullingMode};
+use parry3d::query::{Ray, RayCast};
+
+use super::bvh::Culling;
 
 use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
 use super::{
@@ -52,13 +54,10 @@ impl WidthRange {
 fn partner_by_ray(mesh: &GraspMesh<'_>, face: usize) -> Option<(usize, f64)> {
     let origin = mesh.mesh().centroids()[face];
     let direction = -mesh.mesh().normals()[face];
-    let ray = Ray::new(origin, direction);
-    let hit = mesh.trimesh().cast_local_ray_with_culling(
-        &ray,
-        f32::MAX,
-        RayCullingMode::IgnoreFrontfaces,
-    )?;
-    Some((hit.subshape as usize, f64::from(hit.time_of_impact)))
+    let (other, t) = mesh
+        .bvh()
+        .cast(origin, direction, f32::MAX, Culling::OnlyBackFaces)?;
+    Some((other, f64::from(t)))
 }
 
 /// The same by testing every face (the thesis's loop).

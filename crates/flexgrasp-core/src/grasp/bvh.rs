@@ -1,0 +1,291 @@
+//! A flat, cache-friendly bounding volume hierarchy over the mesh's triangles for the grasp
+//! search's rays (inward chords, approach checks): nodes in one array in depth-first order (the
+//! left child follows its parent), leaves of at most [`LEAF`] triangles stored contiguously with
+//! precomputed edges, Möller–Trumbore intersection in f32 (as parry3d's), nearer child first.
+//! Several times faster than parry3d's general-purpose ray cast on these queries, and built in
+//! O(n log n) by median splits.
+
+use glam::Vec3;
+
+use crate::mesh::TriangleMesh;
+
+/// Triangles per leaf at most.
+const LEAF: usize = 4;
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    min: Vec3,
+    max: Vec3,
+    /// Leaf: first triangle; inner: index of the right child (the left is the next node).
+    start: u32,
+    /// Triangles of a leaf; 0 for inner nodes.
+    count: u32,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Triangle {
+    v0: Vec3,
+    e1: Vec3,
+    e2: Vec3,
+    face: u32,
+}
+
+/// Which faces a ray may hit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Culling {
+    /// Every face.
+    None,
+    /// Only faces the ray leaves the object through (normal along the ray).
+    OnlyBackFaces,
+}
+
+/// The hierarchy.
+#[derive(Debug, Clone)]
+pub(crate) struct FlatBvh {
+    nodes: Vec<Node>,
+    triangles: Vec<Triangle>,
+}
+
+impl FlatBvh {
+    /// Builds the hierarchy of `mesh`'s faces.
+    pub(crate) fn new(mesh: &TriangleMesh) -> Self {
+        let faces = mesh.face_count();
+        let mut order: Vec<u32> = (0..faces as u32).collect();
+        let centroids = mesh.centroids();
+        let mut nodes = Vec::with_capacity(2 * faces / LEAF + 1);
+        let all = mesh
+            .triangles()
+            .iter()
+            .enumerate()
+            .map(|(face, _)| {
+                let [a, b, c] = mesh.face_vertices(face);
+                (a.min(b).min(c), a.max(b).max(c))
+            })
+            .collect::<Vec<_>>();
+        build(&mut nodes, &mut order, 0, &all, centroids);
+        let triangles = order
+            .iter()
+            .map(|&face| {
+                let [a, b, c] = mesh.face_vertices(face as usize);
+                Triangle {
+                    v0: a,
+                    e1: b - a,
+                    e2: c - a,
+                    face,
+                }
+            })
+            .collect();
+        Self { nodes, triangles }
+    }
+
+    /// The nearest face the ray `origin + t direction` (0 ≤ t ≤ `max_t`) hits under `culling`:
+    /// (face, t); at equal t the smaller face index.
+    pub(crate) fn cast(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        max_t: f32,
+        culling: Culling,
+    ) -> Option<(usize, f32)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let inverse = direction.recip();
+        let mut best: Option<(u32, f32)> = None;
+        let mut limit = max_t;
+        let mut stack = [0u32; 64];
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
+            let node = self.nodes[stack[top] as usize];
+            let Some(entry) = slab(&node, origin, inverse, limit) else {
+                continue;
+            };
+            let _ = entry;
+            if node.count > 0 {
+                let start = node.start as usize;
+                for triangle in &self.triangles[start..start + node.count as usize] {
+                    if let Some(t) = intersect(triangle, origin, direction, culling)
+                        && t <= limit
+                        && best.is_none_or(|(face, b)| t < b || (t == b && triangle.face < face))
+                    {
+                        best = Some((triangle.face, t));
+                        limit = t;
+                    }
+                }
+                continue;
+            }
+            let (left, right) = (stack[top] + 1, node.start);
+            let near_left = slab(&self.nodes[left as usize], origin, inverse, limit);
+            let near_right = slab(&self.nodes[right as usize], origin, inverse, limit);
+            // Push the farther first so the nearer is visited first.
+            match (near_left, near_right) {
+                (Some(l), Some(r)) => {
+                    let (first, second) = if l <= r { (left, right) } else { (right, left) };
+                    if top + 2 <= stack.len() {
+                        stack[top] = second;
+                        stack[top + 1] = first;
+                        top += 2;
+                    }
+                }
+                (Some(_), None) => {
+                    stack[top] = left;
+                    top += 1;
+                }
+                (None, Some(_)) => {
+                    stack[top] = right;
+                    top += 1;
+                }
+                (None, None) => {}
+            }
+        }
+        best.map(|(face, t)| (face as usize, t))
+    }
+}
+
+/// Builds the subtree of `order` (faces) into `nodes`, returning its index.
+fn build(
+    nodes: &mut Vec<Node>,
+    order: &mut [u32],
+    offset: usize,
+    bounds: &[(Vec3, Vec3)],
+    centroids: &[Vec3],
+) -> usize {
+    let (mut min, mut max) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    let (mut cmin, mut cmax) = (min, max);
+    for &face in order.iter() {
+        let (lo, hi) = bounds[face as usize];
+        min = min.min(lo);
+        max = max.max(hi);
+        let c = centroids[face as usize];
+        cmin = cmin.min(c);
+        cmax = cmax.max(c);
+    }
+    let index = nodes.len();
+    nodes.push(Node {
+        min,
+        max,
+        start: offset as u32,
+        count: order.len() as u32,
+    });
+    if order.len() <= LEAF {
+        return index;
+    }
+    let extent = cmax - cmin;
+    let axis = if extent.x >= extent.y && extent.x >= extent.z {
+        0
+    } else if extent.y >= extent.z {
+        1
+    } else {
+        2
+    };
+    let middle = order.len() / 2;
+    order.select_nth_unstable_by(middle, |&a, &b| {
+        centroids[a as usize][axis]
+            .total_cmp(&centroids[b as usize][axis])
+            .then(a.cmp(&b))
+    });
+    let (left, right) = order.split_at_mut(middle);
+    build(nodes, left, offset, bounds, centroids);
+    let right_index = build(nodes, right, offset + middle, bounds, centroids);
+    nodes[index].start = right_index as u32;
+    nodes[index].count = 0;
+    index
+}
+
+/// The entry t of the ray into the node's box within `[0, limit]`, if any.
+fn slab(node: &Node, origin: Vec3, inverse: Vec3, limit: f32) -> Option<f32> {
+    let t1 = (node.min - origin) * inverse;
+    let t2 = (node.max - origin) * inverse;
+    // NaN (0 × ∞ on a box face) is dropped by min/max.
+    let near = t1.min(t2).max_element().max(0.0);
+    let far = t1.max(t2).min_element().min(limit);
+    (near <= far * (1.0 + 4.0 * f32::EPSILON)).then_some(near)
+}
+
+/// Möller–Trumbore: the ray's t at the triangle (t ≥ 0), if it hits under `culling`.
+fn intersect(triangle: &Triangle, origin: Vec3, direction: Vec3, culling: Culling) -> Option<f32> {
+    if culling == Culling::OnlyBackFaces && triangle.e1.cross(triangle.e2).dot(direction) <= 0.0 {
+        return None;
+    }
+    let p = direction.cross(triangle.e2);
+    let det = triangle.e1.dot(p);
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let inverse = 1.0 / det;
+    let s = origin - triangle.v0;
+    let u = s.dot(p) * inverse;
+    // For the inward chords, a sliver of slack on the barycentric bounds so that rays through a
+    // shared edge or vertex are not lost between its triangles to rounding (they start at face
+    // centres, so symmetric meshes aim exactly at edges).
+    let slack = if culling == Culling::OnlyBackFaces {
+        1e-6
+    } else {
+        0.0
+    };
+    if !(-slack..=1.0 + slack).contains(&u) {
+        return None;
+    }
+    let q = s.cross(triangle.e1);
+    let v = direction.dot(q) * inverse;
+    if v < -slack || u + v > 1.0 + slack {
+        return None;
+    }
+    let t = triangle.e2.dot(q) * inverse;
+    (t >= 0.0).then_some(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shapes::BuiltinObject;
+    use parry3d::query::{Ray, RayCast, RayCullingMode};
+    use parry3d::shape::TriMesh;
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn rays_agree_with_parry() {
+        for object in [
+            BuiltinObject::Cube,
+            BuiltinObject::Bottle,
+            BuiltinObject::LightBulb,
+            BuiltinObject::Flashlight,
+            BuiltinObject::Sphere,
+        ] {
+            let mesh = object.mesh();
+            let bvh = FlatBvh::new(&mesh);
+            let trimesh = TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec())
+                .expect("trimesh");
+            let mut disagree = 0;
+            for face in 0..mesh.face_count() {
+                let origin = mesh.centroids()[face];
+                let direction = -mesh.normals()[face];
+                let ray = Ray::new(origin, direction);
+                let theirs = trimesh
+                    .cast_local_ray_with_culling(&ray, f32::MAX, RayCullingMode::IgnoreFrontfaces)
+                    .map(|hit| (hit.subshape as usize, hit.time_of_impact));
+                let ours = bvh.cast(origin, direction, f32::MAX, Culling::OnlyBackFaces);
+                match (theirs, ours) {
+                    (Some((f, t)), Some((g, u))) => {
+                        assert!((t - u).abs() < 1e-5, "{object:?} {face}: {t} vs {u}");
+                        if f != g {
+                            disagree += 1;
+                        }
+                    }
+                    (None, None) => {}
+                    other => panic!("{object:?} {face}: {other:?}"),
+                }
+                // Unculled, outwards from just outside.
+                let start = origin + mesh.normals()[face] * 1e-5;
+                let ray = Ray::new(start, -direction);
+                let theirs = trimesh.cast_local_ray(&ray, 0.05, false).is_some();
+                let ours = bvh.cast(start, -direction, 0.05, Culling::None).is_some();
+                assert_eq!(theirs, ours, "{object:?} {face}");
+            }
+            // Rays through a shared edge hit its faces at equal t: parry's picks either, ours the
+            // smaller index (as the exhaustive scan, which `fast_path_agrees_with_the_exhaustive_search` checks).
+            assert!(disagree * 5 <= mesh.face_count(), "{object:?}: {disagree}");
+        }
+    }
+}
