@@ -12,7 +12,7 @@ use flexgrasp_core::dataset::{Dataset, DatasetOptions, Generator};
 use flexgrasp_core::gripper::Gripper;
 use flexgrasp_core::mesh::load::LoadOptions;
 use flexgrasp_core::planning::Budget;
-use flexgrasp_core::planning::trajectory::Trajectory;
+use flexgrasp_core::report::{PlanReport, TimingsReport};
 use flexgrasp_core::scene::ResolvedScene;
 use flexgrasp_core::task::{
     Algorithm, Goal, TaskError, TaskOptions, TaskPlan, TaskRequest, plan_task,
@@ -125,89 +125,12 @@ pub struct ExperimentArgs {
 }
 
 #[derive(Debug, Serialize)]
-struct PoseJson {
-    position: [f64; 3],
-    quaternion_xyzw: [f64; 4],
-}
-
-impl From<&glam::DAffine3> for PoseJson {
-    fn from(a: &glam::DAffine3) -> Self {
-        let (_, r, t) = a.to_scale_rotation_translation();
-        Self {
-            position: t.to_array(),
-            quaternion_xyzw: r.to_array(),
-        }
-    }
-}
-
-#[derive(Debug, Serialize)]
-struct GraspJson {
-    contacts: Vec<[f64; 3]>,
-    normals: Vec<[f64; 3]>,
-    faces: Vec<usize>,
-    width_m: f64,
-    quality: f64,
-    force_closure: bool,
-    mode: usize,
-    /// Finger travels at contact (m from open).
-    travels: Vec<f64>,
-    /// The TCP at the grasp, in the world.
-    pose: PoseJson,
-    /// The TCP in the object's frame.
-    object_from_tcp: PoseJson,
-}
-
-#[derive(Debug, Serialize)]
-struct StageJson {
-    name: &'static str,
-    robot: String,
-    path: Vec<Vec<f64>>,
-    /// Finger travels at the end of the stage (m from open).
-    gripper: Vec<f64>,
-    /// Finger travels at its start.
-    gripper_start: Vec<f64>,
-    /// The object held (its index), if any.
-    holding: Option<usize>,
-    /// Playback time at full speed within the joint velocity limits (s).
-    duration_secs: f64,
-}
-
-#[derive(Debug, Serialize, Default)]
-struct TimingsJson {
-    candidates: f64,
-    ik: f64,
-    transit: f64,
-    transfer: f64,
-    retract: f64,
-    total: f64,
-}
-
-#[derive(Debug, Serialize)]
-struct PlanJson {
-    success: bool,
-    error: String,
-    error_kind: &'static str,
-    algorithm: String,
-    seed: u64,
-    grasp: Option<GraspJson>,
-    stages: Vec<StageJson>,
-    timings_ms: TimingsJson,
-    candidates: usize,
-    candidates_tried: usize,
-    /// Where the object ends.
-    placed: Option<PoseJson>,
-    /// The second robot's grasp in a handover.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    taker_grasp: Option<GraspJson>,
-}
-
-#[derive(Debug, Serialize)]
 struct SequenceJson {
     success: bool,
     error: String,
     error_kind: &'static str,
-    tasks: Vec<PlanJson>,
-    timings_ms: TimingsJson,
+    tasks: Vec<PlanReport>,
+    timings_ms: TimingsReport,
 }
 
 /// A dataset read from `path` (CSV or JSON by extension).
@@ -280,101 +203,6 @@ fn run_task(
     plan_task(resolved, request, algorithm, &options, &budget)
 }
 
-fn grasp_json(g: &flexgrasp_core::task::ChosenGrasp) -> GraspJson {
-    GraspJson {
-        contacts: g.contacts.iter().map(|c| c.to_array()).collect(),
-        normals: g.normals.iter().map(|c| c.to_array()).collect(),
-        faces: g.faces.clone(),
-        width_m: g.width_m,
-        quality: g.quality,
-        force_closure: g.force_closure,
-        mode: g.mode,
-        travels: g.travels.clone(),
-        pose: (&g.world_from_tcp).into(),
-        object_from_tcp: (&g.object_from_tcp).into(),
-    }
-}
-
-/// The stages as JSON, each with its playback duration.
-fn stages_json(
-    stages: &[flexgrasp_core::planning::pick_place::Stage],
-    resolved: &ResolvedScene,
-) -> Vec<StageJson> {
-    let robots = &resolved.scene.robots;
-    stages
-        .iter()
-        .map(|s| {
-            let model = robots.iter().position(|r| r.name == s.robot).and_then(|i| {
-                flexgrasp_core::collision::CollisionRobot::from_scene(&resolved.scene, i).ok()
-            });
-            let duration_secs = model
-                .and_then(|r| Trajectory::for_robot(&s.path, &r.model, 1.0).ok())
-                .map_or(0.0, |t| t.duration_secs());
-            StageJson {
-                name: s.name,
-                robot: s.robot.clone(),
-                path: s.path.clone(),
-                gripper: s.gripper_end.clone(),
-                gripper_start: s.gripper_start.clone(),
-                holding: s.holding,
-                duration_secs,
-            }
-        })
-        .collect()
-}
-
-fn failed_json(error: &TaskError, algorithm: &str, seed: u64) -> PlanJson {
-    PlanJson {
-        success: false,
-        error: error.to_string(),
-        error_kind: error.kind(),
-        algorithm: algorithm.to_owned(),
-        seed,
-        grasp: None,
-        stages: Vec::new(),
-        timings_ms: TimingsJson::default(),
-        candidates: 0,
-        candidates_tried: 0,
-        placed: None,
-        taker_grasp: None,
-    }
-}
-
-fn plan_json(
-    result: Result<TaskPlan, TaskError>,
-    resolved: &ResolvedScene,
-    algorithm: &str,
-    seed: u64,
-) -> PlanJson {
-    match result {
-        Ok(plan) => {
-            let t = &plan.timings;
-            PlanJson {
-                success: true,
-                error: String::new(),
-                error_kind: "",
-                algorithm: algorithm.to_owned(),
-                seed,
-                grasp: Some(grasp_json(&plan.grasp)),
-                stages: stages_json(&plan.stages, resolved),
-                timings_ms: TimingsJson {
-                    candidates: t.candidates_secs * 1e3,
-                    ik: t.ik_secs * 1e3,
-                    transit: t.transit_secs * 1e3,
-                    transfer: t.transfer_secs * 1e3,
-                    retract: t.retract_secs * 1e3,
-                    total: t.total_secs * 1e3,
-                },
-                candidates: plan.candidates,
-                candidates_tried: plan.candidates_tried,
-                placed: Some((&plan.world_from_object_placed).into()),
-                taker_grasp: None,
-            }
-        }
-        Err(e) => failed_json(&e, algorithm, seed),
-    }
-}
-
 /// The dataset `plan --algorithm dataset` uses for `object`.
 fn plan_dataset(
     args: &PlanArgs,
@@ -402,7 +230,7 @@ fn plan_dataset(
     }
 }
 
-fn print_plan(report: &PlanJson, out: &mut dyn Write) -> anyhow::Result<()> {
+fn print_plan(report: &PlanReport, out: &mut dyn Write) -> anyhow::Result<()> {
     if !report.success {
         writeln!(out, "failed: {}", report.error)?;
         return Ok(());
@@ -500,24 +328,8 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             &budget,
         );
         let report = match result {
-            Ok(plan) => PlanJson {
-                success: true,
-                error: String::new(),
-                error_kind: "",
-                algorithm: args.algorithm.clone(),
-                seed: args.seed,
-                grasp: Some(grasp_json(&plan.giver_grasp)),
-                stages: stages_json(&plan.stages, &resolved),
-                timings_ms: TimingsJson {
-                    total: plan.total_secs * 1e3,
-                    ..TimingsJson::default()
-                },
-                candidates: plan.pairs_tried,
-                candidates_tried: plan.pairs_tried,
-                placed: None,
-                taker_grasp: Some(grasp_json(&plan.taker_grasp)),
-            },
-            Err(e) => failed_json(&e, &args.algorithm, args.seed),
+            Ok(plan) => PlanReport::from_handover(&plan, &resolved, args.seed),
+            Err(e) => PlanReport::failed(e.kind(), &e.to_string(), &args.algorithm, args.seed),
         };
         return finish(args.json, &report, out, |r, o| print_plan(r, o));
     }
@@ -534,7 +346,7 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
         .collect();
     if requests.len() == 1 {
         let result = plan_task(&resolved, &requests[0], algorithm, &options, &budget);
-        let report = plan_json(result, &resolved, &args.algorithm, args.seed);
+        let report = PlanReport::from_result(result, &resolved, &args.algorithm, args.seed);
         return finish(args.json, &report, out, |r, o| print_plan(r, o));
     }
     let result =
@@ -547,11 +359,11 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             error_kind: "",
             tasks: plans
                 .into_iter()
-                .map(|p| plan_json(Ok(p), &resolved, &args.algorithm, args.seed))
+                .map(|p| PlanReport::from_plan(&p, &resolved, &args.algorithm, args.seed))
                 .collect(),
-            timings_ms: TimingsJson {
+            timings_ms: TimingsReport {
                 total,
-                ..TimingsJson::default()
+                ..TimingsReport::default()
             },
         },
         Err(e) => SequenceJson {
@@ -561,12 +373,11 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             tasks: e
                 .planned
                 .iter()
-                .cloned()
-                .map(|p| plan_json(Ok(p), &resolved, &args.algorithm, args.seed))
+                .map(|p| PlanReport::from_plan(p, &resolved, &args.algorithm, args.seed))
                 .collect(),
-            timings_ms: TimingsJson {
+            timings_ms: TimingsReport {
                 total,
-                ..TimingsJson::default()
+                ..TimingsReport::default()
             },
         },
     };
@@ -590,9 +401,9 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
 /// Prints `report` (JSON, or text through `text`); a failure is an error in text mode.
 fn finish(
     json: bool,
-    report: &PlanJson,
+    report: &PlanReport,
     out: &mut dyn Write,
-    text: impl Fn(&PlanJson, &mut dyn Write) -> anyhow::Result<()>,
+    text: impl Fn(&PlanReport, &mut dyn Write) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
     if json {
         serde_json::to_writer(&mut *out, report)?;

@@ -13,6 +13,7 @@ pub mod math;
 pub mod mesh;
 pub mod paint;
 pub mod planning;
+pub mod report;
 pub mod robot;
 pub mod scene;
 pub mod shapes;
