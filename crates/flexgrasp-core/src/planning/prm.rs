@@ -440,7 +440,13 @@ mod tests {
         let query = &table_wall_queries()[0];
         let mut checked = [0, 0];
         for (k, lazy) in [false, true].into_iter().enumerate() {
-            let mut planner = Prm::new(&PlannerOptions::default(), lazy);
+            // A small batch: eager PRM* checks every edge of it (quick in debug and in the
+            // browser; the ratio shows at any size).
+            let options = PlannerOptions {
+                batch: 60,
+                ..PlannerOptions::default()
+            };
+            let mut planner = Prm::new(&options, lazy);
             let mut rng = SplitMix64::new(2);
             let found = planner
                 .search(

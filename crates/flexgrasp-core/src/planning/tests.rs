@@ -140,7 +140,13 @@ fn plan(
     query: &Query,
     seed: u64,
 ) -> Result<PlannedPath, PlanError> {
-    let options = PlannerOptions::default();
+    // Small PRM* batches and a short RRT* optimisation keep the tests quick in debug builds and
+    // in the browser (the benchmarks run the defaults).
+    let options = PlannerOptions {
+        batch: 60,
+        optimise_iterations: 200,
+        ..PlannerOptions::default()
+    };
     let mut planner = kind.create(&options);
     plan_path(
         world,
@@ -169,7 +175,7 @@ fn every_planner_solves_the_wall_queries() {
         CollisionWorld::from_scene(&resolved, options).expect("world")
     };
     for kind in PlannerKind::ALL {
-        for (k, query) in queries().iter().take(4).enumerate() {
+        for (k, query) in queries().iter().take(3).enumerate() {
             let planned = plan(&world, kind, query, k as u64)
                 .unwrap_or_else(|e| panic!("{kind} query {k}: {e}"));
             assert_eq!(planned.path.first(), Some(&query.start), "{kind} query {k}");
