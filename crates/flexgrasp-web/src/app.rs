@@ -24,6 +24,10 @@ use crate::objects::{
     BUILTIN_FILES, Loaded, PAGE_MAX_FACES, SourceFile, Units, file_stem, load_upload, sort_files,
     thousands,
 };
+use crate::planner::{PlanOutcome, PlanRequest, WorkerCommand, WorkerReply, advice};
+use crate::scene_view::{Playback, SceneView};
+use crate::scenes::{AlgorithmKey, GOAL_NAMES, GoalChoice, GripperKey, MeshData, SceneKey};
+use crate::task_panel::{Job, PlanSummary, Status, TaskInfo, TaskPanel, ViewMode};
 
 /// Which graphics API draws the view.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -47,8 +51,9 @@ impl RendererKind {
 }
 
 /// What the page reports about itself; `window.flexgrasp.state()` returns it as a plain object
-/// `{ ready, renderer, faces, forbidden_faces, object_name, tool }`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+/// `{ ready, renderer, faces, forbidden_faces, object_name, tool, scene, gripper, algorithm,
+/// goal, status, plan }`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AppState {
     /// True once an object is loaded and its first frame is drawn.
     pub ready: bool,
@@ -62,6 +67,20 @@ pub struct AppState {
     pub object_name: String,
     /// The current tool: `"orbit"`, `"paint"`, `"erase"` or `"fill"`.
     pub tool: Tool,
+    /// The task scene: `"simple"`, `"near_wall"`, `"in_box"`, `"build_structure"`,
+    /// `"industry_line"`.
+    pub scene: SceneKey,
+    /// The gripper: `"two_finger_adaptive"`, `"three_finger_parallel"`,
+    /// `"robotiq_three_finger"`.
+    pub gripper: GripperKey,
+    /// `"analytical"` or `"dataset"`.
+    pub algorithm: AlgorithmKey,
+    /// `"a"` … `"d"`, or `"custom"` (a point clicked on the table).
+    pub goal: String,
+    /// `"idle"`, `"planning"`, `"executing"`, `"done"` or `"error"`.
+    pub status: Status,
+    /// The last plan, `null` before the first.
+    pub plan: Option<PlanSummary>,
 }
 
 /// Facts about the display that the DOM glue measures, reported in [`AppInfo`].
@@ -131,6 +150,8 @@ pub struct AppInfo {
     pub camera: CameraInfo,
     /// The current object's bounding box `[min, max]` (m).
     pub bounds_m: [[f32; 3]; 2],
+    /// The task: view, progress, playback.
+    pub task: TaskInfo,
 }
 
 /// The camera, as reported in [`AppInfo`].
@@ -204,6 +225,8 @@ enum Origin {
     Builtin(usize),
     /// An uploaded file.
     Upload,
+    /// Made by the page (a scene's own object, e.g. the industry line's bar).
+    Generated,
 }
 
 /// An object of the list: loaded when first shown, then kept with its paint.
@@ -290,6 +313,9 @@ pub struct App {
     display: DisplayInfo,
     redraw: bool,
     ui_changed: bool,
+    task: TaskPanel,
+    /// Where the current press started (a click in the scene sets the goal).
+    press_start: Option<Vec2>,
 }
 
 impl Default for App {
@@ -338,6 +364,12 @@ impl App {
             display: DisplayInfo::default(),
             redraw: true,
             ui_changed: true,
+            task: TaskPanel {
+                speed: 1.0,
+                next_id: 1,
+                ..TaskPanel::default()
+            },
+            press_start: None,
         };
         app.select_object(0);
         app
@@ -525,7 +557,7 @@ impl App {
 
     fn geometry_changed(&mut self, frame: bool) {
         self.geometry_version += 1;
-        if frame {
+        if frame && self.task.view_mode == ViewMode::Object {
             self.camera = OrbitCamera::default();
             self.frame_object();
         }
@@ -561,6 +593,15 @@ impl App {
 
     /// Points the camera at the current object so that it fills the view.
     pub fn frame_object(&mut self) {
+        if self.task.view_mode == ViewMode::Scene
+            && let Some(view) = &self.task.view
+        {
+            let (min, max) = view.bounds();
+            let aspect = self.aspect();
+            self.camera.frame_bounds(min, max, aspect);
+            self.redraw = true;
+            return;
+        }
         let Some(mesh) = self.mesh() else {
             return;
         };
@@ -571,6 +612,9 @@ impl App {
     }
 
     fn distance_range_m(&self) -> (f32, f32) {
+        if self.task.view_mode == ViewMode::Scene {
+            return (0.05, 20.0);
+        }
         let size = self.mesh().map_or(1.0, |mesh| mesh.bbox_size().length());
         (size * DISTANCE_RANGE_SIZES.0, size * DISTANCE_RANGE_SIZES.1)
     }
@@ -963,6 +1007,7 @@ impl App {
     /// sending its moves even outside the view).
     pub fn pointer_down(&mut self, input: &PointerInput) -> bool {
         let position = input.position_px;
+        self.press_start = (input.button == 0).then_some(position);
         if input.touch {
             self.touches.retain(|&(id, _)| id != input.id);
             self.touches.push((input.id, position));
@@ -985,7 +1030,9 @@ impl App {
         if input.button != 0 {
             return false;
         }
-        let orbit_modifier = modifiers.ctrl || modifiers.alt;
+        // The scene view is for looking and choosing a goal: every tool orbits there.
+        let orbit_modifier =
+            modifiers.ctrl || modifiers.alt || self.task.view_mode == ViewMode::Scene;
         self.gesture = match self.tool {
             Tool::Paint | Tool::Erase if !orbit_modifier && self.mesh().is_some() => {
                 self.begin_stroke(id, position);
@@ -1094,7 +1141,16 @@ impl App {
                 self.gesture = Gesture::Idle;
                 self.fill_at(position_px);
             }
-            Gesture::Orbit { id: down, .. } | Gesture::Pan { id: down, .. } if down == id => {
+            Gesture::Orbit { id: down, .. } if down == id => {
+                self.gesture = Gesture::Idle;
+                let click = self
+                    .press_start
+                    .is_some_and(|start| start.distance(position_px) <= CLICK_SLOP_PX);
+                if click && self.task.view_mode == ViewMode::Scene {
+                    self.click_scene(position_px);
+                }
+            }
+            Gesture::Pan { id: down, .. } if down == id => {
                 self.gesture = Gesture::Idle;
             }
             _ => {}
@@ -1143,12 +1199,607 @@ impl App {
         if alt || ctrl {
             return false;
         }
+        if let Some(digit) = key.parse::<usize>().ok().filter(|d| (1..=9).contains(d)) {
+            if digit <= self.objects.len() {
+                self.select_object(digit - 1);
+                self.object_changed_for_task();
+            }
+            return true;
+        }
+        if GOAL_NAMES.contains(&key.as_str()) {
+            self.set_goal(GoalChoice::Named(key));
+            return true;
+        }
         match Tool::from_shortcut(&key) {
             Some(tool) => {
                 self.set_tool(tool);
                 true
             }
             None => false,
+        }
+    }
+
+    // --- the task: scene, gripper, goal, planning, playback ----------------------------------
+
+    /// The task panel's state.
+    pub fn task(&self) -> &TaskPanel {
+        &self.task
+    }
+
+    /// The scene view, once the scene was shown.
+    pub fn scene_view(&self) -> Option<&SceneView> {
+        self.task.view.as_ref()
+    }
+
+    /// The frame to draw and where every slot of the scene view goes (gripper meshes brought
+    /// up to date), in the scene view only.
+    pub fn prepare_scene(
+        &mut self,
+    ) -> Option<(crate::scene_view::Frame, Vec<crate::scene_view::Placed>)> {
+        if self.task.view_mode != ViewMode::Scene {
+            return None;
+        }
+        let frame = self.task.frame()?;
+        let mode = self.task.playback.as_ref().map_or(0, |p| p.mode);
+        let placed = self.task.view.as_mut()?.place(&frame, mode);
+        Some((frame, placed))
+    }
+
+    /// What the view shows.
+    pub fn view_mode(&self) -> ViewMode {
+        self.task.view_mode
+    }
+
+    fn ensure_scene_view(&mut self) {
+        if self
+            .task
+            .view
+            .as_ref()
+            .is_some_and(|view| view.key == self.task.scene)
+        {
+            return;
+        }
+        match self.task.scene.resolve() {
+            Ok(resolved) => {
+                self.task.view = Some(SceneView::new(self.task.scene, resolved, self.task.gripper));
+            }
+            Err(error) => self.show_error(error),
+        }
+    }
+
+    /// Shows the object alone (for painting) or the task scene.
+    pub fn set_view_mode(&mut self, mode: ViewMode) {
+        if mode == ViewMode::Scene {
+            self.ensure_scene_view();
+        }
+        if mode != self.task.view_mode {
+            self.end_gesture();
+            self.task.view_mode = mode;
+            self.camera = OrbitCamera::default();
+            self.frame_object();
+        }
+        self.redraw = true;
+        self.ui_changed = true;
+    }
+
+    /// Forgets the plan (the choices changed).
+    fn reset_plan(&mut self) {
+        if self.task.running.is_some_and(|(_, job)| job == Job::Plan) {
+            return;
+        }
+        self.task.outcome = None;
+        self.task.playback = None;
+        self.task.playing = false;
+        self.task.time_secs = 0.0;
+        self.task.advice.clear();
+        if self.task.status != Status::Planning {
+            self.task.status = Status::Idle;
+        }
+        self.redraw = true;
+        self.ui_changed = true;
+    }
+
+    /// Another object was chosen: the plan was for the previous one.
+    pub fn object_changed_for_task(&mut self) {
+        self.reset_plan();
+    }
+
+    /// Chooses the scene: shows it and puts its own object in the list's selection.
+    pub fn select_scene(&mut self, key: SceneKey) {
+        if !key.available() {
+            self.show_error(format!(
+                "The {} scene is not available yet (its scene file is still being written); \
+                 choose another scene.",
+                key.label()
+            ));
+            return;
+        }
+        self.task.scene = key;
+        self.task.view = None;
+        if !matches!(&self.task.goal, GoalChoice::Named(_)) {
+            self.task.goal = GoalChoice::default();
+        }
+        self.ensure_scene_view();
+        self.select_scene_object();
+        self.reset_plan();
+        self.task.view_mode = ViewMode::Object;
+        self.set_view_mode(ViewMode::Scene);
+        self.message = format!("Scene: {}.", key.label());
+    }
+
+    /// Selects the scene's own object in the list (adding it when it is not a built-in).
+    fn select_scene_object(&mut self) {
+        let Some(view) = &self.task.view else {
+            return;
+        };
+        let Some(body) = view.resolved.scene.objects.first() else {
+            return;
+        };
+        if let Some(builtin) = body.shape.builtin_object() {
+            if let Some(index) = self.objects.iter().position(
+                |e| matches!(e.origin, Origin::Builtin(i) if BUILTIN_FILES[i].object == builtin),
+            ) {
+                self.select_object(index);
+            }
+            return;
+        }
+        let name = capitalised(&body.name);
+        let index = match self
+            .objects
+            .iter()
+            .position(|e| e.origin == Origin::Generated && e.name == name)
+        {
+            Some(index) => index,
+            None => {
+                let Some(mesh) = view.resolved.object_meshes.first().cloned() else {
+                    return;
+                };
+                let loaded = LoadedObject::new(Loaded {
+                    mesh,
+                    warnings: Vec::new(),
+                    units: Units::Metres,
+                    units_guessed: false,
+                });
+                match loaded {
+                    Ok(loaded) => {
+                        self.objects.push(ObjectEntry {
+                            stem: body.name.clone(),
+                            name,
+                            origin: Origin::Generated,
+                            loaded: Some(loaded),
+                        });
+                        self.objects_version += 1;
+                        self.objects.len() - 1
+                    }
+                    Err(error) => {
+                        self.show_error(error);
+                        return;
+                    }
+                }
+            }
+        };
+        self.select_object(index);
+    }
+
+    /// Chooses the gripper.
+    pub fn set_gripper(&mut self, gripper: GripperKey) {
+        if gripper != self.task.gripper {
+            self.task.gripper = gripper;
+            self.task.view = None;
+            if self.task.view_mode == ViewMode::Scene {
+                self.ensure_scene_view();
+            }
+            self.reset_plan();
+        }
+    }
+
+    /// Chooses the algorithm.
+    pub fn set_algorithm(&mut self, algorithm: AlgorithmKey) {
+        if algorithm != self.task.algorithm {
+            self.task.algorithm = algorithm;
+            self.reset_plan();
+        }
+    }
+
+    /// Chooses the goal.
+    pub fn set_goal(&mut self, goal: GoalChoice) {
+        if goal != self.task.goal {
+            self.message = match &goal {
+                GoalChoice::Named(name) => format!("Goal {name}."),
+                GoalChoice::Custom(p) => {
+                    format!("Custom goal at ({:.2}, {:.2}) m.", p[0], p[1])
+                }
+            };
+            self.task.goal = goal;
+            self.reset_plan();
+        }
+    }
+
+    /// A click in the scene view: a point on a table top becomes the custom goal.
+    fn click_scene(&mut self, position_px: Vec2) {
+        let Some(screen) = self.screen_view() else {
+            return;
+        };
+        let (origin, direction) = screen.ray(position_px);
+        let Some(point) = self
+            .task
+            .view
+            .as_ref()
+            .and_then(|view| view.table_point(origin, direction))
+        else {
+            return;
+        };
+        self.set_goal(GoalChoice::Custom([
+            f64::from(point.x),
+            f64::from(point.y),
+            f64::from(point.z),
+        ]));
+    }
+
+    /// Where the scene point `point` appears in the view (CSS px), in the scene view.
+    pub fn project_point(&self, point: glam::Vec3) -> Option<Vec2> {
+        self.screen_view()?.project(point)
+    }
+
+    fn request(&mut self) -> Option<PlanRequest> {
+        let entry = self.objects.get(self.current?)?;
+        let mesh = entry.loaded.as_ref()?.painted.mesh();
+        let id = self.task.next_id;
+        self.task.next_id += 1;
+        Some(PlanRequest {
+            id,
+            scene: self.task.scene,
+            object_name: entry.name.clone(),
+            mesh: MeshData::from_mesh(mesh),
+            gripper: self.task.gripper,
+            algorithm: self.task.algorithm,
+            goal: self.task.goal.clone(),
+            seed: self.task.seed,
+            timeout_secs: crate::planner::DEFAULT_TIMEOUT_SECS,
+        })
+    }
+
+    /// "Plan": the command for the worker, or `None` when nothing can be planned now.
+    pub fn plan_command(&mut self) -> Option<WorkerCommand> {
+        if self.task.running.is_some() {
+            return None;
+        }
+        if !self.task.scene.available() {
+            self.select_scene(SceneKey::default());
+        }
+        self.set_view_mode(ViewMode::Scene);
+        self.reset_plan();
+        let request = self.request()?;
+        self.task.running = Some((request.id, Job::Plan));
+        self.task.status = Status::Planning;
+        self.task.progress = None;
+        self.error = None;
+        self.message = "Planning…".to_owned();
+        self.ui_changed = true;
+        Some(WorkerCommand::Plan(request))
+    }
+
+    /// "Generate dataset": the command for the worker.
+    pub fn dataset_command(&mut self) -> Option<WorkerCommand> {
+        if self.task.running.is_some() {
+            return None;
+        }
+        let request = self.request()?;
+        self.task.running = Some((request.id, Job::Dataset));
+        self.task.progress = None;
+        self.error = None;
+        self.message = "Generating the dataset…".to_owned();
+        self.ui_changed = true;
+        Some(WorkerCommand::Dataset(request))
+    }
+
+    /// Whether the worker is busy.
+    pub fn job_running(&self) -> bool {
+        self.task.running.is_some()
+    }
+
+    /// A message from the worker.
+    pub fn worker_reply(&mut self, reply: WorkerReply) {
+        let running = self.task.running.map(|(id, _)| id);
+        match reply {
+            WorkerReply::Ready => {}
+            WorkerReply::Progress(progress) => {
+                if Some(progress.id) == running {
+                    self.task.progress = Some(progress);
+                    self.ui_changed = true;
+                }
+            }
+            WorkerReply::Planned { id, outcome } if Some(id) == running => {
+                self.task.running = None;
+                self.task.progress = None;
+                self.plan_finished(*outcome);
+            }
+            WorkerReply::Dataset { id, outcome } if Some(id) == running => {
+                self.task.running = None;
+                self.task.progress = None;
+                if outcome.success {
+                    self.message = format!(
+                        "Dataset: {} grasps from {} poses in {:.1} s — saved as CSV.",
+                        thousands(outcome.grasps),
+                        thousands(outcome.poses),
+                        outcome.time_ms / 1000.0
+                    );
+                    self.task.dataset_download = Some(outcome.csv.clone());
+                } else {
+                    self.show_error(format!("The dataset failed: {}.", outcome.error));
+                }
+                self.task.dataset = Some(outcome);
+                self.ui_changed = true;
+            }
+            // A late reply of a cancelled job.
+            WorkerReply::Planned { .. } | WorkerReply::Dataset { .. } => {}
+        }
+    }
+
+    /// A plan arrived: play it, or explain the failure.
+    pub fn plan_finished(&mut self, outcome: PlanOutcome) {
+        self.task.advice = advice(&outcome, self.task.gripper);
+        self.ensure_scene_view();
+        self.task.playback = self
+            .task
+            .view
+            .as_ref()
+            .and_then(|view| Playback::new(view, &outcome));
+        self.task.time_secs = 0.0;
+        if outcome.success && self.task.playback.is_some() {
+            self.task.status = Status::Executing;
+            self.task.playing = true;
+            self.task.last_tick_ms = None;
+            self.message = format!(
+                "Planned in {:.0} ms: grasp quality {:.4}, width {:.1} cm, {} of {} candidates \
+                 tried.",
+                outcome.timings_ms.total,
+                outcome.grasp.as_ref().map_or(0.0, |g| g.quality),
+                outcome.grasp.as_ref().map_or(0.0, |g| g.width_m * 100.0),
+                outcome.candidates_tried,
+                outcome.candidates
+            );
+        } else {
+            self.task.status = Status::Error;
+            self.task.playing = false;
+            self.message = "Planning failed.".to_owned();
+            let advice = self.task.advice.clone();
+            self.show_error(advice);
+        }
+        self.task.outcome = Some(outcome);
+        self.redraw = true;
+        self.ui_changed = true;
+    }
+
+    /// The worker crashed or could not start.
+    pub fn worker_failed(&mut self, message: &str) {
+        let was = self.task.running.take();
+        self.task.progress = None;
+        if was.is_some_and(|(_, job)| job == Job::Plan) {
+            self.task.status = Status::Error;
+        }
+        self.show_error(format!(
+            "{message}. Try again; reload the page if it persists."
+        ));
+    }
+
+    /// "Cancel": the job is dropped (the page terminates the worker).
+    pub fn cancel_job(&mut self) -> bool {
+        let Some((_, job)) = self.task.running.take() else {
+            return false;
+        };
+        self.task.progress = None;
+        if job == Job::Plan {
+            self.task.status = Status::Idle;
+        }
+        self.message = match job {
+            Job::Plan => "Planning cancelled.",
+            Job::Dataset => "Dataset generation cancelled.",
+        }
+        .to_owned();
+        self.ui_changed = true;
+        true
+    }
+
+    /// "Play" (from the start once it ended).
+    pub fn play(&mut self) {
+        let Some(playback) = &self.task.playback else {
+            return;
+        };
+        if self.task.time_secs >= playback.duration_secs() {
+            self.task.time_secs = 0.0;
+        }
+        self.task.playing = true;
+        self.task.last_tick_ms = None;
+        self.task.status = Status::Executing;
+        self.set_view_mode(ViewMode::Scene);
+        self.redraw = true;
+        self.ui_changed = true;
+    }
+
+    /// "Pause".
+    pub fn pause(&mut self) {
+        self.task.playing = false;
+        self.ui_changed = true;
+    }
+
+    /// The scrubber: jumps to `fraction` (0 to 1) of the playback.
+    pub fn seek(&mut self, fraction: f64) {
+        let Some(playback) = &self.task.playback else {
+            return;
+        };
+        if !fraction.is_finite() {
+            return;
+        }
+        self.task.time_secs = fraction.clamp(0.0, 1.0) * playback.duration_secs();
+        if self.task.time_secs >= playback.duration_secs() {
+            self.task.playing = false;
+            self.task.status = Status::Done;
+        } else if self.task.status == Status::Done {
+            self.task.status = Status::Executing;
+        }
+        self.redraw = true;
+        self.ui_changed = true;
+    }
+
+    /// The playback speed (× the velocity limits; 0.1 to 10).
+    pub fn set_speed(&mut self, speed: f64) {
+        if speed.is_finite() && speed > 0.0 {
+            self.task.speed = speed.clamp(0.1, 10.0);
+            self.ui_changed = true;
+        }
+    }
+
+    /// Advances the playback to `now_ms` (call once per frame); asks for the next frame while
+    /// it plays or the worker plans (so the view keeps drawing).
+    pub fn tick(&mut self, now_ms: f64) {
+        let was = self.task.status;
+        if self.task.tick(now_ms) {
+            self.redraw = true;
+        }
+        if self.task.playing {
+            self.redraw = true;
+        }
+        if self.task.status != was || self.task.playing {
+            self.ui_changed = true;
+        }
+        if self.task.running.is_some() && self.task.view_mode == ViewMode::Scene {
+            self.redraw = true;
+        }
+    }
+
+    /// Whether the view changes every frame: a playback runs, or the worker plans while the
+    /// scene is shown.
+    pub fn animating(&self) -> bool {
+        self.task.playing || (self.task.running.is_some() && self.task.view_mode == ViewMode::Scene)
+    }
+
+    /// The plan as JSON (the CLI's format) and its file name.
+    pub fn export_plan(&mut self) -> Option<(String, String)> {
+        let outcome = self.task.outcome.as_ref()?;
+        let name = format!(
+            "{}_{}_{}.plan.json",
+            self.task.scene.name(),
+            self.objects.get(self.current?)?.stem,
+            self.task.goal.label()
+        );
+        self.message = format!("Saved {name}.");
+        self.ui_changed = true;
+        Some((name, outcome.to_json()))
+    }
+
+    /// The dataset CSV made by the last generation and its file name (once).
+    pub fn take_dataset_csv(&mut self) -> Option<(String, String)> {
+        let csv = self.task.dataset_download.take()?;
+        let stem = self.objects.get(self.current?)?.stem.clone();
+        Some((format!("{stem}_{}.csv", self.task.gripper.name()), csv))
+    }
+
+    /// The URL query that restores scene, object, gripper, goal and algorithm (`None` for an
+    /// uploaded object, which stays on this machine).
+    pub fn share_query(&self) -> Option<String> {
+        let entry = self.objects.get(self.current?)?;
+        if entry.origin == Origin::Upload {
+            return None;
+        }
+        let goal = match &self.task.goal {
+            GoalChoice::Named(name) => name.clone(),
+            GoalChoice::Custom(p) => format!("{:.3},{:.3},{:.3}", p[0], p[1], p[2]),
+        };
+        Some(format!(
+            "scene={}&object={}&gripper={}&goal={}&algorithm={}",
+            self.task.scene.name(),
+            entry.stem,
+            self.task.gripper.name(),
+            goal,
+            self.task.algorithm.name()
+        ))
+    }
+
+    /// Applies a shared URL's parameters (`name`, `value` pairs); unknown values are ignored.
+    pub fn apply_query(&mut self, params: &[(String, String)]) {
+        let get = |name: &str| {
+            params
+                .iter()
+                .find(|(key, _)| key == name)
+                .map(|(_, value)| value.as_str())
+        };
+        if let Some(scene) = get("scene").and_then(SceneKey::from_name) {
+            self.select_scene(scene);
+        }
+        if let Some(gripper) = get("gripper").and_then(GripperKey::from_name) {
+            self.set_gripper(gripper);
+        }
+        if let Some(algorithm) = get("algorithm").and_then(AlgorithmKey::from_name) {
+            self.set_algorithm(algorithm);
+        }
+        if let Some(stem) = get("object")
+            && let Some(index) = self
+                .objects
+                .iter()
+                .position(|e| e.origin != Origin::Upload && e.stem == stem)
+        {
+            self.select_object(index);
+        }
+        match get("goal") {
+            Some(goal) if GOAL_NAMES.contains(&goal) => {
+                self.set_goal(GoalChoice::Named(goal.to_owned()));
+            }
+            Some(goal) => {
+                let values: Vec<f64> = goal
+                    .split(',')
+                    .filter_map(|v| v.trim().parse().ok())
+                    .filter(|v: &f64| v.is_finite())
+                    .collect();
+                if let [x, y, z] = values[..] {
+                    self.set_goal(GoalChoice::Custom([x, y, z]));
+                }
+            }
+            None => {}
+        }
+    }
+
+    fn task_info(&self) -> TaskInfo {
+        let frame = self.task.frame();
+        TaskInfo {
+            view: self.task.view_mode,
+            progress: self.task.progress.clone(),
+            time_secs: self.task.time_secs,
+            duration_secs: self
+                .task
+                .playback
+                .as_ref()
+                .map_or(0.0, Playback::duration_secs),
+            speed: self.task.speed,
+            playing: self.task.playing,
+            stage: frame
+                .as_ref()
+                .and_then(|f| f.stage)
+                .and_then(|i| self.task.outcome.as_ref()?.stages.get(i))
+                .map(|s| s.name.clone()),
+            object_position_m: frame
+                .as_ref()
+                .map_or([0.0; 3], |f| f.world_from_object.translation.to_array()),
+            goal_position_m: self
+                .task
+                .view
+                .as_ref()
+                .and_then(|view| view.goal_position(&self.task.goal))
+                .map(|p| p.to_array()),
+            dataset_running: self
+                .task
+                .running
+                .is_some_and(|(_, job)| job == Job::Dataset),
+            dataset: self.task.dataset.as_ref().map(|d| (d.grasps, d.poses)),
+            candidates: self
+                .task
+                .outcome
+                .as_ref()
+                .map_or((0, 0), |o| (o.candidates, o.candidates_tried)),
+            available_scenes: SceneKey::ALL
+                .into_iter()
+                .filter(|k| k.available())
+                .collect(),
         }
     }
 
@@ -1185,6 +1836,12 @@ impl App {
             forbidden_faces: mesh.map_or(0, TriangleMesh::forbidden_count),
             object_name: self.object_name().to_owned(),
             tool: self.tool,
+            scene: self.task.scene,
+            gripper: self.task.gripper,
+            algorithm: self.task.algorithm,
+            goal: self.task.goal.label(),
+            status: self.task.status,
+            plan: self.task.summary(),
         }
     }
 
@@ -1241,6 +1898,7 @@ impl App {
                 let (min, max) = mesh.bounds();
                 [min.to_array(), max.to_array()]
             }),
+            task: self.task_info(),
         }
     }
 
@@ -1309,6 +1967,15 @@ impl App {
         }
         text
     }
+}
+
+/// `bar` → `Bar`.
+fn capitalised(name: &str) -> String {
+    let mut chars = name.chars();
+    chars
+        .next()
+        .map(|first| first.to_uppercase().chain(chars).collect())
+        .unwrap_or_default()
 }
 
 #[cfg(test)]
@@ -1384,19 +2051,69 @@ mod tests {
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
-    fn the_state_serialises_to_the_six_documented_fields() {
+    fn the_state_serialises_to_the_documented_fields() {
         let app = ready_app();
         let json = serde_json::to_value(app.state()).expect("the state serialises");
         assert_eq!(
             json,
             serde_json::json!({
                 "ready": true, "renderer": "webgl", "faces": 48, "forbidden_faces": 0,
-                "object_name": "Cube", "tool": "orbit"
+                "object_name": "Cube", "tool": "orbit", "scene": "simple",
+                "gripper": "two_finger_adaptive", "algorithm": "analytical", "goal": "a",
+                "status": "idle", "plan": null
             })
         );
         let info = serde_json::to_value(app.info()).expect("the info serialises");
         assert_eq!(info["units"], "m");
         assert_eq!(info["objects"][3], "Bottle");
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn a_plan_plays_to_the_goal_and_keys_choose_object_and_goal() {
+        let mut app = ready_app();
+        app.select_scene(SceneKey::IndustryLine);
+        assert_eq!(app.state().object_name, "Bar");
+        app.select_scene(SceneKey::Simple);
+        assert_eq!(app.state().object_name, "Cube");
+        assert!(app.key("b", false, false, false));
+        assert_eq!(app.state().goal, "b");
+        let Some(WorkerCommand::Plan(request)) = app.plan_command() else {
+            panic!("a plan command");
+        };
+        assert_eq!(app.state().status, Status::Planning);
+        assert!(app.plan_command().is_none(), "one job at a time");
+        let outcome = crate::planner::run_plan(&request, &|| 0.0, &|| false, &mut |_| {});
+        app.worker_reply(WorkerReply::Planned {
+            id: request.id,
+            outcome: Box::new(outcome),
+        });
+        assert_eq!(app.state().status, Status::Executing);
+        let mut now = 0.0;
+        while app.state().status == Status::Executing && now < 120_000.0 {
+            app.tick(now);
+            now += 50.0;
+        }
+        assert_eq!(app.state().status, Status::Done);
+        let info = app.info().task;
+        let goal = info.goal_position_m.expect("a goal");
+        let error = (0..3)
+            .map(|i| (info.object_position_m[i] - f64::from(goal[i])).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(error < 0.01, "{error} m from the goal");
+        let (_, json) = app.export_plan().expect("exports");
+        let value: serde_json::Value = serde_json::from_str(&json).expect("json");
+        assert_eq!(value["stages"].as_array().map(Vec::len), Some(9));
+        assert_eq!(
+            app.share_query().as_deref(),
+            Some(
+                "scene=simple&object=cube&gripper=two_finger_adaptive&goal=b&algorithm=analytical"
+            )
+        );
+        assert!(app.key("3", false, false, false));
+        assert_eq!(app.state().object_name, "Sphere");
+        assert_eq!(app.state().plan, None, "the plan was for the cube");
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

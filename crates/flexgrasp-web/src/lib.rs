@@ -51,10 +51,13 @@ pub mod objects;
 pub mod planner;
 pub mod scene_view;
 pub mod scenes;
+pub mod task_panel;
 #[cfg(target_arch = "wasm32")]
 pub mod viewer;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
+#[cfg(target_arch = "wasm32")]
+pub mod worker;
 
 pub use app::{App, AppInfo, AppState, RendererKind};
 #[cfg(target_arch = "wasm32")]

@@ -71,7 +71,11 @@ pub struct SceneView {
     /// Per robot: the gripper's slot and the travels its mesh shows.
     gripper_slots: Vec<Option<(usize, Vec<f64>, usize)>>,
     version: u64,
+    /// Different for every view made (the viewer drops the slots of an older view).
+    pub serial: u64,
 }
+
+static NEXT_SERIAL: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 fn to_mat4(a: &DAffine3) -> Mat4 {
     Mat4::from(a.as_affine3a())
@@ -96,6 +100,7 @@ impl SceneView {
             link_slots: Vec::new(),
             gripper_slots: Vec::new(),
             version: 0,
+            serial: NEXT_SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         };
         let obstacles = view.resolved.scene.obstacles.clone();
         for (i, body) in obstacles.iter().enumerate() {

@@ -230,7 +230,7 @@ impl MeshData {
     /// not finite are refused with a reason (never a panic).
     pub fn to_mesh(&self) -> Result<TriangleMesh, String> {
         let faces = self.forbidden.len();
-        if self.positions.len() % 3 != 0
+        if !self.positions.len().is_multiple_of(3)
             || self.triangles.len() != 3 * faces
             || self.colors.len() != 4 * faces
         {

@@ -6,9 +6,10 @@
 //! scene and every buffer are reused frame to frame, so a steady view allocates nothing per
 //! frame. Input and page controls are not its business ([`crate::web`] does them).
 
+use flexgrasp_core::mesh::Rgba;
 use flexgrasp_render::{
-    AxisGizmo, BackendPreference, FloorGrid, GpuContext, MeshId, MeshInstance, RenderError,
-    Renderer, Scene, glam::Mat4, wgpu,
+    AxisGizmo, BackendPreference, FloorGrid, GpuContext, LineSegment, MeshId, MeshInstance, Point,
+    RenderError, Renderer, Scene, glam::Mat4, wgpu,
 };
 use web_sys::HtmlCanvasElement;
 
@@ -39,6 +40,9 @@ pub struct Viewer {
     mesh: Option<MeshId>,
     geometry_version: Option<u64>,
     kind: RendererKind,
+    /// The task scene's meshes on the GPU: the view's serial and, per slot, the id and version.
+    scene_slots: (u64, Vec<Option<(MeshId, u64)>>),
+    object_grid: Option<FloorGrid>,
 }
 
 impl Viewer {
@@ -78,6 +82,8 @@ impl Viewer {
             mesh: None,
             geometry_version: None,
             kind,
+            scene_slots: (0, Vec::new()),
+            object_grid: None,
         })
     }
 
@@ -144,7 +150,7 @@ impl Viewer {
                     .meshes
                     .push(MeshInstance::new(id, Mat4::IDENTITY));
                 let (min, max) = mesh.bounds();
-                self.scene.grid = Some(FloorGrid::around_bounds(min, max));
+                self.object_grid = Some(FloorGrid::around_bounds(min, max));
             }
             self.geometry_version = Some(version);
             return Ok(());
@@ -162,6 +168,7 @@ impl Viewer {
     /// that is momentarily unavailable skips the frame; the caller asks again).
     pub fn draw(&mut self, app: &mut App) -> Result<bool, RenderError> {
         self.sync(app)?;
+        self.compose(app)?;
         let frame = match self.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(frame)
             | wgpu::CurrentSurfaceTexture::Suboptimal(frame) => frame,
@@ -175,6 +182,87 @@ impl Viewer {
             .render(&self.scene, app.camera(), &frame.texture)?;
         self.context.queue().present(frame);
         Ok(true)
+    }
+}
+
+impl Viewer {
+    /// Fills the frame's scene: the object alone, or the task scene at the app's frame.
+    fn compose(&mut self, app: &mut App) -> Result<(), RenderError> {
+        self.scene.meshes.clear();
+        self.scene.lines.clear();
+        self.scene.points.clear();
+        let prepared = app.prepare_scene();
+        let (Some((frame, placed)), Some(view)) = (prepared, app.scene_view()) else {
+            if let Some(id) = self.mesh {
+                self.scene
+                    .meshes
+                    .push(MeshInstance::new(id, Mat4::IDENTITY));
+            }
+            self.scene.grid = self.object_grid;
+            return Ok(());
+        };
+        if self.scene_slots.0 != view.serial {
+            for (id, _) in self.scene_slots.1.drain(..).flatten() {
+                self.renderer.remove_mesh(id);
+            }
+            self.scene_slots.0 = view.serial;
+        }
+        let slots = &mut self.scene_slots.1;
+        slots.resize(view.slots.len(), None);
+        for placed in &placed {
+            let Some(slot) = view.slots.get(placed.slot) else {
+                continue;
+            };
+            let current = slots[placed.slot];
+            let id = match current {
+                Some((id, version)) if version == slot.version => id,
+                _ => {
+                    if let Some((old, _)) = current {
+                        self.renderer.remove_mesh(old);
+                    }
+                    let id = self.renderer.upload_mesh(&slot.mesh)?;
+                    slots[placed.slot] = Some((id, slot.version));
+                    id
+                }
+            };
+            self.scene
+                .meshes
+                .push(MeshInstance::new(id, placed.world_from_mesh));
+        }
+        let world_from_object = Mat4::from(frame.world_from_object.as_affine3a());
+        if let Some(id) = self.mesh {
+            self.scene
+                .meshes
+                .push(MeshInstance::new(id, world_from_object));
+        }
+        let task = app.task();
+        let (lines, points) = view.goal_marks(&task.goal);
+        self.scene.lines.extend(lines);
+        self.scene.points.extend(points);
+        if let Some(playback) = &task.playback {
+            let path = Rgba::rgb(1.0, 0.45, 0.1);
+            self.scene
+                .lines
+                .extend(playback.tool_path.windows(2).map(|w| LineSegment {
+                    start: w[0],
+                    end: w[1],
+                    color: path,
+                    width_px: 2.0,
+                }));
+            self.scene
+                .points
+                .extend(playback.contacts.iter().map(|c| Point {
+                    position: world_from_object.transform_point3(*c),
+                    color: Rgba::rgb(0.2, 1.0, 0.3),
+                    size_px: 9.0,
+                }));
+        }
+        self.scene.grid = Some(FloorGrid {
+            spacing_m: 0.1,
+            half_extent_m: 2.0,
+            ..FloorGrid::default()
+        });
+        Ok(())
     }
 }
 

@@ -28,7 +28,11 @@ use web_sys::{
 use crate::app::{App, DisplayInfo, RendererKind};
 use crate::controls::{Modifiers, PointerInput, Tool};
 use crate::objects::{SourceFile, Units};
+use crate::planner::WorkerReply;
+use crate::scenes::{AlgorithmKey, GOAL_NAMES, GoalChoice, GripperKey, SceneKey};
+use crate::task_panel::{Status, ViewMode};
 use crate::viewer::Viewer;
+use crate::worker::PlanWorker;
 
 /// Id of the page element that shows the one-line status (`role="status"`).
 pub const STATUS_ELEMENT_ID: &str = "status";
@@ -121,6 +125,27 @@ impl WebHandle {
         self.page.app.borrow_mut().reset_pick_stats();
     }
 
+    /// The indices of the current object's forbidden (red) faces, as a `Uint32Array`.
+    #[wasm_bindgen(js_name = forbiddenFaces)]
+    pub fn forbidden_faces(&self) -> js_sys::Uint32Array {
+        let faces: Vec<u32> = self.page.app.borrow().mesh().map_or_else(Vec::new, |mesh| {
+            mesh.forbidden()
+                .iter()
+                .enumerate()
+                .filter(|(_, red)| **red)
+                .filter_map(|(face, _)| u32::try_from(face).ok())
+                .collect()
+        });
+        js_sys::Uint32Array::from(faces.as_slice())
+    }
+
+    /// The frames while the last worker job ran: `{ frames, max_gap_ms }` (the longest time
+    /// between two frames).
+    #[wasm_bindgen(js_name = jobFrames)]
+    pub fn job_frames(&self) -> Result<JsValue, JsValue> {
+        to_js(&*self.page.frame_gaps.borrow())
+    }
+
     /// Frames drawn so far (the view redraws only when something changed).
     #[wasm_bindgen(js_name = framesDrawn)]
     pub fn frames_drawn(&self) -> f64 {
@@ -135,7 +160,10 @@ struct Pixel {
 }
 
 fn to_js(value: &impl Serialize) -> Result<JsValue, JsValue> {
-    let serializer = serde_wasm_bindgen::Serializer::new().serialize_maps_as_objects(true);
+    // `None` is `null` (as the documented state says), not `undefined`.
+    let serializer = serde_wasm_bindgen::Serializer::new()
+        .serialize_maps_as_objects(true)
+        .serialize_missing_as_null(true);
     Ok(value.serialize(&serializer)?)
 }
 
@@ -143,9 +171,15 @@ fn to_js(value: &impl Serialize) -> Result<JsValue, JsValue> {
 /// installs the panic hook, wires the page, publishes `window.flexgrasp` and starts the view.
 #[wasm_bindgen(start)]
 pub fn start() -> Result<(), JsValue> {
+    // The planning worker runs this module too (see `crate::worker`): no page there.
+    if web_sys::window().is_none() {
+        return Ok(());
+    }
     install_panic_hook();
     let page = Page::new()?;
     page.wire_controls()?;
+    page.wire_task_controls()?;
+    page.apply_url();
     page.refresh_ui();
     let window = window()?;
     js_sys::Reflect::set(
@@ -194,6 +228,26 @@ struct Dom {
     view: HtmlElement,
     brush_cursor: HtmlElement,
     drop_hint: HtmlElement,
+    scene: HtmlSelectElement,
+    gripper: HtmlSelectElement,
+    algorithm: HtmlSelectElement,
+    goal: HtmlSelectElement,
+    view_object: HtmlButtonElement,
+    view_scene: HtmlButtonElement,
+    plan: HtmlButtonElement,
+    cancel: HtmlButtonElement,
+    job_progress: HtmlElement,
+    job_stage: Element,
+    play: HtmlButtonElement,
+    pause: HtmlButtonElement,
+    scrubber: HtmlInputElement,
+    speed: HtmlSelectElement,
+    playback_text: Element,
+    results: Element,
+    export_plan: HtmlButtonElement,
+    dataset: HtmlButtonElement,
+    share_link: HtmlAnchorElement,
+    goal_labels: HtmlElement,
 }
 
 impl Dom {
@@ -245,6 +299,26 @@ impl Dom {
             view: cast(element("view")?, "view")?,
             brush_cursor: cast(element("brush-cursor")?, "brush-cursor")?,
             drop_hint: cast(element("drop-hint")?, "drop-hint")?,
+            scene: cast(element("scene")?, "scene")?,
+            gripper: cast(element("gripper")?, "gripper")?,
+            algorithm: cast(element("algorithm")?, "algorithm")?,
+            goal: cast(element("goal")?, "goal")?,
+            view_object: cast(element("view-object")?, "view-object")?,
+            view_scene: cast(element("view-scene")?, "view-scene")?,
+            plan: cast(element("plan")?, "plan")?,
+            cancel: cast(element("cancel")?, "cancel")?,
+            job_progress: cast(element("job-progress")?, "job-progress")?,
+            job_stage: element("job-stage")?,
+            play: cast(element("play")?, "play")?,
+            pause: cast(element("pause")?, "pause")?,
+            scrubber: cast(element("scrubber")?, "scrubber")?,
+            speed: cast(element("speed")?, "speed")?,
+            playback_text: element("playback-text")?,
+            results: element("results")?,
+            export_plan: cast(element("export-plan")?, "export-plan")?,
+            dataset: cast(element("dataset")?, "dataset")?,
+            share_link: cast(element("share-link")?, "share-link")?,
+            goal_labels: cast(element("goal-labels")?, "goal-labels")?,
             document,
         })
     }
@@ -265,6 +339,20 @@ struct Page {
     pointer_over_canvas: Cell<bool>,
     /// The controls need a refresh at the next frame.
     ui_pending: Cell<bool>,
+    /// The planning worker, started on the first job (and again after a cancel).
+    worker: RefCell<Option<PlanWorker>>,
+    /// The results shown (the plan's request id), to rebuild the table only when it changes.
+    shown_results: Cell<Option<u64>>,
+    /// Frame-to-frame times (ms) measured while the worker runs, for the test API.
+    frame_gaps: RefCell<FrameGaps>,
+}
+
+/// The longest gap between frames, and their count, while the worker ran.
+#[derive(Debug, Default, Clone, Copy, Serialize)]
+struct FrameGaps {
+    frames: u64,
+    max_gap_ms: f64,
+    last_ms: Option<f64>,
 }
 
 /// When an event's changes reach the page's controls.
@@ -297,6 +385,9 @@ impl Page {
             shown_objects_version: Cell::new(None),
             pointer_over_canvas: Cell::new(false),
             ui_pending: Cell::new(false),
+            worker: RefCell::new(None),
+            shown_results: Cell::new(None),
+            frame_gaps: RefCell::new(FrameGaps::default()),
         });
         let weak = Rc::downgrade(&page);
         *page.frame_callback.borrow_mut() = Some(Closure::new(move |_time: f64| {
@@ -356,6 +447,18 @@ impl Page {
     /// by `requestAnimationFrame`).
     fn frame(self: &Rc<Self>) {
         self.frame_scheduled.set(false);
+        let now = now_ms();
+        self.app.borrow_mut().tick(now);
+        if self.app.borrow().job_running() {
+            let mut gaps = self.frame_gaps.borrow_mut();
+            if let Some(last) = gaps.last_ms {
+                gaps.max_gap_ms = gaps.max_gap_ms.max(now - last);
+            }
+            gaps.frames += 1;
+            gaps.last_ms = Some(now);
+        } else {
+            self.frame_gaps.borrow_mut().last_ms = None;
+        }
         // Without a view nothing can be drawn; starting one asks for a frame again.
         let redraw = self.app.borrow_mut().take_redraw();
         let mut viewer = self.viewer.borrow_mut();
@@ -397,6 +500,14 @@ impl Page {
             }
         }
         drop(viewer);
+        // Playback and planning draw every frame (the view keeps moving).
+        {
+            let mut app = self.app.borrow_mut();
+            if app.animating() {
+                app.request_redraw();
+            }
+        }
+        self.place_goal_labels();
         if self.ui_pending.replace(false) {
             self.refresh_ui();
         }
@@ -518,9 +629,12 @@ impl Page {
         let style = dom.brush_cursor.style();
         let _ = style.set_property("width", &diameter);
         let _ = style.set_property("height", &diameter);
-        let brush_tool = matches!(app.tool(), Tool::Paint | Tool::Erase);
+        let brush_tool =
+            matches!(app.tool(), Tool::Paint | Tool::Erase) && app.view_mode() == ViewMode::Object;
         dom.brush_cursor
             .set_hidden(!(brush_tool && self.pointer_over_canvas.get()));
+        drop(app);
+        self.refresh_task_ui();
     }
 
     /// Wires the controls (everything but the canvas, which may still be replaced).
@@ -804,6 +918,375 @@ impl Page {
             page.after_event(UiRefresh::Now);
         });
     }
+}
+
+/// The task panel's glue: its controls, the worker, results, the shared URL.
+impl Page {
+    /// Fills the task lists and wires the task controls.
+    fn wire_task_controls(self: &Rc<Self>) -> Result<(), JsValue> {
+        let dom = &self.dom;
+        let fill = |select: &HtmlSelectElement, options: &[(&str, &str, bool)]| {
+            select.set_inner_html("");
+            for &(value, label, enabled) in options {
+                if let Ok(option) = HtmlOptionElement::new_with_text_and_value(label, value) {
+                    option.set_disabled(!enabled);
+                    if !enabled {
+                        option.set_title("Not available yet: its scene file is being written");
+                    }
+                    let _ = select.append_child(&option);
+                }
+            }
+        };
+        let scenes: Vec<_> = SceneKey::ALL
+            .iter()
+            .map(|k| (k.name(), k.label(), k.available()))
+            .collect();
+        fill(&dom.scene, &scenes);
+        let grippers: Vec<_> = GripperKey::ALL
+            .iter()
+            .map(|k| (k.name(), k.label(), true))
+            .collect();
+        fill(&dom.gripper, &grippers);
+        let algorithms: Vec<_> = AlgorithmKey::ALL
+            .iter()
+            .map(|k| (k.name(), k.label(), true))
+            .collect();
+        fill(&dom.algorithm, &algorithms);
+        let mut goals: Vec<_> = GOAL_NAMES.iter().map(|g| (*g, *g, true)).collect();
+        goals.push(("custom", "custom (click a table)", false));
+        fill(&dom.goal, &goals);
+
+        listen(self, &dom.scene, "change", |page, _: Event| {
+            if let Some(key) = SceneKey::from_name(&page.dom.scene.value()) {
+                page.app.borrow_mut().select_scene(key);
+            }
+        })?;
+        listen(self, &dom.gripper, "change", |page, _: Event| {
+            if let Some(key) = GripperKey::from_name(&page.dom.gripper.value()) {
+                page.app.borrow_mut().set_gripper(key);
+            }
+        })?;
+        listen(self, &dom.algorithm, "change", |page, _: Event| {
+            if let Some(key) = AlgorithmKey::from_name(&page.dom.algorithm.value()) {
+                page.app.borrow_mut().set_algorithm(key);
+            }
+        })?;
+        listen(self, &dom.goal, "change", |page, _: Event| {
+            let value = page.dom.goal.value();
+            if GOAL_NAMES.contains(&value.as_str()) {
+                page.app.borrow_mut().set_goal(GoalChoice::Named(value));
+            }
+        })?;
+        listen(self, &dom.view_object, "click", |page, _: Event| {
+            page.app.borrow_mut().set_view_mode(ViewMode::Object);
+        })?;
+        listen(self, &dom.view_scene, "click", |page, _: Event| {
+            page.app.borrow_mut().set_view_mode(ViewMode::Scene);
+        })?;
+        listen(self, &dom.plan, "click", |page, _: Event| {
+            let command = page.app.borrow_mut().plan_command();
+            if let Some(command) = command {
+                page.send_job(&command);
+            }
+        })?;
+        listen(self, &dom.dataset, "click", |page, _: Event| {
+            let command = page.app.borrow_mut().dataset_command();
+            if let Some(command) = command {
+                page.send_job(&command);
+            }
+        })?;
+        listen(self, &dom.cancel, "click", |page, _: Event| {
+            if page.app.borrow_mut().cancel_job() {
+                // The core runs a job to its end: stopping means ending the worker.
+                if let Some(worker) = page.worker.borrow_mut().take() {
+                    worker.terminate();
+                }
+            }
+        })?;
+        listen(self, &dom.play, "click", |page, _: Event| {
+            page.app.borrow_mut().play();
+        })?;
+        listen(self, &dom.pause, "click", |page, _: Event| {
+            page.app.borrow_mut().pause();
+        })?;
+        listen(self, &dom.scrubber, "input", |page, _: Event| {
+            let fraction = page.dom.scrubber.value_as_number() / 1000.0;
+            let mut app = page.app.borrow_mut();
+            app.pause();
+            app.seek(fraction);
+        })?;
+        listen(self, &dom.speed, "change", |page, _: Event| {
+            if let Ok(speed) = page.dom.speed.value().parse::<f64>() {
+                page.app.borrow_mut().set_speed(speed);
+            }
+        })?;
+        listen(self, &dom.export_plan, "click", |page, _: Event| {
+            let export = page.app.borrow_mut().export_plan();
+            if let Some((name, json)) = export
+                && let Err(error) = download(&page.dom.document, &name, &json)
+            {
+                web_sys::console::warn_1(&error);
+            }
+        })?;
+        Ok(())
+    }
+
+    /// Sends a job to the worker, starting one when there is none.
+    fn send_job(self: &Rc<Self>, command: &crate::planner::WorkerCommand) {
+        if self.worker.borrow().is_none() {
+            let on_reply = {
+                let weak = Rc::downgrade(self);
+                move |reply: WorkerReply| {
+                    if let Some(page) = weak.upgrade() {
+                        page.app.borrow_mut().worker_reply(reply);
+                        let csv = page.app.borrow_mut().take_dataset_csv();
+                        if let Some((name, csv)) = csv
+                            && let Err(error) = download(&page.dom.document, &name, &csv)
+                        {
+                            web_sys::console::warn_1(&error);
+                        }
+                        page.after_event(UiRefresh::NextFrame);
+                    }
+                }
+            };
+            let on_error = {
+                let weak = Rc::downgrade(self);
+                move |message: String| {
+                    if let Some(page) = weak.upgrade() {
+                        page.app.borrow_mut().worker_failed(&message);
+                        // A broken worker is replaced by the next job.
+                        if let Ok(mut worker) = page.worker.try_borrow_mut() {
+                            worker.take();
+                        }
+                        page.after_event(UiRefresh::Now);
+                    }
+                }
+            };
+            match PlanWorker::spawn(&self.dom.document, on_reply, on_error) {
+                Ok(worker) => *self.worker.borrow_mut() = Some(worker),
+                Err(error) => {
+                    self.app.borrow_mut().worker_failed(&format!(
+                        "the planner could not start: {}",
+                        describe_js_error(&error)
+                    ));
+                    return;
+                }
+            }
+        }
+        *self.frame_gaps.borrow_mut() = FrameGaps::default();
+        let sent = self
+            .worker
+            .borrow()
+            .as_ref()
+            .map(|worker| worker.send(command));
+        if let Some(Err(error)) = sent {
+            self.app.borrow_mut().worker_failed(&format!(
+                "the planner did not take the job: {}",
+                describe_js_error(&error)
+            ));
+        }
+    }
+
+    /// Restores the choices of a shared URL (`?scene=…&object=…&gripper=…&goal=…&algorithm=…`).
+    fn apply_url(&self) {
+        let Some(search) = web_sys::window().and_then(|window| window.location().search().ok())
+        else {
+            return;
+        };
+        let Ok(params) = web_sys::UrlSearchParams::new_with_str(&search) else {
+            return;
+        };
+        let pairs: Vec<(String, String)> = ["scene", "object", "gripper", "goal", "algorithm"]
+            .iter()
+            .filter_map(|name| params.get(name).map(|value| ((*name).to_owned(), value)))
+            .collect();
+        if !pairs.is_empty() {
+            self.app.borrow_mut().apply_query(&pairs);
+        }
+    }
+
+    /// The share link: the page's own address with the choices (and `renderer` kept).
+    fn share_href(&self, query: &str) -> String {
+        let renderer = web_sys::window()
+            .and_then(|window| window.location().search().ok())
+            .and_then(|search| web_sys::UrlSearchParams::new_with_str(&search).ok())
+            .and_then(|params| params.get("renderer"))
+            .filter(|r| BackendPreference::from_name(r).is_some());
+        match renderer {
+            Some(renderer) => format!("?{query}&renderer={renderer}"),
+            None => format!("?{query}"),
+        }
+    }
+
+    /// Writes the task panel: lists, buttons, progress, playback, results, share link.
+    fn refresh_task_ui(&self) {
+        let app = self.app.borrow();
+        let dom = &self.dom;
+        let state = app.state();
+        let task = app.task();
+        dom.scene.set_value(state.scene.name());
+        dom.gripper.set_value(state.gripper.name());
+        dom.algorithm.set_value(state.algorithm.name());
+        dom.goal.set_value(match &task.goal {
+            GoalChoice::Named(name) => name,
+            GoalChoice::Custom(_) => "custom",
+        });
+        let scene_view = app.view_mode() == ViewMode::Scene;
+        let pressed = |b: bool| if b { "true" } else { "false" };
+        let _ = dom
+            .view_object
+            .set_attribute("aria-pressed", pressed(!scene_view));
+        let _ = dom
+            .view_scene
+            .set_attribute("aria-pressed", pressed(scene_view));
+        let running = app.job_running();
+        dom.plan.set_disabled(running);
+        dom.dataset.set_disabled(running);
+        dom.cancel.set_disabled(!running);
+        dom.job_progress.set_hidden(!running);
+        let info = app.info().task;
+        match info.progress.as_ref().and_then(|p| p.fraction) {
+            Some(fraction) => {
+                let _ = dom.job_progress.set_attribute("max", "1");
+                let _ = dom
+                    .job_progress
+                    .set_attribute("value", &format!("{fraction:.3}"));
+            }
+            None => {
+                let _ = dom.job_progress.remove_attribute("value");
+            }
+        }
+        set_text(&dom.job_stage, &task.progress_text());
+        let has_playback = info.duration_secs > 0.0;
+        dom.play.set_disabled(!has_playback || info.playing);
+        dom.pause.set_disabled(!info.playing);
+        dom.scrubber.set_disabled(!has_playback);
+        if has_playback {
+            let position = (1000.0 * info.time_secs / info.duration_secs).round();
+            dom.scrubber.set_value(&format!("{position}"));
+        }
+        let speed = format!("{}", info.speed);
+        if dom.speed.value() != speed {
+            dom.speed.set_value(&speed);
+        }
+        set_text(&dom.playback_text, &task.playback_text());
+        dom.export_plan.set_disabled(state.plan.is_none());
+        let results_key = state.plan.as_ref().map(|plan| {
+            (plan.timings_ms.total.to_bits()) ^ u64::from(plan.success) ^ info.candidates.1 as u64
+        });
+        if self.shown_results.get() != results_key {
+            self.shown_results.set(results_key);
+            dom.results.set_inner_html(&results_html(&app));
+        }
+        match app.share_query() {
+            Some(query) => {
+                let href = self.share_href(&query);
+                dom.share_link.set_href(&href);
+                let _ = dom.share_link.remove_attribute("aria-disabled");
+                if scene_view
+                    && let Some(history) = web_sys::window().and_then(|w| w.history().ok())
+                {
+                    let _ = history.replace_state_with_url(&JsValue::NULL, "", Some(&href));
+                }
+            }
+            None => {
+                let _ = dom.share_link.set_attribute("aria-disabled", "true");
+            }
+        }
+        let status = match state.status {
+            Status::Idle => "idle",
+            Status::Planning => "planning",
+            Status::Executing => "executing",
+            Status::Done => "done",
+            Status::Error => "error",
+        };
+        let _ = dom.status.set_attribute("data-task", status);
+    }
+
+    /// Puts the goal letters over their markers (scene view only).
+    fn place_goal_labels(&self) {
+        let app = self.app.borrow();
+        let labels = &self.dom.goal_labels;
+        let Some(view) = app
+            .scene_view()
+            .filter(|_| app.view_mode() == ViewMode::Scene)
+        else {
+            labels.set_hidden(true);
+            return;
+        };
+        labels.set_hidden(false);
+        let mut html = String::new();
+        for name in GOAL_NAMES {
+            let goal = GoalChoice::Named(name.to_owned());
+            if let Some(pixel) = view
+                .goal_position(&goal)
+                .and_then(|p| app.project_point(p + glam::Vec3::new(0.0, 0.0, 0.01)))
+            {
+                html.push_str(&format!(
+                    "<span class=\"goal-label\" style=\"transform: translate({:.0}px, {:.0}px)\">{name}</span>",
+                    pixel.x + 6.0,
+                    pixel.y - 18.0
+                ));
+            }
+        }
+        if labels.inner_html() != html {
+            labels.set_inner_html(&html);
+        }
+    }
+}
+
+/// The results table (stage timings with bars, grasp quality and width, candidates); only
+/// numbers and fixed words, so no escaping is needed.
+fn results_html(app: &App) -> String {
+    let state = app.state();
+    let Some(plan) = state.plan else {
+        return "<p class=\"hint\">Plan to see the grasp and the stage timings.</p>".to_owned();
+    };
+    let t = plan.timings_ms;
+    let rows = [
+        ("Candidates", t.candidates),
+        ("IK", t.ik),
+        ("Transit", t.transit),
+        ("Transfer", t.transfer),
+        ("Retract", t.retract),
+    ];
+    let longest = rows.iter().map(|r| r.1).fold(1e-9, f64::max);
+    let mut html = String::from(
+        "<table class=\"results\" aria-label=\"Stage timings\"><thead><tr><th>Stage</th><th>ms</th><th></th></tr></thead><tbody>",
+    );
+    for (name, ms) in rows {
+        html.push_str(&format!(
+            "<tr><td>{name}</td><td class=\"ms\">{ms:.1}</td><td><span class=\"bar\" style=\"width: {:.0}px\"></span></td></tr>",
+            (80.0 * ms / longest).max(1.0)
+        ));
+    }
+    html.push_str(&format!(
+        "<tr><th>Total</th><td class=\"ms\">{:.1}</td><td></td></tr></tbody></table>",
+        t.total
+    ));
+    let (candidates, tried) = app.info().task.candidates;
+    match plan.grasp.as_ref().filter(|_| plan.success) {
+        Some(grasp) => {
+            let width = app
+                .task()
+                .outcome
+                .as_ref()
+                .and_then(|o| o.grasp.as_ref())
+                .map_or(0.0, |g| g.width_m * 100.0);
+            html.push_str(&format!(
+                "<dl class=\"facts\"><dt>Quality</dt><dd id=\"grasp-quality\">{:.4}</dd><dt>Width</dt><dd id=\"grasp-width\">{width:.1} cm</dd><dt>Candidates</dt><dd id=\"candidates-tried\">{tried} tried of {candidates}</dd><dt>Contacts</dt><dd>faces {}</dd></dl>",
+                grasp.quality,
+                grasp
+                    .faces
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+        None => html.push_str("<p class=\"hint\">No plan: see the message above.</p>"),
+    }
+    html
 }
 
 /// Adds an event listener for the page's lifetime that runs `handler` with the page and the

@@ -1,0 +1,274 @@
+// End-to-end tests of planning in the page: per built-in scene, plan in the worker and play to the
+// end (the object at the goal within 1 cm), a painted light bulb (contacts off the paint), a mesh
+// too large for the gripper (a message in the alert, the page still usable), cancelling, a shared
+// URL, the dataset CSV and the plan JSON. Screenshots of the arm at the grasp and measurements are
+// kept in artifacts/ (plan-*.png, plan-perf.json).
+import { after, before, test } from 'node:test';
+import assert from 'node:assert/strict';
+import { mkdtemp, readFile, writeFile } from 'node:fs/promises';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import {
+  ARTIFACTS,
+  ROOT,
+  canvasBox,
+  chooseTool,
+  info,
+  selectObject,
+  settle,
+  startSession,
+  state,
+  waitForState,
+} from './helpers.mjs';
+
+let session;
+const perf = { scenes: {} };
+
+before(async () => {
+  session = await startSession();
+});
+
+after(async () => {
+  await writeFile(join(ARTIFACTS, 'plan-perf.json'), JSON.stringify(perf, null, 2));
+  await session?.close();
+});
+
+const PLAN_TIMEOUT_MS = 90_000;
+
+/** Clicks Plan and waits for the plan to finish (any outcome); returns the wall time (ms). */
+async function plan(page) {
+  const started = Date.now();
+  await page.getByRole('button', { name: 'Plan', exact: true }).click();
+  await waitForState(page, (s) => s.status !== 'planning', 'the plan', PLAN_TIMEOUT_MS);
+  return Date.now() - started;
+}
+
+/** Moves the scrubber so that `stage` plays (the first position where it does). */
+async function scrubTo(page, stage) {
+  await page.getByRole('button', { name: 'Pause', exact: true }).click().catch(() => {});
+  for (let position = 0; position <= 1000; position += 10) {
+    await page.getByLabel('Time', { exact: true }).fill(String(position));
+    const task = (await info(page)).task;
+    if (task.stage === stage) return task;
+  }
+  throw new Error(`the playback has no ${stage} stage`);
+}
+
+const distance = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+
+const SCENES = [
+  { label: 'Simple', name: 'simple', object: 'Cube' },
+  { label: 'Near wall', name: 'near_wall', object: 'Bottle' },
+  { label: 'In box', name: 'in_box', object: 'Cylinder' },
+  { label: 'Industry line', name: 'industry_line', object: 'Bar' },
+];
+
+for (const scene of SCENES) {
+  test(`${scene.label}: plan in the worker, play to the end, the object ends at the goal`, async () => {
+    const { page } = await session.open();
+    await page.getByLabel('Scene', { exact: true }).selectOption({ label: scene.label });
+    let s = await waitForState(page, (s) => s.scene === scene.name, 'the scene');
+    assert.equal(s.object_name, scene.object);
+    assert.equal((await info(page)).task.view, 'scene');
+    const wallMs = await plan(page);
+    s = await state(page);
+    assert.equal(s.plan?.success, true, `plan failed: ${s.plan?.error}`);
+    assert.ok(s.plan.grasp.contacts.length >= 2);
+    s = await waitForState(page, (s) => s.status === 'done', 'the playback to end', 60_000);
+    const task = (await info(page)).task;
+    const error = distance(task.object_position_m, task.goal_position_m);
+    assert.ok(error < 0.01, `the object is ${error} m from the goal`);
+    const frames = await page.evaluate(() => window.flexgrasp.jobFrames());
+    perf.scenes[scene.name] = {
+      plan_total_ms_core: s.plan.timings_ms.total,
+      click_to_result_ms: wallMs,
+      playback_secs: task.duration_secs,
+      frames_while_planning: frames.frames,
+      longest_frame_gap_ms_while_planning: frames.max_gap_ms,
+    };
+    // The results table and the bar chart.
+    await assert.doesNotReject(page.getByRole('table', { name: 'Stage timings' }).waitFor());
+    // The arm at the grasp: fingers closing on the object.
+    await scrubTo(page, 'close');
+    await page.getByLabel('Time', { exact: true }).fill(
+      String(Number(await page.getByLabel('Time', { exact: true }).inputValue()) + 5),
+    );
+    await page.mouse.move(2, 2);
+    await settle(page);
+    await writeFile(
+      join(ARTIFACTS, `plan-${scene.name}-grasp.png`),
+      await page.locator('#view').screenshot(),
+    );
+    await scrubTo(page, 'transfer');
+    await settle(page);
+    await writeFile(
+      join(ARTIFACTS, `plan-${scene.name}-transfer.png`),
+      await page.locator('#view').screenshot(),
+    );
+    session.check();
+  });
+}
+
+test('playback: Play, Pause, the scrubber and the speed move the arm', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });
+  await page.getByLabel('Goal', { exact: true }).selectOption('d');
+  await plan(page);
+  await page.getByRole('button', { name: 'Pause', exact: true }).click();
+  const paused = (await info(page)).task;
+  assert.equal(paused.playing, false);
+  assert.equal((await state(page)).status, 'executing');
+  await page.getByLabel('Time', { exact: true }).fill('0');
+  await page.getByLabel('Speed', { exact: true }).selectOption('4');
+  await page.getByRole('button', { name: 'Play', exact: true }).click();
+  const started = Date.now();
+  await waitForState(page, (s) => s.status === 'done', 'the playback to end', 30_000);
+  const seconds = (Date.now() - started) / 1000;
+  assert.ok(seconds < paused.duration_secs / 2, `4× playback took ${seconds} s`);
+  // Playback rate: frames drawn per second while playing.
+  await page.getByLabel('Speed', { exact: true }).selectOption('0.25');
+  await page.getByRole('button', { name: 'Play', exact: true }).click();
+  const before = await page.evaluate(() => window.flexgrasp.framesDrawn());
+  await page.waitForTimeout(2000);
+  const drawn = (await page.evaluate(() => window.flexgrasp.framesDrawn())) - before;
+  perf.playback_fps = drawn / 2;
+  assert.ok(drawn > 20, `${drawn} frames in 2 s of playback`);
+  session.check();
+});
+
+test('a painted light bulb: the grasp avoids every painted face', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });
+  await page.getByRole('button', { name: 'Object view', exact: true }).click();
+  await selectObject(page, 'Light bulb');
+  const glass = Array.from(await page.evaluate(() => window.flexgrasp.forbiddenFaces()));
+  assert.ok(glass.length > 0, 'the built-in bulb has red glass');
+  await page.getByRole('button', { name: 'Clear paint', exact: true }).click();
+  assert.equal((await state(page)).forbidden_faces, 0);
+  // Paint the glass again: fill the smooth region around a visible glass face.
+  await chooseTool(page, 'Fill region');
+  const box = await canvasBox(page);
+  const target = await page.evaluate((faces) => {
+    for (const face of faces) {
+      if (window.flexgrasp.faceVisible(face)) return window.flexgrasp.projectFace(face);
+    }
+    return null;
+  }, glass);
+  assert.ok(target, 'a glass face is visible');
+  await page.mouse.click(box.x + target.x, box.y + target.y);
+  const painted = Array.from(await page.evaluate(() => window.flexgrasp.forbiddenFaces()));
+  assert.ok(painted.length > 0, 'the fill painted faces');
+  await chooseTool(page, 'Orbit');
+  await plan(page);
+  const s = await state(page);
+  assert.equal(s.plan?.success, true, `plan failed: ${s.plan?.error}`);
+  const red = new Set(painted);
+  for (const face of s.plan.grasp.faces) assert.ok(!red.has(face), `contact on painted face ${face}`);
+  await waitForState(page, (s) => s.status === 'done', 'the playback to end', 60_000);
+  session.check();
+});
+
+test('a mesh too large for the gripper: the alert says so and the page stays usable', async () => {
+  const { page } = await session.open();
+  const dir = await mkdtemp(join(tmpdir(), 'flexgrasp-'));
+  const file = join(dir, 'crate.obj');
+  // The built-in cube made 30 cm wide (metres): wider than every gripper's opening.
+  const cube = await readFile(join(ROOT, 'assets', 'objects', 'cube.obj'), 'utf8');
+  const crate = cube
+    .split('\n')
+    .filter((line) => !line.startsWith('mtllib') && !line.startsWith('usemtl'))
+    .map((line) =>
+      line.startsWith('v ')
+        ? 'v ' + line.slice(2).trim().split(/\s+/).slice(0, 3).map((c) => Number(c) * 6).join(' ')
+        : line,
+    )
+    .join('\n');
+  await writeFile(file, crate);
+  await page.getByLabel('Upload mesh', { exact: true }).setInputFiles([file]);
+  await waitForState(page, (s) => s.object_name === 'crate.obj', 'the upload');
+  await plan(page);
+  const s = await state(page);
+  assert.equal(s.status, 'error');
+  assert.equal(s.plan.success, false);
+  const alert = await page.getByRole('alert').textContent();
+  assert.match(alert, /wider than/);
+  // Still usable: another object plans.
+  await selectObject(page, 'Cube');
+  await plan(page);
+  assert.equal((await state(page)).plan?.success, true);
+  session.check();
+});
+
+test('Cancel stops planning and the next plan works', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });
+  await page.getByLabel('Algorithm', { exact: true }).selectOption({ label: 'Dataset' });
+  await page.getByRole('button', { name: 'Plan', exact: true }).click();
+  assert.equal((await state(page)).status, 'planning');
+  await waitForState(page, () => true, 'a moment');
+  await page.getByRole('button', { name: 'Cancel', exact: true }).click();
+  let s = await state(page);
+  assert.equal(s.status, 'idle');
+  assert.equal(s.plan, null);
+  await page.getByLabel('Algorithm', { exact: true }).selectOption({ label: 'Analytical' });
+  await plan(page);
+  s = await state(page);
+  assert.equal(s.plan?.success, true, s.plan?.error);
+  session.check();
+});
+
+test('the dataset algorithm plans, and the dataset downloads as CSV', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });
+  await page.getByLabel('Algorithm', { exact: true }).selectOption({ label: 'Dataset' });
+  const wall = await plan(page);
+  const s = await state(page);
+  assert.equal(s.plan?.success, true, s.plan?.error);
+  perf.dataset_plan_simple_click_to_result_ms = wall;
+  const download = page.waitForEvent('download');
+  await page.getByRole('button', { name: 'Generate dataset CSV', exact: true }).click();
+  const csv = await readFile(await (await download).path(), 'utf8');
+  const lines = csv.trim().split('\n');
+  assert.ok(lines.length > 100, `${lines.length} CSV lines`);
+  const exported = page.waitForEvent('download');
+  await page.getByRole('button', { name: 'Download plan JSON', exact: true }).click();
+  const json = JSON.parse(await readFile(await (await exported).path(), 'utf8'));
+  // The CLI's plan format.
+  assert.deepEqual(Object.keys(json).sort(), [
+    'algorithm', 'candidates', 'candidates_tried', 'error', 'error_kind', 'grasp', 'placed', 'seed',
+    'stages', 'success', 'timings_ms',
+  ]);
+  assert.equal(json.stages.length, 9);
+  assert.equal(json.algorithm, 'dataset');
+  session.check();
+});
+
+test('a shared URL restores scene, object, gripper, goal and algorithm; keys choose them', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Near wall' });
+  await page.getByLabel('Gripper', { exact: true }).selectOption({ label: 'Robotiq three-finger' });
+  await page.locator('canvas#viewport').focus();
+  await page.keyboard.press('c');
+  await page.keyboard.press('6');
+  let s = await state(page);
+  assert.equal(s.goal, 'c');
+  assert.equal(s.object_name, 'Flashlight');
+  const href = await page.locator('#share-link').getAttribute('href');
+  assert.match(href, /scene=near_wall/);
+  const other = await session.open(href);
+  s = await state(other.page);
+  assert.equal(s.scene, 'near_wall');
+  assert.equal(s.gripper, 'robotiq_three_finger');
+  assert.equal(s.goal, 'c');
+  assert.equal(s.object_name, 'Flashlight');
+  assert.equal(s.algorithm, 'analytical');
+  // A click on the table sets a custom goal.
+  const box = await canvasBox(other.page);
+  const goalA = await other.page.evaluate(() => window.flexgrasp.info().task.goal_position_m);
+  assert.ok(goalA);
+  for (let dy = 0; dy < 200 && (await state(other.page)).goal !== 'custom'; dy += 20) {
+    await other.page.mouse.click(box.x + box.width / 2, box.y + box.height * 0.6 + dy);
+  }
+  assert.equal((await state(other.page)).goal, 'custom');
+  session.check();
+});
