@@ -60,6 +60,10 @@ pub struct PickPlaceOptions {
     pub ik_restarts: usize,
     /// Straight-line settings.
     pub cartesian: CartesianOptions,
+    /// Placement turns about the vertical tried when the arm cannot place the object exactly as
+    /// the goal says (steps of a full turn; 1: the goal's orientation only). The thesis's goals
+    /// are points on the table.
+    pub place_yaw_steps: usize,
     /// Seed of the planners and IK restarts.
     pub seed: u64,
 }
@@ -77,6 +81,7 @@ impl Default for PickPlaceOptions {
             max_iterations: 20_000,
             ik_restarts: 30,
             cartesian: CartesianOptions::default(),
+            place_yaw_steps: 8,
             seed: 0,
         }
     }
@@ -314,34 +319,65 @@ fn lift(
     Ok(end)
 }
 
+/// Where `carry` puts the held object: the pose, the height it descends from, and how many
+/// turns about the vertical it may try.
+#[derive(Debug, Clone, Copy)]
+struct Placement {
+    world_from_object: DAffine3,
+    descend_m: f64,
+    yaw_steps: usize,
+}
+
 /// Carries the held object from `from` to `world_from_object_place`: transfer to `descend_m`
-/// above it, then descend (no descend stage when `descend_m` is 0). Returns the placement
-/// configuration.
+/// above it, then descend (no descend stage when `descend_m` is 0). The placement may be turned
+/// about the vertical in `yaw_steps` steps of a full turn (1: exactly as given) when the arm
+/// cannot reach it as given. Returns the placement configuration.
 fn carry(
     world: &mut CollisionWorld,
     recorder: &mut Recorder<'_, '_>,
     task: &PickPlace,
     from: &[f64],
-    world_from_object_place: &DAffine3,
-    descend_m: f64,
+    place: Placement,
     options: &PickPlaceOptions,
 ) -> Result<Vec<f64>, PickPlaceError> {
+    let Placement {
+        world_from_object: world_from_object_place,
+        descend_m,
+        yaw_steps,
+    } = place;
+    let world_from_object_place = &world_from_object_place;
     let object = Group::Object(task.object);
     let (_, tcp_from_object) = world
         .held()
         .ok_or_else(|| fail("transfer")(StageFailure::World(CollisionError::NotHolding)))?;
-    let world_from_tcp_place = *world_from_object_place * tcp_from_object.inverse();
-    let mut above = world_from_tcp_place;
-    above.translation.z += descend_m;
     let what = if descend_m > 0.0 {
         "above the placement"
     } else {
         "placement"
     };
-    let q_above = free_ik(world, &above, from, options, what).map_err(fail("transfer"));
-    recorder.ik_done();
-    let q_above = q_above?;
-    let descend = if descend_m > 0.0 {
+    // Turns of the placement about the vertical, smallest first (0, +45°, -45°, +90°, ...).
+    let steps = yaw_steps.max(1);
+    let mut failure = None;
+    let mut found = None;
+    for k in 0..steps {
+        let turn = k.div_ceil(2) as f64 * std::f64::consts::TAU / steps as f64;
+        let yaw = if k % 2 == 1 { turn } else { -turn };
+        let mut turned = DAffine3::from_rotation_z(yaw) * *world_from_object_place;
+        turned.translation = world_from_object_place.translation;
+        let world_from_tcp_place = turned * tcp_from_object.inverse();
+        let mut above = world_from_tcp_place;
+        above.translation.z += descend_m;
+        let q_above = match free_ik(world, &above, from, options, what) {
+            Ok(q) => q,
+            Err(e) => {
+                failure.get_or_insert(fail("transfer")(e));
+                continue;
+            }
+        };
+        if descend_m <= 0.0 {
+            found = Some((q_above, None));
+            break;
+        }
         // The object may arrive on what it will rest on.
         let arriving = arriving_on(world, &q_above, task.object, descend_m);
         for &g in &arriving {
@@ -352,14 +388,31 @@ fn carry(
             &q_above,
             DVec3::new(0.0, 0.0, -descend_m),
             &options.cartesian,
-        )
-        .map_err(|e| fail("descend")(e.into()));
+        );
         for &g in &arriving {
             world.disallow_touch(object, g);
         }
-        Some(d?)
-    } else {
-        None
+        match d {
+            Ok(d) => {
+                found = Some((q_above, Some(d)));
+                break;
+            }
+            Err(e) => {
+                failure.get_or_insert(fail("descend")(e.into()));
+            }
+        }
+    }
+    recorder.ik_done();
+    let (q_above, descend) = match found {
+        Some(found) => found,
+        None => {
+            return Err(failure.unwrap_or_else(|| {
+                fail("transfer")(StageFailure::Unreachable {
+                    what,
+                    detail: "no placement orientation tried".into(),
+                })
+            }));
+        }
     };
     let transfer = joint_stage(world, from, &q_above, options, recorder.budget, 2)
         .map_err(fail("transfer"))?;
@@ -450,8 +503,11 @@ pub fn plan_pick_place(
         &mut recorder,
         task,
         &q_lifted,
-        &task.world_from_object_place,
-        options.lift_m,
+        Placement {
+            world_from_object: task.world_from_object_place,
+            descend_m: options.lift_m,
+            yaw_steps: options.place_yaw_steps,
+        },
         options,
     )?;
     let placed = release(world, &mut recorder, task, &q_place, &task.home, options)?;
@@ -556,8 +612,11 @@ fn handover_stages(
         &mut g_rec,
         g,
         &q_g_lifted,
-        &task.world_from_object_handover,
-        0.0,
+        Placement {
+            world_from_object: task.world_from_object_handover,
+            descend_m: 0.0,
+            yaw_steps: 1,
+        },
         options,
     )?;
     let mut stages = g_rec.stages;
@@ -627,8 +686,11 @@ fn handover_stages(
         &mut t_rec,
         &taker_task,
         &q_t_back,
-        &task.world_from_object_place,
-        options.lift_m,
+        Placement {
+            world_from_object: task.world_from_object_place,
+            descend_m: options.lift_m,
+            yaw_steps: options.place_yaw_steps,
+        },
         options,
     )?;
     release(
