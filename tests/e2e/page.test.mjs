@@ -69,7 +69,7 @@ test('the page shows that it is ready, with the renderer it chose', async () => 
   assert.equal((await page.locator('#renderer').textContent()).trim(), 'WebGPU');
 });
 
-test('window.flexgrasp.state() is a plain object with the six documented fields', async () => {
+test('window.flexgrasp.state() is a plain object with the documented fields', async () => {
   const { value, plain } = await page.evaluate(() => {
     const value = window.flexgrasp.state();
     return { value, plain: Object.getPrototypeOf(value) === Object.prototype };
@@ -82,6 +82,12 @@ test('window.flexgrasp.state() is a plain object with the six documented fields'
     forbidden_faces: 0,
     object_name: 'Cube',
     tool: 'orbit',
+    scene: 'simple',
+    gripper: 'two_finger_adaptive',
+    algorithm: 'analytical',
+    goal: 'a',
+    status: 'idle',
+    plan: null,
   });
 });
 

@@ -56,11 +56,13 @@ async function scrubTo(page, stage) {
 
 const distance = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
 
+// `view`: the camera for the close-up at the grasp (yaw, pitch in degrees; distance in m), from
+// the robot's side so that walls and boxes do not hide the gripper.
 const SCENES = [
-  { label: 'Simple', name: 'simple', object: 'Cube' },
-  { label: 'Near wall', name: 'near_wall', object: 'Bottle' },
-  { label: 'In box', name: 'in_box', object: 'Cylinder' },
-  { label: 'Industry line', name: 'industry_line', object: 'Bar' },
+  { label: 'Simple', name: 'simple', object: 'Cube', view: [200, 30, 0.7] },
+  { label: 'Near wall', name: 'near_wall', object: 'Bottle', view: [190, 25, 0.8] },
+  { label: 'In box', name: 'in_box', object: 'Cylinder', view: [200, 45, 0.8] },
+  { label: 'Industry line', name: 'industry_line', object: 'Bar', view: [230, 30, 0.9] },
 ];
 
 for (const scene of SCENES) {
@@ -94,11 +96,18 @@ for (const scene of SCENES) {
       String(Number(await page.getByLabel('Time', { exact: true }).inputValue()) + 5),
     );
     await page.mouse.move(2, 2);
+    const [x, y, z] = (await info(page)).task.object_position_m;
+    const [yaw, pitch, far] = scene.view;
+    await page.evaluate(
+      ([x, y, z, far, yaw, pitch]) => window.flexgrasp.lookAt(x, y, z, far, yaw, pitch),
+      [x, y, z, far, yaw, pitch],
+    );
     await settle(page);
     await writeFile(
       join(ARTIFACTS, `plan-${scene.name}-grasp.png`),
       await page.locator('#view').screenshot(),
     );
+    await page.evaluate(() => window.flexgrasp.lookAt(0.5, 0, 0.35, 2.4, 45, 28));
     await scrubTo(page, 'transfer');
     await settle(page);
     await writeFile(
@@ -270,5 +279,37 @@ test('a shared URL restores scene, object, gripper, goal and algorithm; keys cho
     await other.page.mouse.click(box.x + box.width / 2, box.y + box.height * 0.6 + dy);
   }
   assert.equal((await state(other.page)).goal, 'custom');
+  session.check();
+});
+
+test('performance: warm plans in the page, and the main thread stays free while the worker plans', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });
+  const totals = [];
+  const heartbeats = [];
+  for (let run = 0; run < 6; run += 1) {
+    // A 5 ms heartbeat on the main thread: its longest gap is the longest the page was blocked.
+    await page.evaluate(() => {
+      window.__beat = { last: performance.now(), max: 0 };
+      window.__beatTimer = setInterval(() => {
+        const now = performance.now();
+        window.__beat.max = Math.max(window.__beat.max, now - window.__beat.last);
+        window.__beat.last = now;
+      }, 5);
+    });
+    await plan(page);
+    heartbeats.push(await page.evaluate(() => (clearInterval(window.__beatTimer), window.__beat.max)));
+    const s = await state(page);
+    assert.equal(s.plan?.success, true, s.plan?.error);
+    totals.push(s.plan.timings_ms.total);
+    await page.getByRole('button', { name: 'Pause', exact: true }).click();
+  }
+  const sorted = [...totals].slice(1).sort((a, b) => a - b);
+  perf.simple_warm = {
+    first_plan_ms: totals[0],
+    warm_plans_ms: totals.slice(1),
+    warm_median_ms: sorted[Math.floor(sorted.length / 2)],
+    longest_main_thread_gap_ms_per_plan: heartbeats,
+  };
   session.check();
 });

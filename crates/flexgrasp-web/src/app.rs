@@ -1668,6 +1668,19 @@ impl App {
         }
     }
 
+    /// Points the camera at `target` (m, world) from `distance_m`, at `yaw_rad` and `pitch_rad`
+    /// (for screenshots; non-finite values are ignored).
+    pub fn look_at(&mut self, target: glam::Vec3, distance_m: f32, yaw_rad: f32, pitch_rad: f32) {
+        if target.is_finite()
+            && distance_m.is_finite()
+            && yaw_rad.is_finite()
+            && pitch_rad.is_finite()
+        {
+            self.camera = OrbitCamera::new(target, distance_m.max(0.05), yaw_rad, pitch_rad);
+            self.redraw = true;
+        }
+    }
+
     /// Whether the view changes every frame: a playback runs, or the worker plans while the
     /// scene is shown.
     pub fn animating(&self) -> bool {

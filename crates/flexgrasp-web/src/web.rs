@@ -125,6 +125,19 @@ impl WebHandle {
         self.page.app.borrow_mut().reset_pick_stats();
     }
 
+    /// Points the camera at (`x`, `y`, `z`) (m, world) from `distance_m`, turned `yaw_deg` about
+    /// z and raised `pitch_deg`: for screenshots of a moment of the task.
+    #[wasm_bindgen(js_name = lookAt)]
+    pub fn look_at(&self, x: f32, y: f32, z: f32, distance_m: f32, yaw_deg: f32, pitch_deg: f32) {
+        self.page.app.borrow_mut().look_at(
+            glam::Vec3::new(x, y, z),
+            distance_m,
+            yaw_deg.to_radians(),
+            pitch_deg.to_radians(),
+        );
+        self.page.after_event(UiRefresh::Now);
+    }
+
     /// The indices of the current object's forbidden (red) faces, as a `Uint32Array`.
     #[wasm_bindgen(js_name = forbiddenFaces)]
     pub fn forbidden_faces(&self) -> js_sys::Uint32Array {
