@@ -1650,8 +1650,8 @@ impl App {
         }
     }
 
-    /// Advances the playback to `now_ms` (call once per frame); asks for the next frame while
-    /// it plays or the worker plans (so the view keeps drawing).
+    /// Advances the playback to `now_ms` (call once per frame); asks for a frame while it
+    /// plays.
     pub fn tick(&mut self, now_ms: f64) {
         let was = self.task.status;
         if self.task.tick(now_ms) {
@@ -1662,9 +1662,6 @@ impl App {
         }
         if self.task.status != was || self.task.playing {
             self.ui_changed = true;
-        }
-        if self.task.running.is_some() && self.task.view_mode == ViewMode::Scene {
-            self.redraw = true;
         }
     }
 

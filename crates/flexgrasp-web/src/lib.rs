@@ -36,6 +36,10 @@
 //! - **Export**: "Download painted OBJ" saves `<name>.obj` and `<name>.mtl` (forbidden faces in
 //!   the red `forbidden` material).
 //!
+//! - **Task** (issue 7): Scene, Gripper, Algorithm and Goal ([`scenes`]); "Plan" and "Generate
+//!   dataset CSV" run in a Web Worker ([`worker`], messages in [`planner`]); the scene, the arm
+//!   and the playback are [`scene_view`]; the panel's state is [`task_panel`].
+//!
 //! # Test API (`window.flexgrasp`)
 //!
 //! `state()` → `{ ready, renderer: "webgpu"|"webgl"|null, faces, forbidden_faces, object_name,
