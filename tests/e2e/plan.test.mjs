@@ -62,6 +62,7 @@ const SCENES = [
   { label: 'Simple', name: 'simple', object: 'Cube', view: [200, 30, 0.7] },
   { label: 'Near wall', name: 'near_wall', object: 'Bottle', view: [190, 25, 0.8] },
   { label: 'In box', name: 'in_box', object: 'Cylinder', view: [200, 45, 0.8] },
+  { label: 'Build structure', name: 'build_structure', object: 'Cube', view: [200, 35, 0.8] },
   { label: 'Industry line', name: 'industry_line', object: 'Bar', view: [230, 30, 0.9] },
 ];
 

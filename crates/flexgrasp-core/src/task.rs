@@ -285,6 +285,7 @@ pub fn plan_task(
     budget: &Budget<'_>,
 ) -> Result<TaskPlan, TaskError> {
     let started = budget.elapsed_secs();
+    budget.report("candidates");
     let scene = &resolved.scene;
     let object = scene
         .object_index(&request.object)

@@ -1695,7 +1695,10 @@ impl App {
         );
         self.message = format!("Saved {name}.");
         self.ui_changed = true;
-        Some((name, outcome.to_json()))
+        Some((
+            name,
+            serde_json::to_string_pretty(&outcome).unwrap_or_default(),
+        ))
     }
 
     /// The dataset CSV made by the last generation and its file name (once).

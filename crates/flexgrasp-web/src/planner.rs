@@ -3,20 +3,18 @@
 //!
 //! A [`PlanRequest`] carries everything the worker needs (scene key, the user's painted mesh,
 //! gripper, algorithm, goal, seed, time limit); the worker answers with [`WorkerReply`]s:
-//! progress while it works, then the outcome. [`PlanOutcome`] is the CLI's `plan --json` format
-//! (`crates/flexgrasp-cli/src/task_command.rs`, `PlanJson`) field for field, so the page's export
+//! progress while it works, then the outcome. [`PlanOutcome`] is the core's `report::PlanReport`,
+//! the type `flexgrasp plan --json` writes, so the page's export
 //! is a file the CLI's readers understand. Not here: the worker's JavaScript glue
 //! (`crate::worker`) and drawing.
 
-use flexgrasp_core::collision::CollisionRobot;
 use flexgrasp_core::dataset::{Dataset, DatasetOptions, Generator};
 use flexgrasp_core::gripper::Gripper;
 use flexgrasp_core::math::Pose;
 use flexgrasp_core::planning::Budget;
-use flexgrasp_core::planning::trajectory::Trajectory;
 use flexgrasp_core::scene::ResolvedScene;
-use flexgrasp_core::task::{Algorithm, Goal, TaskError, TaskOptions, TaskPlan, TaskRequest};
-use glam::{DAffine3, Quat, Vec3};
+use flexgrasp_core::task::{Algorithm, Goal, TaskOptions, TaskRequest};
+use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::scenes::{AlgorithmKey, GoalChoice, GripperKey, MeshData, SceneKey, with_object};
@@ -89,8 +87,8 @@ pub enum WorkerReply {
 pub struct Progress {
     /// The request's id.
     pub id: u32,
-    /// `scene`, `dataset`, `candidates`, `motion` (IK and the transit, transfer and retract
-    /// stages: the core reports no finer progress yet).
+    /// `scene`, `dataset`, then the core's stages `candidates`, `ik`, `transit`, `transfer`,
+    /// `retract` (`planning::Budget::with_progress`).
     pub stage: String,
     /// Done so far, 0 to 1, when known.
     pub fraction: Option<f64>,
@@ -115,216 +113,11 @@ pub struct DatasetOutcome {
     pub time_ms: f64,
 }
 
-/// A pose as the CLI writes it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PoseJson {
-    /// Position (m).
-    pub position: [f64; 3],
-    /// Rotation.
-    pub quaternion_xyzw: [f64; 4],
-}
-
-impl From<&DAffine3> for PoseJson {
-    fn from(a: &DAffine3) -> Self {
-        let (_, r, t) = a.to_scale_rotation_translation();
-        Self {
-            position: t.to_array(),
-            quaternion_xyzw: r.to_array(),
-        }
-    }
-}
-
-impl PoseJson {
-    /// The transform again.
-    pub fn affine(&self) -> DAffine3 {
-        DAffine3::from_rotation_translation(
-            glam::DQuat::from_array(self.quaternion_xyzw).normalize(),
-            glam::DVec3::from_array(self.position),
-        )
-    }
-}
-
-/// The chosen grasp, as the CLI writes it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraspJson {
-    /// Contact points in the object frame (m).
-    pub contacts: Vec<[f64; 3]>,
-    /// Outward normals there.
-    pub normals: Vec<[f64; 3]>,
-    /// The faces touched.
-    pub faces: Vec<usize>,
-    /// Opening between the contacts (m).
-    pub width_m: f64,
-    /// Ferrari–Canny epsilon.
-    pub quality: f64,
-    /// Force closure.
-    pub force_closure: bool,
-    /// Gripper mode.
-    pub mode: usize,
-    /// Finger travels at contact (m from open).
-    pub travels: Vec<f64>,
-    /// The TCP at the grasp, in the world.
-    pub pose: PoseJson,
-    /// The TCP in the object's frame.
-    pub object_from_tcp: PoseJson,
-}
-
-/// One stage, as the CLI writes it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StageJson {
-    /// transit, approach, close, lift, transfer, descend, release, retreat or retract.
-    pub name: String,
-    /// The robot moving.
-    pub robot: String,
-    /// Joint configurations.
-    pub path: Vec<Vec<f64>>,
-    /// Finger travels at the end.
-    pub gripper: Vec<f64>,
-    /// Finger travels at the start.
-    pub gripper_start: Vec<f64>,
-    /// The object held, if any.
-    pub holding: Option<usize>,
-    /// Playback time at full speed (s).
-    pub duration_secs: f64,
-}
-
-/// Per-part planning times (ms).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct TimingsJson {
-    /// Candidate search.
-    pub candidates: f64,
-    /// Inverse kinematics.
-    pub ik: f64,
-    /// Transit, approach, close.
-    pub transit: f64,
-    /// Lift, transfer, descend.
-    pub transfer: f64,
-    /// Release, retreat, retract.
-    pub retract: f64,
-    /// Everything.
-    pub total: f64,
-}
-
-/// A plan in the CLI's `plan --json` format.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PlanOutcome {
-    /// Whether a plan was found.
-    pub success: bool,
-    /// Why not (the core's message).
-    pub error: String,
-    /// `TaskError::kind()`, empty on success.
-    pub error_kind: String,
-    /// `analytical` or `dataset`.
-    pub algorithm: String,
-    /// The seed.
-    pub seed: u64,
-    /// The grasp.
-    pub grasp: Option<GraspJson>,
-    /// The stages.
-    pub stages: Vec<StageJson>,
-    /// Planning times.
-    pub timings_ms: TimingsJson,
-    /// Candidates found.
-    pub candidates: usize,
-    /// Grasps tried.
-    pub candidates_tried: usize,
-    /// Where the object ends.
-    pub placed: Option<PoseJson>,
-}
-
-impl PlanOutcome {
-    /// A failure with `kind` and `message`.
-    pub fn failed(kind: &str, message: &str, algorithm: AlgorithmKey, seed: u64) -> PlanOutcome {
-        PlanOutcome {
-            success: false,
-            error: message.to_owned(),
-            error_kind: kind.to_owned(),
-            algorithm: algorithm.name().to_owned(),
-            seed,
-            grasp: None,
-            stages: Vec::new(),
-            timings_ms: TimingsJson::default(),
-            candidates: 0,
-            candidates_tried: 0,
-            placed: None,
-        }
-    }
-
-    /// The outcome of [`flexgrasp_core::task::plan_task`], with stage durations at full speed.
-    pub fn from_result(
-        result: Result<TaskPlan, TaskError>,
-        resolved: &ResolvedScene,
-        algorithm: AlgorithmKey,
-        seed: u64,
-    ) -> PlanOutcome {
-        let plan = match result {
-            Ok(plan) => plan,
-            Err(error) => {
-                return Self::failed(error.kind(), &error.to_string(), algorithm, seed);
-            }
-        };
-        let robots = &resolved.scene.robots;
-        let stages = plan
-            .stages
-            .iter()
-            .map(|stage| {
-                let duration_secs = robots
-                    .iter()
-                    .position(|r| r.name == stage.robot)
-                    .and_then(|i| CollisionRobot::from_scene(&resolved.scene, i).ok())
-                    .and_then(|r| Trajectory::for_robot(&stage.path, &r.model, 1.0).ok())
-                    .map_or(0.0, |t| t.duration_secs());
-                StageJson {
-                    name: stage.name.to_owned(),
-                    robot: stage.robot.clone(),
-                    path: stage.path.clone(),
-                    gripper: stage.gripper_end.clone(),
-                    gripper_start: stage.gripper_start.clone(),
-                    holding: stage.holding,
-                    duration_secs,
-                }
-            })
-            .collect();
-        let g = &plan.grasp;
-        let t = &plan.timings;
-        PlanOutcome {
-            success: true,
-            error: String::new(),
-            error_kind: String::new(),
-            algorithm: algorithm.name().to_owned(),
-            seed,
-            grasp: Some(GraspJson {
-                contacts: g.contacts.iter().map(|c| c.to_array()).collect(),
-                normals: g.normals.iter().map(|c| c.to_array()).collect(),
-                faces: g.faces.clone(),
-                width_m: g.width_m,
-                quality: g.quality,
-                force_closure: g.force_closure,
-                mode: g.mode,
-                travels: g.travels.clone(),
-                pose: (&g.world_from_tcp).into(),
-                object_from_tcp: (&g.object_from_tcp).into(),
-            }),
-            stages,
-            timings_ms: TimingsJson {
-                candidates: t.candidates_secs * 1e3,
-                ik: t.ik_secs * 1e3,
-                transit: t.transit_secs * 1e3,
-                transfer: t.transfer_secs * 1e3,
-                retract: t.retract_secs * 1e3,
-                total: t.total_secs * 1e3,
-            },
-            candidates: plan.candidates,
-            candidates_tried: plan.candidates_tried,
-            placed: Some((&plan.world_from_object_placed).into()),
-        }
-    }
-
-    /// The JSON text the page exports (the CLI's format).
-    pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).unwrap_or_default()
-    }
-}
+// The plan JSON is the core's (`flexgrasp_core::report`), the same types the CLI writes.
+pub use flexgrasp_core::report::{
+    GraspReport as GraspJson, PlanReport as PlanOutcome, PoseReport as PoseJson,
+    StageReport as StageJson, TimingsReport as TimingsJson,
+};
 
 /// What a user can do about a failure of `kind` (the words in the page's alert).
 pub fn advice(outcome: &PlanOutcome, gripper: GripperKey) -> String {
@@ -444,7 +237,7 @@ pub fn run_plan(
     let seed = request.seed;
     let resolved = match request_scene(request) {
         Ok(resolved) => resolved,
-        Err(error) => return PlanOutcome::failed("scene", &error, algorithm, seed),
+        Err(error) => return PlanOutcome::failed("scene", &error, algorithm.name(), seed),
     };
     let task = task_request(request, &resolved);
     let options = task_options(request);
@@ -457,10 +250,15 @@ pub fn run_plan(
         AlgorithmKey::Analytical => None,
         AlgorithmKey::Dataset => {
             let Some(gripper) = Gripper::builtin(request.gripper.name()) else {
-                return PlanOutcome::failed("gripper", "unknown gripper", algorithm, seed);
+                return PlanOutcome::failed("gripper", "unknown gripper", algorithm.name(), seed);
             };
             let Some(mesh) = resolved.object_meshes.first() else {
-                return PlanOutcome::failed("scene", "the scene has no object", algorithm, seed);
+                return PlanOutcome::failed(
+                    "scene",
+                    "the scene has no object",
+                    algorithm.name(),
+                    seed,
+                );
             };
             report("dataset", Some(0.0));
             let made = generate_dataset(mesh, &gripper, &request.object_name, &mut |done, all| {
@@ -473,28 +271,22 @@ pub fn run_plan(
                     return PlanOutcome::failed(
                         "stopped",
                         "planning was cancelled",
-                        algorithm,
+                        algorithm.name(),
                         seed,
                     );
                 }
-                Err(error) => return PlanOutcome::failed("dataset", &error, algorithm, seed),
+                Err(error) => {
+                    return PlanOutcome::failed("dataset", &error, algorithm.name(), seed);
+                }
             }
         }
     };
-    report("candidates", None);
-    // The core calls the stop signal first when the candidates are ready and it starts trying
-    // grasps (IK and the stages): that is the next progress message.
-    let last_beat = std::cell::Cell::new(f64::NEG_INFINITY);
+    // The core says which stage it reaches: candidates, ik, transit, transfer, retract.
     let progress_cell = std::cell::RefCell::new(&mut report);
-    let stop_and_report = || {
-        let now = clock();
-        if now - last_beat.get() > 0.25 {
-            last_beat.set(now);
-            (progress_cell.borrow_mut())("motion", None);
-        }
-        stop()
-    };
-    let budget = Budget::timed(timeout, &clock).with_stop(&stop_and_report);
+    let stage_reached = |stage: &str| (progress_cell.borrow_mut())(stage, None);
+    let budget = Budget::timed(timeout, &clock)
+        .with_stop(&stop)
+        .with_progress(&stage_reached);
     let result = flexgrasp_core::task::plan_task(
         &resolved,
         &task,
@@ -505,7 +297,7 @@ pub fn run_plan(
         &options,
         &budget,
     );
-    PlanOutcome::from_result(result, &resolved, algorithm, seed)
+    PlanOutcome::from_result(result, &resolved, algorithm.name(), seed)
 }
 
 /// Runs a dataset request: the object's grasps for the gripper, as CSV.
@@ -588,8 +380,9 @@ mod tests {
         });
         assert!(outcome.success, "{}", outcome.error);
         assert_eq!(outcome.stages.len(), 9);
-        assert!(stages.contains(&"candidates".to_owned()));
-        assert!(stages.contains(&"motion".to_owned()));
+        for stage in ["candidates", "ik", "transit", "transfer", "retract"] {
+            assert!(stages.contains(&stage.to_owned()), "{stage}: {stages:?}");
+        }
         // The same plan as calling the core directly.
         let resolved = SceneKey::Simple.resolve().expect("scene");
         let task = task_request(&request, &resolved);
@@ -601,7 +394,8 @@ mod tests {
             &task_options(&request),
             &budget,
         );
-        let direct = PlanOutcome::from_result(direct, &resolved, AlgorithmKey::Analytical, 0);
+        let direct =
+            PlanOutcome::from_result(direct, &resolved, AlgorithmKey::Analytical.name(), 0);
         assert_eq!(outcome.stages, direct.stages);
         assert_eq!(outcome.grasp, direct.grasp);
     }
@@ -611,11 +405,11 @@ mod tests {
         let outcome = PlanOutcome::failed(
             "all_forbidden",
             "no candidates",
-            AlgorithmKey::Analytical,
+            AlgorithmKey::Analytical.name(),
             0,
         );
         assert!(advice(&outcome, GripperKey::TwoFingerAdaptive).contains("erase some paint"));
-        let outcome = PlanOutcome::failed("too_wide", "", AlgorithmKey::Analytical, 0);
+        let outcome = PlanOutcome::failed("too_wide", "", AlgorithmKey::Analytical.name(), 0);
         assert!(advice(&outcome, GripperKey::TwoFingerAdaptive).contains("wider than"));
     }
 

@@ -71,7 +71,7 @@ impl SceneKey {
             SceneKey::NearWall => include_str!("../../../assets/scenes/near_wall.json"),
             SceneKey::InBox => include_str!("../../../assets/scenes/in_box.json"),
             SceneKey::IndustryLine => include_str!("../../../assets/scenes/industry_line.json"),
-            SceneKey::BuildStructure => return None,
+            SceneKey::BuildStructure => include_str!("../../../assets/scenes/build_structure.json"),
         })
     }
 

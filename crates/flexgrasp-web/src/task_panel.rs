@@ -213,9 +213,10 @@ impl TaskPanel {
                 100.0 * progress.fraction.unwrap_or(0.0)
             ),
             "candidates" => format!("Finding grasp candidates… ({seconds:.1} s)"),
-            "motion" => {
-                format!("Planning the motion: IK, transit, transfer, retract… ({seconds:.1} s)")
-            }
+            "ik" => format!("Solving inverse kinematics for the grasp… ({seconds:.1} s)"),
+            "transit" => format!("Planning the transit to the object… ({seconds:.1} s)"),
+            "transfer" => format!("Planning the transfer to the goal… ({seconds:.1} s)"),
+            "retract" => format!("Planning the retract to home… ({seconds:.1} s)"),
             other => format!("{other}… ({seconds:.1} s)"),
         }
     }

@@ -289,7 +289,8 @@ mod tests {
             &task_options(&request),
             &budget,
         );
-        let direct = PlanOutcome::from_result(direct, &resolved, AlgorithmKey::Analytical, 5);
+        let direct =
+            PlanOutcome::from_result(direct, &resolved, AlgorithmKey::Analytical.name(), 5);
         assert_eq!(outcome.grasp, direct.grasp);
         assert_eq!(outcome.stages, direct.stages);
         assert_eq!(outcome.candidates_tried, direct.candidates_tried);

@@ -50,6 +50,7 @@ pub struct Budget<'a> {
     max_iterations: u64,
     clock: Option<&'a dyn Fn() -> f64>,
     stop: Option<&'a dyn Fn() -> bool>,
+    progress: Option<&'a dyn Fn(&str)>,
     started_secs: f64,
 }
 
@@ -72,6 +73,7 @@ impl<'a> Budget<'a> {
             max_iterations,
             clock: None,
             stop: None,
+            progress: None,
             started_secs: 0.0,
         }
     }
@@ -84,6 +86,7 @@ impl<'a> Budget<'a> {
             started_secs: clock(),
             clock: Some(clock),
             stop: None,
+            progress: None,
         }
     }
 
@@ -101,6 +104,7 @@ impl<'a> Budget<'a> {
             max_iterations: self.max_iterations.min(max_iterations),
             clock: self.clock,
             stop: self.stop,
+            progress: self.progress,
             started_secs: self.started_secs,
         }
     }
@@ -109,6 +113,20 @@ impl<'a> Budget<'a> {
     pub fn with_stop(mut self, stop: &'a dyn Fn() -> bool) -> Self {
         self.stop = Some(stop);
         self
+    }
+
+    /// The same budget, also telling `progress` which stage a task has reached
+    /// (`candidates`, `ik`, `transit`, `transfer`, `retract`; see [`crate::task`]).
+    pub fn with_progress(mut self, progress: &'a dyn Fn(&str)) -> Self {
+        self.progress = Some(progress);
+        self
+    }
+
+    /// Tells the progress listener, if any, that `stage` begins.
+    pub fn report(&self, stage: &str) {
+        if let Some(progress) = self.progress {
+            progress(stage);
+        }
     }
 
     /// The time limit (s; infinite when there is none).

@@ -240,6 +240,7 @@ fn pick(
         .set_gripper(task.gripper_mode, &open)
         .map_err(|e| fail("close")(e.into()))?;
     // Grasp configuration: the gripper open, touching the object allowed.
+    recorder.budget.report("ik");
     world.allow_touch(Group::Gripper, object);
     let found = free_ik(world, &task.world_from_tcp_grasp, start, options, "grasp");
     // Approach, planned backwards from the grasp along the gripper axis.
@@ -258,6 +259,7 @@ fn pick(
     approach.reverse();
     let q_pre = approach[0].clone();
     let q_grasp = approach.last().cloned().unwrap_or_else(|| q_pre.clone());
+    recorder.budget.report("transit");
     let transit =
         joint_stage(world, start, &q_pre, options, recorder.budget, 1).map_err(fail("transit"))?;
     recorder.push("transit", transit, (&open, &open), None);
@@ -414,6 +416,7 @@ fn carry(
             }));
         }
     };
+    recorder.budget.report("transfer");
     let transfer = joint_stage(world, from, &q_above, options, recorder.budget, 2)
         .map_err(fail("transfer"))?;
     let closed = task.closed_travels.clone();
@@ -473,6 +476,7 @@ fn release(
     );
     let q_retreat = retreat.last().cloned().unwrap_or_else(|| q_place.to_vec());
     recorder.push("retreat", retreat, (&open, &open), None);
+    recorder.budget.report("retract");
     let retract = joint_stage(world, &q_retreat, home, options, recorder.budget, 3)
         .map_err(fail("retract"))?;
     recorder.push("retract", retract, (&open, &open), None);
