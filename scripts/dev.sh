@@ -7,6 +7,7 @@
 #   scripts/dev.sh build   setup, then build the static page into dist/
 #   scripts/dev.sh bench-ik  the IK benchmark natively and in headless Chromium (same code and
 #                          protocol, the page's wasm profile), with the browser/native ratio
+#   scripts/dev.sh bench-plan  the same for planning (RRT-Connect on the 50 wall queries)
 #
 # Runs as root on Debian 12 (or with sudo). Reaches only crates.io, Debian, npm and PyPI: nothing
 # here downloads from GitHub (wasm-pack runs in no-install mode, Trunk with --offline, and
@@ -233,20 +234,26 @@ run_tests() {
 # tests/browser_ik_bench.rs: its native twin (release, pinned to one core when taskset exists), then
 # the browser run built with the page's profile (wasm-release), given the native median and mean so
 # that it prints the ratios. Numbers are noisy while other builds run on the machine.
-bench_ik() {
-  local native browser median mean pin=()
+# A browser benchmark test with a native twin (tests/browser_<what>_bench.rs): the native run
+# (release, pinned to one core when taskset exists), then the browser run built with the page's
+# profile (wasm-release), given the native median and mean so that it prints the ratios.
+# $1: ik or plan; $2: the unit of the JSON fields (us or ms). Numbers are noisy while other builds
+# run on the machine.
+bench_twin() {
+  local what="$1" unit="$2" native browser median mean pin=() env_name
   command -v taskset >/dev/null 2>&1 && pin=(taskset -c 0)
+  env_name="FLEXGRASP_NATIVE_$(tr '[:lower:]' '[:upper:]' <<<"$what")_BENCH"
   log "load average $(cut -d' ' -f1-3 /proc/loadavg) (other work on the machine skews the numbers)"
-  native="$("${pin[@]}" cargo test --release -q -p flexgrasp-core --test browser_ik_bench -- \
-    --ignored --nocapture | grep -o 'bench ik (native): .*')" || die "native IK bench failed"
+  native="$("${pin[@]}" cargo test --release -q -p flexgrasp-core --test "browser_${what}_bench" -- \
+    --ignored --nocapture | grep -o "bench ${what} (native): .*")" || die "native ${what} bench failed"
   echo "$native"
-  median="$(sed -n 's/.*"time_us_median":\([0-9.]*\).*/\1/p' <<<"$native")"
-  mean="$(sed -n 's/.*"time_us_mean":\([0-9.]*\).*/\1/p' <<<"$native")"
-  browser="$(FLEXGRASP_NATIVE_IK_BENCH="$median,$mean" \
+  median="$(sed -n "s/.*\"time_${unit}_median\":\([0-9.]*\).*/\1/p" <<<"$native")"
+  mean="$(sed -n "s/.*\"time_${unit}_mean\":\([0-9.]*\).*/\1/p" <<<"$native")"
+  browser="$(env "$env_name=$median,$mean" \
     CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
     cargo test --target "$WASM_TARGET" --profile wasm-release -p flexgrasp-core \
-    --test browser_ik_bench -- --nocapture | grep -o 'bench ik (browser): .*')" ||
-    die "browser IK bench failed"
+    --test "browser_${what}_bench" -- --nocapture | grep -o "bench ${what} (browser): .*")" ||
+    die "browser ${what} bench failed"
   echo "$browser"
 }
 
@@ -256,9 +263,10 @@ case "${1:-}" in
   build) setup && build_page ;;
   test) run_tests ;;
   e2e) e2e ;;
-  bench-ik) setup && bench_ik ;;
+  bench-ik) setup && bench_twin ik us ;;
+  bench-plan) setup && bench_twin plan ms ;;
   *)
-    echo "usage: $0 {setup|serve|test|build|e2e|bench-ik}" >&2
+    echo "usage: $0 {setup|serve|test|build|e2e|bench-ik|bench-plan}" >&2
     exit 2
     ;;
 esac
