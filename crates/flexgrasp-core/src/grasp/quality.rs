@@ -698,56 +698,11 @@ pub fn hull_epsilon(points: &[Wrench]) -> Option<f64> {
 /// [`hull_epsilon`] by building the whole hull (beneath–beyond over every point): for more than
 /// 128 points, and as the reference in tests.
 fn hull_epsilon_full(points: &[Wrench]) -> Option<f64> {
-    if points.len() <= D {
-        return None;
-    }
-    let scale = points
-        .iter()
-        .flat_map(|p| p.iter())
-        .fold(0.0_f64, |m, v| m.max(v.abs()));
-    if !(scale.is_finite() && scale > 0.0) {
-        return None;
-    }
-    let mut state = 0x5EED_u64;
-    let points: Vec<Wrench> = points
-        .iter()
-        .map(|p| p.map(|v| v + JOGGLE * scale * mix(&mut state)))
-        .collect();
+    let (points, scale) = joggled(points)?;
     let tiny = 1e-12 * scale;
-
-    // Initial simplex: the farthest point from the origin, then repeatedly the point farthest
-    // from the affine hull of those chosen (Gram–Schmidt on the differences).
-    let first = (0..points.len())
-        .max_by(|&a, &b| dot(&points[a], &points[a]).total_cmp(&dot(&points[b], &points[b])))?;
-    let mut simplex = vec![first];
-    let mut basis: Vec<Wrench> = Vec::with_capacity(D);
-    for _ in 0..D {
-        let mut best: Option<(f64, usize, Wrench)> = None;
-        for (i, point) in points.iter().enumerate() {
-            if simplex.contains(&i) {
-                continue;
-            }
-            let mut residual = sub(point, &points[first]);
-            for b in &basis {
-                let along = dot(&residual, b);
-                for k in 0..D {
-                    residual[k] -= along * b[k];
-                }
-            }
-            let length = dot(&residual, &residual).sqrt();
-            if best.as_ref().is_none_or(|(l, _, _)| length > *l) {
-                best = Some((length, i, residual));
-            }
-        }
-        let (length, index, residual) = best?;
-        // Wrenches spanning fewer than 6 dimensions (beyond the joggle) leave some wrench
-        // unresisted: no force closure.
-        if length < 1e-7 * scale {
-            return None;
-        }
-        simplex.push(index);
-        basis.push(residual.map(|v| v / length));
-    }
+    // Wrenches spanning fewer than 6 dimensions (beyond the joggle) leave some wrench
+    // unresisted: no force closure (`initial_simplex` is then `None`).
+    let simplex = initial_simplex(&points, scale)?;
     let interior: Wrench = std::array::from_fn(|k| {
         simplex.iter().map(|&i| points[i][k]).sum::<f64>() / (D + 1) as f64
     });
