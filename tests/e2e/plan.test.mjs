@@ -119,6 +119,65 @@ for (const scene of SCENES) {
   });
 }
 
+/** Scrubs through the playback in `steps` positions and returns `info().task` at each. */
+async function sweep(page, steps = 50) {
+  await page.getByRole('button', { name: 'Pause', exact: true }).click().catch(() => {});
+  const tasks = [];
+  for (let i = 0; i <= steps; i += 1) {
+    await page.getByLabel('Time', { exact: true }).fill(String(Math.round((1000 * i) / steps)));
+    tasks.push((await info(page)).task);
+  }
+  return tasks;
+}
+
+test('Industry line: the left arm hands the bar to the right arm, which places it at the goal', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Industry line' });
+  await waitForState(page, (s) => s.scene === 'industry_line', 'the scene');
+  await page.getByLabel('Goal', { exact: true }).selectOption('c');
+  await plan(page);
+  let s = await state(page);
+  assert.equal(s.plan?.success, true, `plan failed: ${s.plan?.error}`);
+  // Both arms' stages: the giver's pick, the taker's approach, the giver's release, the taker's place.
+  assert.equal(s.plan.stages, 17);
+  assert.equal(s.plan.tasks, 1);
+  s = await waitForState(page, (s) => s.status === 'done', 'the playback to end', 90_000);
+  let task = (await info(page)).task;
+  const error = distance(task.objects_m[0], task.goal_position_m);
+  assert.ok(error < 0.01, `the bar is ${error} m from goal c`);
+  assert.deepEqual(task.object_goals_m[0], task.goal_position_m);
+  assert.deepEqual(task.held_by, [null]);
+  // Both arms move; the bar is held by the left arm (0), then by the right one (1).
+  const tasks = await sweep(page);
+  const home = tasks[0].robot_joints;
+  for (const robot of [0, 1]) {
+    const moved = tasks.some((t) =>
+      t.robot_joints[robot].some((q, j) => Math.abs(q - home[robot][j]) > 0.1),
+    );
+    assert.ok(moved, `robot ${robot} never moved`);
+  }
+  const holders = tasks.map((t) => t.held_by[0]).filter((h, i, all) => h !== all[i - 1]);
+  assert.deepEqual(holders, [null, 0, 1, null], `held by ${JSON.stringify(holders)}`);
+  // The handover: the first moment the right arm holds the bar, both grippers on it.
+  let at = null;
+  for (let position = 0; position <= 1000 && !at; position += 4) {
+    await page.getByLabel('Time', { exact: true }).fill(String(position));
+    const t = (await info(page)).task;
+    if (t.held_by[0] === 1) at = t;
+  }
+  assert.ok(at, 'the right arm takes the bar');
+  const handover = [0.6, 0, 0.4];
+  assert.ok(distance(at.objects_m[0], handover) < 0.01, 'taken over at the handover point');
+  await page.mouse.move(2, 2);
+  await page.evaluate(([x, y, z]) => window.flexgrasp.lookAt(x, y, z, 1.3, 270, 20), handover);
+  await settle(page);
+  await writeFile(
+    join(ARTIFACTS, 'plan-industry_line-handover.png'),
+    await page.locator('#view').screenshot(),
+  );
+  session.check();
+});
+
 test('playback: Play, Pause, the scrubber and the speed move the arm', async () => {
   const { page } = await session.open();
   await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });

@@ -1240,8 +1240,7 @@ impl App {
             return None;
         }
         let frame = self.task.frame()?;
-        let mode = self.task.playback.as_ref().map_or(0, |p| p.mode);
-        let placed = self.task.view.as_mut()?.place(&frame, mode);
+        let placed = self.task.view.as_mut()?.place(&frame);
         Some((frame, placed))
     }
 
@@ -1288,6 +1287,7 @@ impl App {
             return;
         }
         self.task.outcome = None;
+        self.task.tasks.clear();
         self.task.playback = None;
         self.task.playing = false;
         self.task.time_secs = 0.0;
@@ -1509,9 +1509,10 @@ impl App {
                     self.ui_changed = true;
                 }
             }
-            WorkerReply::Planned { id, outcome } if Some(id) == running => {
+            WorkerReply::Planned { id, outcome, tasks } if Some(id) == running => {
                 self.task.running = None;
                 self.task.progress = None;
+                self.task.tasks = tasks;
                 self.plan_finished(*outcome);
             }
             WorkerReply::Dataset { id, outcome } if Some(id) == running => {
@@ -1540,11 +1541,19 @@ impl App {
     pub fn plan_finished(&mut self, outcome: PlanOutcome) {
         self.task.advice = advice(&outcome, self.task.gripper);
         self.ensure_scene_view();
+        let success = outcome.success;
         self.task.playback = self
             .task
             .view
             .as_ref()
-            .and_then(|view| Playback::new(view, &outcome));
+            .filter(|_| success)
+            .and_then(|view| {
+                if self.task.tasks.is_empty() {
+                    Playback::new(view, &outcome)
+                } else {
+                    Playback::of_reports(view, &self.task.tasks.iter().collect::<Vec<_>>())
+                }
+            });
         self.task.time_secs = 0.0;
         if outcome.success && self.task.playback.is_some() {
             self.task.status = Status::Executing;
@@ -1772,6 +1781,22 @@ impl App {
         }
     }
 
+    /// Per scene object: where "Plan" takes it (m, world), for `info().task.object_goals_m`.
+    fn object_goals(&self) -> Vec<Option<[f32; 3]>> {
+        let Some(view) = &self.task.view else {
+            return Vec::new();
+        };
+        let mut goals = vec![None; view.resolved.scene.objects.len()];
+        for (object, goal) in
+            crate::planner::job_targets(self.task.scene, &view.resolved, &self.task.goal)
+        {
+            if let Some(slot) = goals.get_mut(object) {
+                *slot = view.goal_position(&goal).map(|p| p.to_array());
+            }
+        }
+        goals
+    }
+
     fn task_info(&self) -> TaskInfo {
         let frame = self.task.frame();
         TaskInfo {
@@ -1799,6 +1824,12 @@ impl App {
                 .as_ref()
                 .and_then(|view| view.goal_position(&self.task.goal))
                 .map(|p| p.to_array()),
+            objects_m: frame.as_ref().map_or_else(Vec::new, |f| {
+                f.objects.iter().map(|o| o.translation.to_array()).collect()
+            }),
+            object_goals_m: self.object_goals(),
+            held_by: frame.as_ref().map_or_else(Vec::new, |f| f.held_by.clone()),
+            robot_joints: frame.as_ref().map_or_else(Vec::new, |f| f.robots.clone()),
             dataset_running: self
                 .task
                 .running
@@ -2100,6 +2131,7 @@ mod tests {
         app.worker_reply(WorkerReply::Planned {
             id: request.id,
             outcome: Box::new(outcome),
+            tasks: Vec::new(),
         });
         assert_eq!(app.state().status, Status::Executing);
         let mut now = 0.0;

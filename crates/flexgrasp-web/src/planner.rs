@@ -5,8 +5,10 @@
 //! gripper, algorithm, goal, seed, time limit); the worker answers with [`WorkerReply`]s:
 //! progress while it works, then the outcome. [`PlanOutcome`] is the core's `report::PlanReport`,
 //! the type `flexgrasp plan --json` writes, so the page's export
-//! is a file the CLI's readers understand. Not here: the worker's JavaScript glue
-//! (`crate::worker`) and drawing.
+//! is a file the CLI's readers understand. The scene decides what is planned ([`JobKind`]): one
+//! pick and place, or the industry line's handover between its two arms
+//! (`task::plan_handover_task`). Not here: the worker's JavaScript glue (`crate::worker`) and
+//! drawing.
 
 use flexgrasp_core::dataset::{Dataset, DatasetOptions, Generator};
 use flexgrasp_core::gripper::Gripper;
@@ -72,6 +74,10 @@ pub enum WorkerReply {
         id: u32,
         /// The plan, in the CLI's format.
         outcome: Box<PlanOutcome>,
+        /// The tasks, each as the CLI reports it, when the job planned several (empty for a
+        /// single task or a handover).
+        #[serde(default)]
+        tasks: Vec<PlanOutcome>,
     },
     /// A dataset finished.
     Dataset {
@@ -141,6 +147,9 @@ pub fn advice(outcome: &PlanOutcome, gripper: GripperKey) -> String {
                         easier goal."
             .to_owned(),
         "stopped" => "Planning was cancelled.".to_owned(),
+        "handover_dataset" => "The handover between the two arms plans with analytical grasps \
+                               only — choose the Analytical algorithm."
+            .to_owned(),
         "empty_dataset" => "The dataset has no grasps for this gripper — choose the Analytical \
                             algorithm or another gripper."
             .to_owned(),
@@ -153,21 +162,60 @@ pub fn advice(outcome: &PlanOutcome, gripper: GripperKey) -> String {
     }
 }
 
-/// The scene of `request` with its object.
-pub fn request_scene(request: &PlanRequest) -> Result<ResolvedScene, String> {
-    let mesh = request.mesh.to_mesh()?;
-    Ok(with_object(request.scene.resolve()?, mesh))
+/// What a scene's "Plan" asks of the core.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JobKind {
+    /// One pick and place of the page's object.
+    Task,
+    /// The industry line: the first arm picks and presents the object at the scene's
+    /// `handover` goal, the second takes it and places it (analytical grasps only).
+    Handover,
 }
 
-/// The core's task for `request` in `resolved`.
-pub fn task_request(request: &PlanRequest, resolved: &ResolvedScene) -> TaskRequest {
-    let goal = match &request.goal {
+/// The job `Plan` runs in scene `key` (with `resolved` its scene).
+pub fn job_kind(_key: SceneKey, resolved: &ResolvedScene) -> JobKind {
+    let scene = &resolved.scene;
+    if scene.robots.len() >= 2 && scene.goals.contains_key("handover") {
+        JobKind::Handover
+    } else {
+        JobKind::Task
+    }
+}
+
+/// Which scene objects (by index) the job moves, and where: the page's object (index 0) to
+/// `goal`.
+pub fn job_targets(
+    _key: SceneKey,
+    _resolved: &ResolvedScene,
+    goal: &GoalChoice,
+) -> Vec<(usize, GoalChoice)> {
+    vec![(0, goal.clone())]
+}
+
+/// The core's goal for a page goal.
+fn core_goal(goal: &GoalChoice) -> Goal {
+    match goal {
         GoalChoice::Named(name) => Goal::Named(name.clone()),
         GoalChoice::Custom(point) => Goal::Pose(Pose::new(
             Vec3::new(point[0] as f32, point[1] as f32, point[2] as f32),
             Quat::IDENTITY,
         )),
-    };
+    }
+}
+
+/// The scene of `request` with its object, the chosen gripper on every arm.
+pub fn request_scene(request: &PlanRequest) -> Result<ResolvedScene, String> {
+    let mesh = request.mesh.to_mesh()?;
+    let mut resolved = with_object(request.scene.resolve()?, mesh);
+    for robot in &mut resolved.scene.robots {
+        robot.gripper = Some(request.gripper.name().to_owned());
+    }
+    Ok(resolved)
+}
+
+/// The core's task for `request` in `resolved`.
+pub fn task_request(request: &PlanRequest, resolved: &ResolvedScene) -> TaskRequest {
+    let goal = core_goal(&request.goal);
     TaskRequest {
         object: resolved
             .scene
@@ -215,14 +263,37 @@ pub fn generate_dataset(
     )))
 }
 
-/// Runs a plan request with the core: `clock` in seconds, `stop` polled by the planners,
-/// `progress` told where the job is.
+/// A finished plan job: the plan the page plays and, for a sequence, each task's report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanJob {
+    /// The plan.
+    pub outcome: PlanOutcome,
+    /// The tasks when the job planned several (empty otherwise).
+    pub tasks: Vec<PlanOutcome>,
+}
+
+/// Runs a plan request with the core and returns the plan only (see [`run_job`]).
 pub fn run_plan(
     request: &PlanRequest,
     clock: &dyn Fn() -> f64,
     stop: &dyn Fn() -> bool,
     progress: &mut dyn FnMut(Progress),
 ) -> PlanOutcome {
+    run_job(request, clock, stop, progress).outcome
+}
+
+/// Runs a plan request with the core: `clock` in seconds, `stop` polled by the planners,
+/// `progress` told where the job is. What is planned depends on the scene ([`job_kind`]).
+pub fn run_job(
+    request: &PlanRequest,
+    clock: &dyn Fn() -> f64,
+    stop: &dyn Fn() -> bool,
+    progress: &mut dyn FnMut(Progress),
+) -> PlanJob {
+    let single = |outcome: PlanOutcome| PlanJob {
+        outcome,
+        tasks: Vec::new(),
+    };
     let started = clock();
     let mut report = |stage: &str, fraction: Option<f64>| {
         progress(Progress {
@@ -237,8 +308,17 @@ pub fn run_plan(
     let seed = request.seed;
     let resolved = match request_scene(request) {
         Ok(resolved) => resolved,
-        Err(error) => return PlanOutcome::failed("scene", &error, algorithm.name(), seed),
+        Err(error) => return single(PlanOutcome::failed("scene", &error, algorithm.name(), seed)),
     };
+    let kind = job_kind(request.scene, &resolved);
+    if kind == JobKind::Handover && algorithm == AlgorithmKey::Dataset {
+        return single(PlanOutcome::failed(
+            "handover_dataset",
+            "the handover plans with analytical grasps only",
+            algorithm.name(),
+            seed,
+        ));
+    }
     let task = task_request(request, &resolved);
     let options = task_options(request);
     let timeout = if request.timeout_secs.is_finite() && request.timeout_secs > 0.0 {
@@ -246,40 +326,51 @@ pub fn run_plan(
     } else {
         DEFAULT_TIMEOUT_SECS
     };
-    let dataset = match algorithm {
-        AlgorithmKey::Analytical => None,
-        AlgorithmKey::Dataset => {
-            let Some(gripper) = Gripper::builtin(request.gripper.name()) else {
-                return PlanOutcome::failed("gripper", "unknown gripper", algorithm.name(), seed);
+    // One dataset per object moved.
+    let targets = job_targets(request.scene, &resolved, &request.goal);
+    let mut datasets = Vec::new();
+    if algorithm == AlgorithmKey::Dataset {
+        let Some(gripper) = Gripper::builtin(request.gripper.name()) else {
+            let failed = PlanOutcome::failed("gripper", "unknown gripper", algorithm.name(), seed);
+            return single(failed);
+        };
+        for (k, (object, _)) in targets.iter().enumerate() {
+            let Some(mesh) = resolved.object_meshes.get(*object) else {
+                let error = "the scene has no object";
+                return single(PlanOutcome::failed("scene", error, algorithm.name(), seed));
             };
-            let Some(mesh) = resolved.object_meshes.first() else {
-                return PlanOutcome::failed(
-                    "scene",
-                    "the scene has no object",
-                    algorithm.name(),
-                    seed,
-                );
-            };
-            report("dataset", Some(0.0));
+            let share = 1.0 / targets.len() as f64;
+            report("dataset", Some(k as f64 * share));
             let made = generate_dataset(mesh, &gripper, &request.object_name, &mut |done, all| {
-                report("dataset", Some(done as f64 / all.max(1) as f64));
+                let fraction = (k as f64 + done as f64 / all.max(1) as f64) * share;
+                report("dataset", Some(fraction));
                 !stop()
             });
             match made {
-                Ok(Some((dataset, _))) => Some(dataset),
+                Ok(Some((dataset, _))) => datasets.push(dataset),
                 Ok(None) => {
-                    return PlanOutcome::failed(
+                    let error = "planning was cancelled";
+                    return single(PlanOutcome::failed(
                         "stopped",
-                        "planning was cancelled",
+                        error,
                         algorithm.name(),
                         seed,
-                    );
+                    ));
                 }
                 Err(error) => {
-                    return PlanOutcome::failed("dataset", &error, algorithm.name(), seed);
+                    return single(PlanOutcome::failed(
+                        "dataset",
+                        &error,
+                        algorithm.name(),
+                        seed,
+                    ));
                 }
             }
         }
+    }
+    let algorithm_for = |k: usize| match datasets.get(k) {
+        Some(dataset) => Algorithm::Dataset(dataset),
+        None => Algorithm::Analytical,
     };
     // The core says which stage it reaches: candidates, ik, transit, transfer, retract.
     let progress_cell = std::cell::RefCell::new(&mut report);
@@ -287,17 +378,38 @@ pub fn run_plan(
     let budget = Budget::timed(timeout, &clock)
         .with_stop(&stop)
         .with_progress(&stage_reached);
-    let result = flexgrasp_core::task::plan_task(
-        &resolved,
-        &task,
-        match &dataset {
-            Some(dataset) => Algorithm::Dataset(dataset),
-            None => Algorithm::Analytical,
-        },
-        &options,
-        &budget,
-    );
-    PlanOutcome::from_result(result, &resolved, algorithm.name(), seed)
+    match kind {
+        JobKind::Task => {
+            let result = flexgrasp_core::task::plan_task(
+                &resolved,
+                &task,
+                algorithm_for(0),
+                &options,
+                &budget,
+            );
+            single(PlanOutcome::from_result(
+                result,
+                &resolved,
+                algorithm.name(),
+                seed,
+            ))
+        }
+        JobKind::Handover => {
+            let result = flexgrasp_core::task::plan_handover_task(
+                &resolved,
+                &task.object,
+                &task.goal,
+                0,
+                1,
+                &options,
+                &budget,
+            );
+            single(match result {
+                Ok(plan) => PlanOutcome::from_handover(&plan, &resolved, seed),
+                Err(e) => PlanOutcome::failed(e.kind(), &e.to_string(), algorithm.name(), seed),
+            })
+        }
+    }
 }
 
 /// Runs a dataset request: the object's grasps for the gripper, as CSV.
@@ -423,5 +535,35 @@ mod tests {
         bad.mesh.triangles.clear();
         let outcome = run_plan(&bad, &wall_clock, &|| false, &mut |_| {});
         assert_eq!(outcome.error_kind, "scene");
+    }
+
+    #[test]
+    fn the_industry_line_plans_the_handover_like_the_core_and_refuses_datasets() {
+        let resolved = SceneKey::IndustryLine.resolve().expect("scene");
+        assert_eq!(
+            job_kind(SceneKey::IndustryLine, &resolved),
+            JobKind::Handover
+        );
+        let mut request = request_for(SceneKey::IndustryLine, 0, 1);
+        request.mesh = MeshData::from_mesh(&resolved.object_meshes[0]);
+        let job = run_job(&request, &wall_clock, &|| false, &mut |_| {});
+        assert!(job.outcome.success, "{}", job.outcome.error);
+        let direct = flexgrasp_core::task::plan_handover_task(
+            &resolved,
+            "bar",
+            &Goal::Named("a".into()),
+            0,
+            1,
+            &task_options(&request),
+            &Budget::timed(60.0, &wall_clock),
+        )
+        .expect("the core plans it");
+        let direct = PlanOutcome::from_handover(&direct, &resolved, 1);
+        assert_eq!(job.outcome.stages, direct.stages);
+        assert_eq!(job.outcome.taker_grasp, direct.taker_grasp);
+        request.algorithm = AlgorithmKey::Dataset;
+        let refused = run_plan(&request, &wall_clock, &|| false, &mut |_| {});
+        assert_eq!(refused.error_kind, "handover_dataset");
+        assert!(advice(&refused, request.gripper).contains("Analytical"));
     }
 }

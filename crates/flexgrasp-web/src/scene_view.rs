@@ -46,10 +46,16 @@ pub struct Placed {
 pub struct Frame {
     /// Each robot's joint values.
     pub robots: Vec<Vec<f64>>,
-    /// The active robot's finger travels (m from open).
-    pub travels: Vec<f64>,
-    /// The object.
+    /// Each robot's finger travels (m from open; empty: open).
+    pub fingers: Vec<Vec<f64>>,
+    /// Each robot's gripper mode.
+    pub modes: Vec<usize>,
+    /// Every scene object, in the scene's order (the first is the page's own, painted one).
+    pub objects: Vec<DAffine3>,
+    /// The page's object (`objects[0]`), drawn by the viewer with its paint.
     pub world_from_object: DAffine3,
+    /// Per object: the robot holding it, if any.
+    pub held_by: Vec<Option<usize>>,
     /// The stage playing (index into the plan's stages), if any.
     pub stage: Option<usize>,
 }
@@ -61,11 +67,13 @@ pub struct SceneView {
     pub key: SceneKey,
     /// The scene with the page's object.
     pub resolved: ResolvedScene,
-    /// Its robots (the first with the chosen gripper).
+    /// Its robots, each with the chosen gripper.
     pub robots: Vec<CollisionRobot>,
-    /// Mesh slots: obstacles, links, one gripper per robot.
+    /// Mesh slots: obstacles, links, one gripper per robot, the scene's other objects.
     pub slots: Vec<Slot>,
     obstacles: Vec<Placed>,
+    /// Per scene object after the first (the page's own, drawn by the viewer): its slot.
+    object_slots: Vec<Option<usize>>,
     /// Per robot, per link: the slot of its visual mesh.
     link_slots: Vec<Vec<Option<usize>>>,
     /// Per robot: the gripper's slot and the travels its mesh shows.
@@ -82,14 +90,15 @@ fn to_mat4(a: &DAffine3) -> Mat4 {
 }
 
 impl SceneView {
-    /// The view of `resolved` (scene `key`) with `gripper` on the first robot.
+    /// The view of `resolved` (scene `key`) with `gripper` on every robot (as the page plans).
     pub fn new(key: SceneKey, resolved: ResolvedScene, gripper: GripperKey) -> Self {
         let mut robots: Vec<CollisionRobot> = (0..resolved.scene.robots.len())
             .filter_map(|i| CollisionRobot::from_scene(&resolved.scene, i).ok())
             .collect();
-        if let (Some(first), Some(chosen)) = (robots.first_mut(), Gripper::builtin(gripper.name()))
-        {
-            first.gripper = Some(chosen);
+        if let Some(chosen) = Gripper::builtin(gripper.name()) {
+            for robot in &mut robots {
+                robot.gripper = Some(chosen.clone());
+            }
         }
         let mut view = SceneView {
             key,
@@ -97,6 +106,7 @@ impl SceneView {
             robots,
             slots: Vec::new(),
             obstacles: Vec::new(),
+            object_slots: Vec::new(),
             link_slots: Vec::new(),
             gripper_slots: Vec::new(),
             version: 0,
@@ -135,6 +145,17 @@ impl SceneView {
                 .map(|mesh| (view.push_slot(mesh), Vec::new(), 0));
             view.gripper_slots.push(gripper);
         }
+        let others: Vec<TriangleMesh> = view
+            .resolved
+            .object_meshes
+            .iter()
+            .skip(1)
+            .cloned()
+            .collect();
+        view.object_slots = others
+            .into_iter()
+            .map(|mesh| Some(view.push_slot(mesh)))
+            .collect();
         view
     }
 
@@ -156,16 +177,26 @@ impl SceneView {
             .map_or(DAffine3::IDENTITY, |o| affine_from_pose(&o.pose))
     }
 
-    /// Everything at rest: robots at home, fingers open, the object where it starts.
+    /// Everything at rest: robots at home, fingers open, the objects where they start.
     pub fn rest_frame(&self) -> Frame {
+        let objects: Vec<DAffine3> = self
+            .resolved
+            .scene
+            .objects
+            .iter()
+            .map(|o| affine_from_pose(&o.pose))
+            .collect();
         Frame {
             robots: self
                 .robots
                 .iter()
                 .map(|r| r.model.home().to_vec())
                 .collect(),
-            travels: Vec::new(),
+            fingers: vec![Vec::new(); self.robots.len()],
+            modes: vec![0; self.robots.len()],
+            held_by: vec![None; objects.len()],
             world_from_object: self.world_from_object_start(),
+            objects,
             stage: None,
         }
     }
@@ -183,10 +214,18 @@ impl SceneView {
         )
     }
 
-    /// Brings the gripper meshes to `frame`'s travels (mode `mode`) and lists where every slot
-    /// is drawn.
-    pub fn place(&mut self, frame: &Frame, mode: usize) -> Vec<Placed> {
+    /// Brings the gripper meshes to `frame`'s finger travels and modes and lists where every
+    /// slot is drawn.
+    pub fn place(&mut self, frame: &Frame) -> Vec<Placed> {
         let mut placed = self.obstacles.clone();
+        for (k, slot) in self.object_slots.iter().enumerate() {
+            if let (Some(slot), Some(world_from_object)) = (slot, frame.objects.get(k + 1)) {
+                placed.push(Placed {
+                    slot: *slot,
+                    world_from_mesh: to_mat4(world_from_object),
+                });
+            }
+        }
         for (r, robot) in self.robots.iter().enumerate() {
             let Some(q) = frame.robots.get(r) else {
                 continue;
@@ -206,7 +245,8 @@ impl SceneView {
             else {
                 continue;
             };
-            let travels: &[f64] = if r == 0 { &frame.travels } else { &[] };
+            let travels: &[f64] = frame.fingers.get(r).map_or(&[], Vec::as_slice);
+            let mode = frame.modes.get(r).copied().unwrap_or(0);
             if let Some((slot, shown, shown_mode)) = &mut self.gripper_slots[r] {
                 let changed = *shown_mode != mode
                     || shown.len() != travels.len()
@@ -337,101 +377,237 @@ impl SceneView {
     }
 }
 
-/// One stage of the playback.
+/// One stage of the playback: which robot moves, when, along what.
 #[derive(Debug, Clone)]
-struct Segment {
-    robot: usize,
+struct Motion {
     start_secs: f64,
     duration_secs: f64,
     trajectory: Option<Trajectory>,
     end_q: Vec<f64>,
     gripper_start: Vec<f64>,
     gripper_end: Vec<f64>,
-    holding: bool,
+    mode: usize,
+}
+
+impl Motion {
+    fn end_secs(&self) -> f64 {
+        self.start_secs + self.duration_secs
+    }
+
+    /// The joints `t_secs` into the playback (the motion started).
+    fn joints_at(&self, t_secs: f64) -> Vec<f64> {
+        let local = (t_secs - self.start_secs).max(0.0);
+        match &self.trajectory {
+            Some(trajectory) if local < trajectory.duration_secs() => trajectory.sample(local),
+            _ => self.end_q.clone(),
+        }
+    }
+
+    /// The finger travels `t_secs` into the playback (linear from start to end).
+    fn fingers_at(&self, t_secs: f64) -> Vec<f64> {
+        let s = if self.duration_secs > 0.0 {
+            ((t_secs - self.start_secs) / self.duration_secs).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        (0..self.gripper_end.len().max(self.gripper_start.len()))
+            .map(|i| {
+                let a = self.gripper_start.get(i).copied().unwrap_or(0.0);
+                let b = self.gripper_end.get(i).copied().unwrap_or(0.0);
+                a + (b - a) * s
+            })
+            .collect()
+    }
+}
+
+/// An object in a robot's hand: gripped from `grip_secs` (its fingers closed) to
+/// `release_secs` (they start to open), carried along with the TCP during
+/// `carry_start_secs..carry_end_secs`, at `tcp_from_object`.
+#[derive(Debug, Clone)]
+struct Hold {
+    robot: usize,
+    grip_secs: f64,
+    carry_start_secs: f64,
+    carry_end_secs: f64,
+    release_secs: f64,
+    tcp_from_object: DAffine3,
+    /// Where the object is when the carrying ends.
+    world_from_object_end: DAffine3,
 }
 
 /// A plan turned into motion: the stages back to back within the joint velocity limits, the
-/// fingers closing and opening over [`GRIPPER_SECS`], the object carried while held.
+/// fingers closing and opening over [`GRIPPER_SECS`]. Per robot a joint track and a finger track
+/// (its stages), per object a held-by track: who holds it when, and at which `tcp_from_object`
+/// (taken when the robot starts carrying it, so a handover changes it), the object standing
+/// where it was left otherwise.
 #[derive(Debug, Clone)]
 pub struct Playback {
-    segments: Vec<Segment>,
+    /// Per robot, its motions in time order.
+    tracks: Vec<Vec<Motion>>,
+    /// Per object, its holds in time order.
+    holds: Vec<Vec<Hold>>,
+    /// When each stage starts and ends (s).
+    stage_spans: Vec<(f64, f64)>,
     duration_secs: f64,
     rest: Frame,
-    tcp_from_object: DAffine3,
-    world_from_object_placed: DAffine3,
-    /// The gripper mode of the grasp.
+    /// The gripper mode of the (first) grasp.
     pub mode: usize,
-    /// The TCP's path (m, world), sampled.
+    /// The first robot's TCP path (m, world), sampled.
     pub tool_path: Vec<Vec3>,
-    /// The grasp contacts in the object frame.
+    /// Each robot's TCP path (m, world), sampled (empty for a robot that never moves).
+    pub tool_paths: Vec<Vec<Vec3>>,
+    /// The (first) grasp's contacts in the object frame.
     pub contacts: Vec<Vec3>,
 }
 
 impl Playback {
     /// The playback of a successful `outcome` in `view`; `None` for a failed plan.
     pub fn new(view: &SceneView, outcome: &PlanOutcome) -> Option<Playback> {
-        let grasp = outcome.grasp.as_ref()?;
+        Self::of_reports(view, &[outcome])
+    }
+
+    /// The playback of several plans one after the other (a sequence's tasks); `None` when one
+    /// failed or names a robot the view does not have. In a handover report the giver is the
+    /// robot of its first stage (with `grasp`'s mode), the other robot takes `taker_grasp`'s.
+    pub fn of_reports(view: &SceneView, reports: &[&PlanOutcome]) -> Option<Playback> {
+        let first = reports.first()?.grasp.as_ref()?;
         let rest = view.rest_frame();
-        let mut segments = Vec::new();
+        let robot_count = view.robots.len();
+        let object_count = rest.objects.len();
+        let mut tracks: Vec<Vec<Motion>> = vec![Vec::new(); robot_count];
+        let mut holds: Vec<Vec<Hold>> = vec![Vec::new(); object_count];
+        let mut stage_spans = Vec::new();
+        let mut objects = rest.objects.clone();
+        // Per object: the hold in progress (index into `holds[o]`).
+        let mut holding: Vec<Option<usize>> = vec![None; object_count];
         let mut start = 0.0;
-        for stage in &outcome.stages {
-            let robot = view
-                .resolved
-                .scene
-                .robots
-                .iter()
-                .position(|r| r.name == stage.robot)?;
-            let model = &view.robots.get(robot)?.model;
-            let trajectory = Trajectory::for_robot(&stage.path, model, 1.0).ok();
-            let moving = trajectory.as_ref().map_or(0.0, Trajectory::duration_secs);
-            let fingers_move = stage.gripper_start != stage.gripper && moving < GRIPPER_SECS;
-            let duration = if fingers_move { GRIPPER_SECS } else { moving };
-            segments.push(Segment {
-                robot,
-                start_secs: start,
-                duration_secs: duration,
-                trajectory,
-                end_q: stage.path.last().cloned().unwrap_or_default(),
-                gripper_start: stage.gripper_start.clone(),
-                gripper_end: stage.gripper.clone(),
-                holding: stage.holding.is_some(),
-            });
-            start += duration;
+        for report in reports {
+            let grasp = report.grasp.as_ref()?;
+            let giver = report.stages.first().map(|s| s.robot.as_str());
+            for stage in &report.stages {
+                let robot = view
+                    .resolved
+                    .scene
+                    .robots
+                    .iter()
+                    .position(|r| r.name == stage.robot)?;
+                let model = &view.robots.get(robot)?.model;
+                let trajectory = Trajectory::for_robot(&stage.path, model, 1.0).ok();
+                let moving = trajectory.as_ref().map_or(0.0, Trajectory::duration_secs);
+                let fingers_move = stage.gripper_start != stage.gripper && moving < GRIPPER_SECS;
+                let duration = if fingers_move { GRIPPER_SECS } else { moving };
+                let end = start + duration;
+                let mode = match (&report.taker_grasp, Some(stage.robot.as_str()) == giver) {
+                    (Some(taker), false) => taker.mode,
+                    _ => grasp.mode,
+                };
+                let end_q = stage.path.last().cloned().unwrap_or_default();
+                // The held-by track: a robot starting to carry an object takes it at its TCP
+                // now; a stage of the holder that carries nothing releases it.
+                for (object, hold) in holding.iter_mut().enumerate() {
+                    let Some(index) = *hold else { continue };
+                    let current = &mut holds[object][index];
+                    let released = current.robot == robot && stage.holding != Some(object);
+                    let taken = stage.holding == Some(object) && current.robot != robot;
+                    if released || taken {
+                        current.release_secs = start;
+                        *hold = None;
+                    }
+                }
+                if let Some(object) = stage.holding.filter(|&o| o < object_count) {
+                    let q_start = stage.path.first().unwrap_or(&end_q);
+                    let world_from_tcp_start = view.world_from_tcp(robot, q_start)?;
+                    let world_from_tcp_end = view.world_from_tcp(robot, &end_q)?;
+                    let index = match holding[object] {
+                        Some(index) => index,
+                        None => {
+                            // Gripped since the robot's previous stage (its closing) ended.
+                            let grip_secs = tracks[robot].last().map_or(start, Motion::end_secs);
+                            holds[object].push(Hold {
+                                robot,
+                                grip_secs,
+                                carry_start_secs: start,
+                                carry_end_secs: end,
+                                release_secs: f64::INFINITY,
+                                tcp_from_object: world_from_tcp_start.inverse() * objects[object],
+                                world_from_object_end: objects[object],
+                            });
+                            holds[object].len() - 1
+                        }
+                    };
+                    let hold = &mut holds[object][index];
+                    hold.carry_end_secs = end;
+                    hold.world_from_object_end = world_from_tcp_end * hold.tcp_from_object;
+                    objects[object] = hold.world_from_object_end;
+                    holding[object] = Some(index);
+                }
+                tracks[robot].push(Motion {
+                    start_secs: start,
+                    duration_secs: duration,
+                    trajectory,
+                    end_q,
+                    gripper_start: stage.gripper_start.clone(),
+                    gripper_end: stage.gripper.clone(),
+                    mode,
+                });
+                stage_spans.push((start, end));
+                start = end;
+            }
         }
-        let world_from_object_start = view.world_from_object_start();
-        let tcp_from_object = grasp.pose.affine().inverse() * world_from_object_start;
         let mut playback = Playback {
-            segments,
+            tracks,
+            holds,
+            stage_spans,
             duration_secs: start,
             rest,
-            tcp_from_object,
-            world_from_object_placed: outcome
-                .placed
-                .map_or(world_from_object_start, |p| p.affine()),
-            mode: grasp.mode,
+            mode: first.mode,
             tool_path: Vec::new(),
-            contacts: grasp
+            tool_paths: Vec::new(),
+            contacts: first
                 .contacts
                 .iter()
                 .map(|c| DVec3::from_array(*c).as_vec3())
                 .collect(),
         };
         let samples = 240;
-        playback.tool_path = (0..=samples)
-            .filter_map(|i| {
-                let frame =
-                    playback.frame(view, playback.duration_secs * i as f64 / samples as f64);
-                let q = frame.robots.first()?;
-                view.world_from_tcp(0, q)
+        let frames: Vec<Frame> = (0..=samples)
+            .map(|i| playback.frame(view, playback.duration_secs * i as f64 / samples as f64))
+            .collect();
+        playback.tool_paths = (0..robot_count)
+            .map(|r| {
+                if playback.tracks[r].is_empty() {
+                    return Vec::new();
+                }
+                frames
+                    .iter()
+                    .filter_map(|f| view.world_from_tcp(r, f.robots.get(r)?))
                     .map(|tcp| tcp.translation.as_vec3())
+                    .collect()
             })
             .collect();
+        playback.tool_path = playback.tool_paths.first().cloned().unwrap_or_default();
         Some(playback)
     }
 
     /// The whole playback's length at full speed (s).
     pub fn duration_secs(&self) -> f64 {
         self.duration_secs
+    }
+
+    /// When stage `index` (of the plan's stages, in order) starts and ends (s).
+    pub fn stage_span(&self, index: usize) -> Option<(f64, f64)> {
+        self.stage_spans.get(index).copied()
+    }
+
+    /// The robot whose closed fingers hold `object` at `t_secs` (the one that took it last,
+    /// while two hold it during a handover), if any.
+    pub fn held_by(&self, object: usize, t_secs: f64) -> Option<usize> {
+        self.holds
+            .get(object)?
+            .iter()
+            .rev()
+            .find(|h| h.grip_secs <= t_secs && t_secs < h.release_secs)
+            .map(|h| h.robot)
     }
 
     /// Where everything is `t_secs` into the playback (clamped to its length).
@@ -442,49 +618,44 @@ impl Playback {
             0.0
         };
         let mut frame = self.rest.clone();
-        let mut held_before = false;
-        for (index, segment) in self.segments.iter().enumerate() {
-            let last = index + 1 == self.segments.len();
-            let end = segment.start_secs + segment.duration_secs;
-            if t >= end && !last {
-                if let Some(q) = frame.robots.get_mut(segment.robot) {
-                    q.clone_from(&segment.end_q);
-                }
-                frame.travels.clone_from(&segment.gripper_end);
-                held_before |= segment.holding;
+        for (robot, track) in self.tracks.iter().enumerate() {
+            // The last motion that started by now (the final one includes its end).
+            let Some(motion) = track.iter().rev().find(|m| m.start_secs <= t) else {
                 continue;
+            };
+            if let Some(q) = frame.robots.get_mut(robot) {
+                *q = motion.joints_at(t);
             }
-            let local = (t - segment.start_secs).max(0.0);
-            let q = match &segment.trajectory {
-                Some(trajectory) => trajectory.sample(local.min(trajectory.duration_secs())),
-                None => segment.end_q.clone(),
-            };
-            let s = if segment.duration_secs > 0.0 {
-                (local / segment.duration_secs).clamp(0.0, 1.0)
-            } else {
-                1.0
-            };
-            frame.travels = (0..segment.gripper_end.len().max(segment.gripper_start.len()))
-                .map(|i| {
-                    let a = segment.gripper_start.get(i).copied().unwrap_or(0.0);
-                    let b = segment.gripper_end.get(i).copied().unwrap_or(0.0);
-                    a + (b - a) * s
-                })
-                .collect();
-            frame.world_from_object = if segment.holding {
-                view.world_from_tcp(segment.robot, &q)
-                    .map_or(frame.world_from_object, |tcp| tcp * self.tcp_from_object)
-            } else if held_before {
-                self.world_from_object_placed
-            } else {
-                frame.world_from_object
-            };
-            if let Some(robot_q) = frame.robots.get_mut(segment.robot) {
-                *robot_q = q;
+            if let Some(fingers) = frame.fingers.get_mut(robot) {
+                *fingers = motion.fingers_at(t);
             }
-            frame.stage = Some(index);
-            return frame;
+            if let Some(mode) = frame.modes.get_mut(robot) {
+                *mode = motion.mode;
+            }
         }
+        for (object, holds) in self.holds.iter().enumerate() {
+            let Some(hold) = holds.iter().rev().find(|h| h.carry_start_secs <= t) else {
+                continue;
+            };
+            let carried = t < hold.carry_end_secs;
+            let world_from_object = match (carried, frame.robots.get(hold.robot)) {
+                (true, Some(q)) => view
+                    .world_from_tcp(hold.robot, q)
+                    .map_or(hold.world_from_object_end, |tcp| tcp * hold.tcp_from_object),
+                _ => hold.world_from_object_end,
+            };
+            frame.objects[object] = world_from_object;
+        }
+        for (object, held) in frame.held_by.iter_mut().enumerate() {
+            *held = self.held_by(object, t);
+        }
+        frame.world_from_object = frame.objects.first().copied().unwrap_or(DAffine3::IDENTITY);
+        let last = self.stage_spans.len().checked_sub(1);
+        frame.stage = self
+            .stage_spans
+            .iter()
+            .position(|&(start, end)| start <= t && t < end)
+            .or(last);
         frame
     }
 }
@@ -492,8 +663,138 @@ impl Playback {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::planner::{PlanRequest, run_plan};
+    use crate::planner::{PlanRequest, run_job, run_plan};
     use crate::scenes::{AlgorithmKey, MeshData, with_object};
+
+    /// The page's request for `key` with the scene's own first object, to goal `goal`.
+    pub(crate) fn scene_request(key: SceneKey, goal: &str) -> PlanRequest {
+        let resolved = key.resolve().expect("scene");
+        PlanRequest {
+            id: 1,
+            scene: key,
+            object_name: resolved.scene.objects[0].name.clone(),
+            mesh: MeshData::from_mesh(&resolved.object_meshes[0]),
+            gripper: GripperKey::TwoFingerAdaptive,
+            algorithm: AlgorithmKey::Analytical,
+            goal: GoalChoice::Named(goal.into()),
+            seed: 0,
+            timeout_secs: 60.0,
+        }
+    }
+
+    fn distance(a: &DAffine3, b: DVec3) -> f64 {
+        (a.translation - b).length()
+    }
+
+    /// The first stage called `name` of robot `robot`.
+    fn stage_index(outcome: &PlanOutcome, robot: &str, name: &str) -> usize {
+        outcome
+            .stages
+            .iter()
+            .position(|s| s.robot == robot && s.name == name)
+            .unwrap_or_else(|| panic!("no {name} stage of {robot}"))
+    }
+
+    /// The object relative to robot `robot`'s TCP in `frame` (its `tcp_from_object`).
+    fn tcp_from_object(view: &SceneView, frame: &Frame, robot: usize) -> DAffine3 {
+        view.world_from_tcp(robot, &frame.robots[robot])
+            .expect("tcp")
+            .inverse()
+            * frame.objects[0]
+    }
+
+    fn pose_gap(a: &DAffine3, b: &DAffine3) -> f64 {
+        (a.translation - b.translation).length()
+            + (a.matrix3 - b.matrix3)
+                .to_cols_array()
+                .iter()
+                .map(|v| v.abs())
+                .sum::<f64>()
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_handover_plays_with_both_arms_and_the_taker_carries_the_bar_to_the_goal() {
+        let request = scene_request(SceneKey::IndustryLine, "b");
+        let job = run_job(&request, &|| 0.0, &|| false, &mut |_| {});
+        let outcome = job.outcome;
+        assert!(outcome.success, "{}", outcome.error);
+        let taker_grasp = outcome.taker_grasp.clone().expect("a taker grasp");
+        let giver_grasp = outcome.grasp.clone().expect("a giver grasp");
+        let resolved = SceneKey::IndustryLine.resolve().expect("scene");
+        let view = SceneView::new(
+            SceneKey::IndustryLine,
+            resolved,
+            GripperKey::TwoFingerAdaptive,
+        );
+        let playback = Playback::new(&view, &outcome).expect("plays");
+        let span = |robot: &str, name: &str| {
+            playback
+                .stage_span(stage_index(&outcome, robot, name))
+                .expect("a span")
+        };
+        let at = |(start, end): (f64, f64), s: f64| start + s * (end - start);
+
+        // The giver carries the bar up to the handover at its own grasp.
+        let giver_transfer = span("left", "transfer");
+        for s in [0.2, 0.8] {
+            let frame = playback.frame(&view, at(giver_transfer, s));
+            assert_eq!(frame.held_by[0], Some(0));
+            let expected = giver_grasp.object_from_tcp.affine().inverse();
+            let gap = pose_gap(&tcp_from_object(&view, &frame, 0), &expected);
+            assert!(gap < 0.01, "giver's tcp_from_object off by {gap}");
+        }
+        let handover = view.resolved.scene.goals["handover"].position.as_dvec3();
+        // Both hold it once the taker has closed; the giver lets go and withdraws, the bar stays.
+        let taker_close = span("right", "close");
+        let frame = playback.frame(&view, taker_close.1 + 1e-6);
+        assert_eq!(frame.held_by[0], Some(1));
+        assert!(distance(&frame.objects[0], handover) < 0.01);
+        let retreat = span("left", "retreat");
+        let frame = playback.frame(&view, at(retreat, 0.9));
+        assert_eq!(frame.held_by[0], Some(1));
+        assert!(
+            distance(&frame.objects[0], handover) < 0.01,
+            "the bar left the handover"
+        );
+        assert!(
+            frame.fingers[0].iter().all(|t| t.abs() < 1e-9),
+            "the giver's fingers open"
+        );
+        // The taker carries it at its grasp (a different tcp_from_object), fingers closed.
+        let taker_transfer = span("right", "transfer");
+        for s in [0.2, 0.8] {
+            let frame = playback.frame(&view, at(taker_transfer, s));
+            assert_eq!(frame.held_by[0], Some(1));
+            let expected = taker_grasp.object_from_tcp.affine().inverse();
+            let gap = pose_gap(&tcp_from_object(&view, &frame, 1), &expected);
+            assert!(gap < 0.01, "taker's tcp_from_object off by {gap}");
+            for (a, b) in frame.fingers[1].iter().zip(&taker_grasp.travels) {
+                assert!((a - b).abs() < 1e-9, "taker fingers {a} vs {b}");
+            }
+        }
+        // At the end: released at goal b, both arms home, and both moved on the way.
+        let end = playback.frame(&view, playback.duration_secs());
+        let goal = view.resolved.scene.goals["b"].position.as_dvec3();
+        let error = distance(&end.objects[0], goal);
+        assert!(error < 0.01, "the bar is {error} m from goal b");
+        assert_eq!(end.held_by[0], None);
+        let rest = view.rest_frame();
+        for robot in 0..2 {
+            let moved = (0..=100).any(|i| {
+                let frame = playback.frame(&view, playback.duration_secs() * f64::from(i) / 100.0);
+                frame.robots[robot]
+                    .iter()
+                    .zip(&rest.robots[robot])
+                    .any(|(a, b)| (a - b).abs() > 0.1)
+            });
+            assert!(moved, "robot {robot} never moved");
+            for (a, b) in end.robots[robot].iter().zip(&rest.robots[robot]) {
+                assert!((a - b).abs() < 1e-6, "robot {robot} not home");
+            }
+        }
+        assert!(playback.tool_paths.iter().all(|path| path.len() > 100));
+    }
 
     #[test]
     fn playback_carries_the_cube_to_goal_a_and_the_arm_goes_home() {
@@ -528,7 +829,7 @@ mod tests {
         // Mid-way the object is held: it moves with the TCP.
         let mid = playback.frame(&view, 0.5 * playback.duration_secs());
         assert!(mid.stage.is_some());
-        assert!(!view.place(&mid, playback.mode).is_empty());
+        assert!(!view.place(&mid).is_empty());
         assert!(playback.tool_path.len() > 100);
     }
 

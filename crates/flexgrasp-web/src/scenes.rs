@@ -274,8 +274,18 @@ impl MeshData {
 /// objects stand on their pose); meshes already standing so (the built-ins) are returned as
 /// they are, bit for bit.
 pub fn standing(mesh: TriangleMesh) -> TriangleMesh {
+    standing_at(mesh, 0.0)
+}
+
+/// `mesh` with its footprint centred on the origin and its lowest point at `bottom_z` (m, in
+/// its own frame); returned as it is when it already stands so.
+fn standing_at(mesh: TriangleMesh, bottom_z: f32) -> TriangleMesh {
     let (min, max) = mesh.bounds();
-    let offset = Vec3::new(-0.5 * (min.x + max.x), -0.5 * (min.y + max.y), -min.z);
+    let offset = Vec3::new(
+        -0.5 * (min.x + max.x),
+        -0.5 * (min.y + max.y),
+        bottom_z - min.z,
+    );
     if offset.abs().max_element() < 1e-4 {
         return mesh;
     }
@@ -284,10 +294,13 @@ pub fn standing(mesh: TriangleMesh) -> TriangleMesh {
     TriangleMesh::from_clean_parts(positions, triangles, colors, forbidden)
 }
 
-/// `resolved` with its first object replaced by `mesh` (standing on the object's pose).
+/// `resolved` with its first object replaced by `mesh`, standing where the scene's own object
+/// stands: on z = 0 of the pose for a built-in object, with its bottom where the scene's shape
+/// has it otherwise (the industry line's bar is a box centred on its pose).
 pub fn with_object(mut resolved: ResolvedScene, mesh: TriangleMesh) -> ResolvedScene {
     if let Some(first) = resolved.object_meshes.first_mut() {
-        *first = standing(mesh);
+        let bottom_z = first.bounds().0.z;
+        *first = standing_at(mesh, bottom_z);
     }
     resolved
 }
@@ -339,5 +352,18 @@ mod tests {
         )));
         let (min, max) = standing(lifted).bounds();
         assert!(min.z.abs() < 1e-6 && (min.x + max.x).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_page_object_stands_where_the_scene_object_stood() {
+        let resolved = SceneKey::IndustryLine.resolve().expect("scene");
+        let bar = resolved.object_meshes[0].clone();
+        assert!(bar.bounds().0.z < -0.07, "the bar is centred on its pose");
+        let again = with_object(resolved, bar.clone());
+        assert_eq!(again.object_meshes[0].positions(), bar.positions());
+        // A built-in cube put there instead stands on the bar's bottom, not on the pose.
+        let cube = flexgrasp_core::shapes::BuiltinObject::Cube.mesh();
+        let placed = with_object(again, cube);
+        assert!((placed.object_meshes[0].bounds().0.z - bar.bounds().0.z).abs() < 1e-6);
     }
 }

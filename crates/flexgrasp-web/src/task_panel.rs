@@ -57,8 +57,12 @@ pub struct PlanSummary {
     pub error: String,
     /// Planning times (ms).
     pub timings_ms: TimingsJson,
-    /// The grasp, on success.
+    /// The grasp, on success (the giver's in a handover, the first task's in a sequence).
     pub grasp: Option<GraspSummary>,
+    /// Stages planned (every robot's and task's).
+    pub stages: usize,
+    /// Tasks planned: several for a sequence, else 1 (0 on failure).
+    pub tasks: usize,
 }
 
 /// More about the task for tests: `info().task`.
@@ -82,6 +86,14 @@ pub struct TaskInfo {
     pub object_position_m: [f64; 3],
     /// Where the chosen goal is (m, world).
     pub goal_position_m: Option<[f32; 3]>,
+    /// Where every scene object is now (m, world; the first is the page's object).
+    pub objects_m: Vec<[f64; 3]>,
+    /// Per scene object: where "Plan" takes it (m, world), `null` for one it leaves.
+    pub object_goals_m: Vec<Option<[f32; 3]>>,
+    /// Per scene object: the robot (index in the scene) holding it now, if any.
+    pub held_by: Vec<Option<usize>>,
+    /// Each robot's joint values now (rad).
+    pub robot_joints: Vec<Vec<f64>>,
     /// Whether a dataset is being generated.
     pub dataset_running: bool,
     /// The last dataset: grasps found and poses tested.
@@ -103,6 +115,8 @@ pub struct TaskPanel {
     pub(crate) view_mode: ViewMode,
     pub(crate) view: Option<SceneView>,
     pub(crate) outcome: Option<PlanOutcome>,
+    /// A sequence's tasks, each as the CLI reports it (empty otherwise).
+    pub(crate) tasks: Vec<PlanOutcome>,
     pub(crate) advice: String,
     pub(crate) playback: Option<Playback>,
     pub(crate) time_secs: f64,
@@ -174,6 +188,12 @@ impl TaskPanel {
                 contacts: g.contacts.clone(),
                 quality: g.quality,
             }),
+            stages: outcome.stages.len(),
+            tasks: if self.tasks.is_empty() {
+                usize::from(outcome.success)
+            } else {
+                self.tasks.len()
+            },
         })
     }
 

@@ -14,7 +14,7 @@ use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 use web_sys::{DedicatedWorkerGlobalScope, MessageEvent, Worker, WorkerOptions, WorkerType};
 
-use crate::planner::{WorkerCommand, WorkerReply, run_dataset, run_plan};
+use crate::planner::{WorkerCommand, WorkerReply, run_dataset, run_job};
 
 /// The shim the worker runs; `%JS%` is replaced by the URL of the page's wasm-bindgen module.
 const SHIM: &str = r#"
@@ -77,14 +77,15 @@ fn handle(scope: &DedicatedWorkerGlobalScope, data: JsValue) {
     let never = || false;
     match command {
         WorkerCommand::Plan(request) => {
-            let outcome = run_plan(&request, &worker_clock, &never, &mut |progress| {
+            let job = run_job(&request, &worker_clock, &never, &mut |progress| {
                 post(scope, &WorkerReply::Progress(progress));
             });
             post(
                 scope,
                 &WorkerReply::Planned {
                     id: request.id,
-                    outcome: Box::new(outcome),
+                    outcome: Box::new(job.outcome),
+                    tasks: job.tasks,
                 },
             );
         }
@@ -244,7 +245,7 @@ mod tests {
     //! The worker boundary in the browser: the request and the reply survive serde-wasm-bindgen
     //! and the plan is the one the core makes directly.
     use super::*;
-    use crate::planner::{PlanOutcome, PlanRequest, task_options, task_request};
+    use crate::planner::{PlanOutcome, PlanRequest, run_job, task_options, task_request};
     use crate::scenes::{AlgorithmKey, GoalChoice, GripperKey, MeshData, SceneKey};
     use wasm_bindgen_test::wasm_bindgen_test;
 
@@ -268,10 +269,11 @@ mod tests {
         let WorkerCommand::Plan(received) = received else {
             panic!("not a plan");
         };
-        let outcome = run_plan(&received, &worker_clock, &|| false, &mut |_| {});
+        let outcome = crate::planner::run_plan(&received, &worker_clock, &|| false, &mut |_| {});
         let reply = WorkerReply::Planned {
             id: received.id,
             outcome: Box::new(outcome),
+            tasks: Vec::new(),
         };
         let back: WorkerReply = decode(encode(&reply).expect("encodes")).expect("decodes");
         assert_eq!(back, reply);
@@ -294,5 +296,60 @@ mod tests {
         assert_eq!(outcome.grasp, direct.grasp);
         assert_eq!(outcome.stages, direct.stages);
         assert_eq!(outcome.candidates_tried, direct.candidates_tried);
+    }
+
+    #[wasm_bindgen_test]
+    fn a_handover_through_the_worker_messages_equals_the_core_handover() {
+        let resolved = SceneKey::IndustryLine.resolve().expect("scene");
+        let request = PlanRequest {
+            id: 4,
+            scene: SceneKey::IndustryLine,
+            object_name: "bar".into(),
+            mesh: MeshData::from_mesh(&resolved.object_meshes[0]),
+            gripper: GripperKey::TwoFingerAdaptive,
+            algorithm: AlgorithmKey::Analytical,
+            goal: GoalChoice::Named("c".into()),
+            seed: 2,
+            timeout_secs: 60.0,
+        };
+        let command = WorkerCommand::Plan(request.clone());
+        let WorkerCommand::Plan(received) =
+            decode(encode(&command).expect("encodes")).expect("decodes")
+        else {
+            panic!("not a plan");
+        };
+        assert_eq!(received, request);
+        let job = run_job(&received, &worker_clock, &|| false, &mut |_| {});
+        let reply = WorkerReply::Planned {
+            id: received.id,
+            outcome: Box::new(job.outcome),
+            tasks: job.tasks,
+        };
+        let back: WorkerReply = decode(encode(&reply).expect("encodes")).expect("decodes");
+        assert_eq!(back, reply);
+        let WorkerReply::Planned { outcome, tasks, .. } = back else {
+            panic!("not a plan");
+        };
+        assert!(outcome.success, "{}", outcome.error);
+        assert!(tasks.is_empty(), "a handover is one plan");
+        let robots: std::collections::BTreeSet<&str> =
+            outcome.stages.iter().map(|s| s.robot.as_str()).collect();
+        assert_eq!(robots.len(), 2, "both arms have stages");
+
+        let budget = flexgrasp_core::planning::Budget::timed(60.0, &worker_clock);
+        let direct = flexgrasp_core::task::plan_handover_task(
+            &resolved,
+            "bar",
+            &flexgrasp_core::task::Goal::Named("c".into()),
+            0,
+            1,
+            &task_options(&request),
+            &budget,
+        )
+        .expect("the core plans the handover");
+        let direct = PlanOutcome::from_handover(&direct, &resolved, 2);
+        assert_eq!(outcome.grasp, direct.grasp);
+        assert_eq!(outcome.taker_grasp, direct.taker_grasp);
+        assert_eq!(outcome.stages, direct.stages);
     }
 }
