@@ -178,6 +178,49 @@ test('Industry line: the left arm hands the bar to the right arm, which places i
   session.check();
 });
 
+test('Build structure: the tower is built one cube after the other, each left at its goal', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Build structure' });
+  await waitForState(page, (s) => s.scene === 'build_structure', 'the scene');
+  await plan(page);
+  let s = await state(page);
+  assert.equal(s.plan?.success, true, `plan failed: ${s.plan?.error}`);
+  assert.equal(s.plan.tasks, 3);
+  assert.equal(s.plan.stages, 27);
+  s = await waitForState(page, (s) => s.status === 'done', 'the playback to end', 120_000);
+  const end = (await info(page)).task;
+  assert.equal(end.objects_m.length, 3);
+  end.objects_m.forEach((position, object) => {
+    const goal = end.object_goals_m[object];
+    assert.ok(goal, `cube ${object} has a goal`);
+    const error = distance(position, goal);
+    assert.ok(error < 0.01, `cube ${object} is ${error} m from its goal`);
+  });
+  // One pick after the other: cube 1 moves first, then cube 2, then cube 3.
+  const tasks = await sweep(page, 100);
+  const start = tasks[0].objects_m;
+  const firstMove = start.map((origin, object) =>
+    tasks.findIndex((t) => distance(t.objects_m[object], origin) > 0.005),
+  );
+  assert.ok(firstMove.every((i) => i > 0), `moves at ${firstMove}`);
+  assert.ok(firstMove[0] < firstMove[1] && firstMove[1] < firstMove[2], `moves at ${firstMove}`);
+  await page.mouse.move(2, 2);
+  await page.getByLabel('Time', { exact: true }).fill('1000');
+  await page.evaluate(() => window.flexgrasp.lookAt(0.6, 0.3, 0.25, 0.55, 200, 55));
+  await settle(page);
+  await writeFile(
+    join(ARTIFACTS, 'plan-build_structure-tower.png'),
+    await page.locator('#view').screenshot(),
+  );
+  // The export is the CLI's sequence format.
+  const exported = page.waitForEvent('download');
+  await page.getByRole('button', { name: 'Download plan JSON', exact: true }).click();
+  const json = JSON.parse(await readFile(await (await exported).path(), 'utf8'));
+  assert.deepEqual(Object.keys(json).sort(), ['error', 'error_kind', 'success', 'tasks', 'timings_ms']);
+  assert.equal(json.tasks.length, 3);
+  session.check();
+});
+
 test('playback: Play, Pause, the scrubber and the speed move the arm', async () => {
   const { page } = await session.open();
   await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });

@@ -1704,10 +1704,13 @@ impl App {
         );
         self.message = format!("Saved {name}.");
         self.ui_changed = true;
-        Some((
-            name,
-            serde_json::to_string_pretty(&outcome).unwrap_or_default(),
-        ))
+        let json = if self.task.tasks.is_empty() {
+            serde_json::to_string_pretty(&outcome)
+        } else {
+            let sequence = crate::planner::SequenceReport::new(outcome, &self.task.tasks);
+            serde_json::to_string_pretty(&sequence)
+        };
+        Some((name, json.unwrap_or_default()))
     }
 
     /// The dataset CSV made by the last generation and its file name (once).

@@ -6,20 +6,24 @@
 //! progress while it works, then the outcome. [`PlanOutcome`] is the core's `report::PlanReport`,
 //! the type `flexgrasp plan --json` writes, so the page's export
 //! is a file the CLI's readers understand. The scene decides what is planned ([`JobKind`]): one
-//! pick and place, or the industry line's handover between its two arms
-//! (`task::plan_handover_task`). Not here: the worker's JavaScript glue (`crate::worker`) and
+//! pick and place, the industry line's handover between its two arms
+//! (`task::plan_handover_task`), or the build-structure tower (`task::plan_sequence`, each task
+//! also reported on its own). Not here: the worker's JavaScript glue (`crate::worker`) and
 //! drawing.
 
 use flexgrasp_core::dataset::{Dataset, DatasetOptions, Generator};
 use flexgrasp_core::gripper::Gripper;
 use flexgrasp_core::math::Pose;
 use flexgrasp_core::planning::Budget;
+use flexgrasp_core::report::TimingsReport;
 use flexgrasp_core::scene::ResolvedScene;
 use flexgrasp_core::task::{Algorithm, Goal, TaskOptions, TaskRequest};
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::scenes::{AlgorithmKey, GoalChoice, GripperKey, MeshData, SceneKey, with_object};
+use crate::scenes::{
+    AlgorithmKey, GOAL_NAMES, GoalChoice, GripperKey, MeshData, SceneKey, with_object,
+};
 
 /// The default time limit of a plan (s), as the CLI's.
 pub const DEFAULT_TIMEOUT_SECS: f64 = 10.0;
@@ -72,10 +76,11 @@ pub enum WorkerReply {
     Planned {
         /// The request's id.
         id: u32,
-        /// The plan, in the CLI's format.
+        /// The plan, in the CLI's format (a sequence's tasks merged: their stages one after the
+        /// other, see [`merge_sequence`]).
         outcome: Box<PlanOutcome>,
-        /// The tasks, each as the CLI reports it, when the job planned several (empty for a
-        /// single task or a handover).
+        /// A sequence's tasks, each as the CLI reports it (empty for a single task or a
+        /// handover).
         #[serde(default)]
         tasks: Vec<PlanOutcome>,
     },
@@ -170,26 +175,38 @@ pub enum JobKind {
     /// The industry line: the first arm picks and presents the object at the scene's
     /// `handover` goal, the second takes it and places it (analytical grasps only).
     Handover,
+    /// The build-structure tower: every object of the scene in turn, object `i` to goal
+    /// `GOAL_NAMES[i]`, object-object collisions off (stacking, as `flexgrasp plan --stack`).
+    Sequence,
 }
 
 /// The job `Plan` runs in scene `key` (with `resolved` its scene).
-pub fn job_kind(_key: SceneKey, resolved: &ResolvedScene) -> JobKind {
+pub fn job_kind(key: SceneKey, resolved: &ResolvedScene) -> JobKind {
     let scene = &resolved.scene;
     if scene.robots.len() >= 2 && scene.goals.contains_key("handover") {
         JobKind::Handover
+    } else if key == SceneKey::BuildStructure && scene.objects.len() > 1 {
+        JobKind::Sequence
     } else {
         JobKind::Task
     }
 }
 
-/// Which scene objects (by index) the job moves, and where: the page's object (index 0) to
+/// Which scene objects (by index) the job moves, and where: for a sequence every object to the
+/// goals a, b, c … in turn (at most one per goal), otherwise the page's object (index 0) to
 /// `goal`.
 pub fn job_targets(
-    _key: SceneKey,
-    _resolved: &ResolvedScene,
+    key: SceneKey,
+    resolved: &ResolvedScene,
     goal: &GoalChoice,
 ) -> Vec<(usize, GoalChoice)> {
-    vec![(0, goal.clone())]
+    match job_kind(key, resolved) {
+        JobKind::Sequence => (0..resolved.scene.objects.len())
+            .zip(GOAL_NAMES)
+            .map(|(object, name)| (object, GoalChoice::Named(name.to_owned())))
+            .collect(),
+        JobKind::Task | JobKind::Handover => vec![(0, goal.clone())],
+    }
 }
 
 /// The core's goal for a page goal.
@@ -201,6 +218,29 @@ fn core_goal(goal: &GoalChoice) -> Goal {
             Quat::IDENTITY,
         )),
     }
+}
+
+/// One report for a planned sequence, as the page plays and summarises it: every task's stages
+/// one after the other (each stage names the object it holds), the first task's grasp and
+/// placement (the page's object), timings and candidate counts summed.
+pub fn merge_sequence(tasks: &[PlanOutcome]) -> Option<PlanOutcome> {
+    let first = tasks.first()?;
+    let mut merged = first.clone();
+    merged.stages = tasks.iter().flat_map(|t| t.stages.clone()).collect();
+    let mut timings = TimingsReport::default();
+    for t in tasks.iter().map(|t| &t.timings_ms) {
+        timings.candidates += t.candidates;
+        timings.ik += t.ik;
+        timings.transit += t.transit;
+        timings.transfer += t.transfer;
+        timings.retract += t.retract;
+        timings.total += t.total;
+    }
+    merged.timings_ms = timings;
+    merged.candidates = tasks.iter().map(|t| t.candidates).sum();
+    merged.candidates_tried = tasks.iter().map(|t| t.candidates_tried).sum();
+    merged.success = tasks.iter().all(|t| t.success);
+    Some(merged)
 }
 
 /// The scene of `request` with its object, the chosen gripper on every arm.
@@ -263,12 +303,41 @@ pub fn generate_dataset(
     )))
 }
 
+/// A sequence as `flexgrasp plan --object a,b --goal x,y --json` writes it (the page's export).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SequenceReport {
+    /// Whether every task planned.
+    pub success: bool,
+    /// Why not.
+    pub error: String,
+    /// The failure's kind.
+    pub error_kind: String,
+    /// Each task planned.
+    pub tasks: Vec<PlanOutcome>,
+    /// Planning times summed over the tasks (ms).
+    pub timings_ms: TimingsReport,
+}
+
+impl SequenceReport {
+    /// The export of a sequence: `outcome` from [`merge_sequence`] (or the failure) and its
+    /// `tasks`.
+    pub fn new(outcome: &PlanOutcome, tasks: &[PlanOutcome]) -> Self {
+        Self {
+            success: outcome.success,
+            error: outcome.error.clone(),
+            error_kind: outcome.error_kind.clone(),
+            tasks: tasks.to_vec(),
+            timings_ms: outcome.timings_ms,
+        }
+    }
+}
+
 /// A finished plan job: the plan the page plays and, for a sequence, each task's report.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanJob {
-    /// The plan.
+    /// The plan (a sequence merged by [`merge_sequence`]).
     pub outcome: PlanOutcome,
-    /// The tasks when the job planned several (empty otherwise).
+    /// A sequence's tasks (empty otherwise).
     pub tasks: Vec<PlanOutcome>,
 }
 
@@ -320,13 +389,13 @@ pub fn run_job(
         ));
     }
     let task = task_request(request, &resolved);
-    let options = task_options(request);
+    let mut options = task_options(request);
     let timeout = if request.timeout_secs.is_finite() && request.timeout_secs > 0.0 {
         request.timeout_secs
     } else {
         DEFAULT_TIMEOUT_SECS
     };
-    // One dataset per object moved.
+    // One dataset per object moved (the tower's cubes are alike but may differ in paint).
     let targets = job_targets(request.scene, &resolved, &request.goal);
     let mut datasets = Vec::new();
     if algorithm == AlgorithmKey::Dataset {
@@ -409,7 +478,92 @@ pub fn run_job(
                 Err(e) => PlanOutcome::failed(e.kind(), &e.to_string(), algorithm.name(), seed),
             })
         }
+        JobKind::Sequence => {
+            options.collision.filter.object_object = false;
+            let requests: Vec<TaskRequest> = targets
+                .iter()
+                .map(|(object, goal)| TaskRequest {
+                    object: resolved.scene.objects[*object].name.clone(),
+                    goal: core_goal(goal),
+                    ..task.clone()
+                })
+                .collect();
+            // Each task with its own object's dataset: the tasks one at a time, as
+            // `task::plan_sequence` runs them, when datasets differ per object.
+            let result = if datasets.is_empty() {
+                flexgrasp_core::task::plan_sequence(
+                    &resolved,
+                    &requests,
+                    Algorithm::Analytical,
+                    &options,
+                    &budget,
+                )
+            } else {
+                sequence_with_datasets(&resolved, &requests, &datasets, &options, &budget)
+            };
+            let to_report = |p: &flexgrasp_core::task::TaskPlan| {
+                PlanOutcome::from_plan(p, &resolved, algorithm.name(), seed)
+            };
+            match result {
+                Ok(plans) => {
+                    let tasks: Vec<PlanOutcome> = plans.iter().map(to_report).collect();
+                    let outcome = merge_sequence(&tasks).unwrap_or_else(|| {
+                        PlanOutcome::failed("scene", "nothing to plan", algorithm.name(), seed)
+                    });
+                    PlanJob { outcome, tasks }
+                }
+                Err(e) => PlanJob {
+                    outcome: PlanOutcome::failed(
+                        e.error.kind(),
+                        &e.to_string(),
+                        algorithm.name(),
+                        seed,
+                    ),
+                    tasks: e.planned.iter().map(to_report).collect(),
+                },
+            }
+        }
     }
+}
+
+/// `task::plan_sequence` with a dataset per task (its object's): the same rules — each task
+/// starts where the last left the world, its seed offset by 1000 per task — since the core's
+/// sequence takes one algorithm for all tasks.
+fn sequence_with_datasets(
+    resolved: &ResolvedScene,
+    requests: &[TaskRequest],
+    datasets: &[Dataset],
+    options: &TaskOptions,
+    budget: &Budget<'_>,
+) -> Result<Vec<flexgrasp_core::task::TaskPlan>, Box<flexgrasp_core::task::SequenceError>> {
+    let mut current = resolved.clone();
+    let mut plans = Vec::with_capacity(requests.len());
+    for (index, (request, dataset)) in requests.iter().zip(datasets).enumerate() {
+        let mut options = options.clone();
+        options.pick_place.seed = options.pick_place.seed.wrapping_add(1000 * index as u64);
+        let one = std::slice::from_ref(request);
+        match flexgrasp_core::task::plan_sequence(
+            &current,
+            one,
+            Algorithm::Dataset(dataset),
+            &options,
+            budget,
+        ) {
+            Ok(mut planned) => {
+                for plan in &planned {
+                    current.scene.objects[plan.object].pose =
+                        flexgrasp_core::task::placed_pose(plan);
+                }
+                plans.append(&mut planned);
+            }
+            Err(mut error) => {
+                error.index = index;
+                error.planned = plans;
+                return Err(error);
+            }
+        }
+    }
+    Ok(plans)
 }
 
 /// Runs a dataset request: the object's grasps for the gripper, as CSV.
@@ -565,5 +719,59 @@ mod tests {
         let refused = run_plan(&request, &wall_clock, &|| false, &mut |_| {});
         assert_eq!(refused.error_kind, "handover_dataset");
         assert!(advice(&refused, request.gripper).contains("Analytical"));
+    }
+
+    #[test]
+    fn build_structure_plans_the_tower_as_the_cli_does() {
+        let resolved = SceneKey::BuildStructure.resolve().expect("scene");
+        assert_eq!(
+            job_kind(SceneKey::BuildStructure, &resolved),
+            JobKind::Sequence
+        );
+        let request = request_for(SceneKey::BuildStructure, 0, 0);
+        let targets = job_targets(SceneKey::BuildStructure, &resolved, &request.goal);
+        let goals: Vec<String> = targets.iter().map(|(_, g)| g.label()).collect();
+        assert_eq!(goals, ["a", "b", "c"]);
+        let job = run_job(&request, &wall_clock, &|| false, &mut |_| {});
+        assert!(job.outcome.success, "{}", job.outcome.error);
+        assert_eq!(job.tasks.len(), 3);
+        assert_eq!(job.outcome.stages.len(), 27);
+        let held: Vec<Option<usize>> = job.outcome.stages.iter().map(|s| s.holding).collect();
+        for (k, task) in held.chunks(9).enumerate() {
+            assert!(
+                task.iter().all(|h| h.is_none_or(|o| o == k)),
+                "task {k}: {task:?}"
+            );
+        }
+        // The same tasks as `flexgrasp plan --object cube1,cube2,cube3 --goal a,b,c --stack`.
+        let mut options = task_options(&request);
+        options.collision.filter.object_object = false;
+        let requests: Vec<TaskRequest> = ["cube1", "cube2", "cube3"]
+            .iter()
+            .zip(["a", "b", "c"])
+            .map(|(object, goal)| TaskRequest {
+                object: (*object).to_owned(),
+                goal: Goal::Named(goal.to_owned()),
+                robot: None,
+                gripper: Some(request.gripper.name().to_owned()),
+                mode: None,
+            })
+            .collect();
+        let page_scene = request_scene(&request).expect("scene");
+        let direct = flexgrasp_core::task::plan_sequence(
+            &page_scene,
+            &requests,
+            Algorithm::Analytical,
+            &options,
+            &Budget::timed(60.0, &wall_clock),
+        )
+        .expect("the core plans the tower");
+        for (page, core) in job.tasks.iter().zip(&direct) {
+            let core = PlanOutcome::from_plan(core, &page_scene, "analytical", 0);
+            assert_eq!(page.stages, core.stages);
+            assert_eq!(page.placed, core.placed);
+        }
+        let total: f64 = job.tasks.iter().map(|t| t.timings_ms.total).sum();
+        assert!((job.outcome.timings_ms.total - total).abs() < 1e-9);
     }
 }

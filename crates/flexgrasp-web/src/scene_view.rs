@@ -849,4 +849,54 @@ mod tests {
                 .is_none()
         );
     }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_tower_plays_one_pick_after_the_other_and_each_cube_stays_at_its_goal() {
+        let request = scene_request(SceneKey::BuildStructure, "a");
+        let job = run_job(&request, &|| 0.0, &|| false, &mut |_| {});
+        assert!(job.outcome.success, "{}", job.outcome.error);
+        let resolved = SceneKey::BuildStructure.resolve().expect("scene");
+        let view = SceneView::new(
+            SceneKey::BuildStructure,
+            resolved,
+            GripperKey::TwoFingerAdaptive,
+        );
+        let reports: Vec<&PlanOutcome> = job.tasks.iter().collect();
+        let playback = Playback::of_reports(&view, &reports).expect("plays");
+        let rest = view.rest_frame();
+        assert_eq!(rest.objects.len(), 3);
+        // Each task's end: the cubes so far at their goals, the others where they started.
+        for (task, goal) in ["a", "b", "c"].into_iter().enumerate() {
+            let (_, end) = playback
+                .stage_span(9 * task + 8)
+                .expect("the task's retract");
+            let frame = playback.frame(&view, end);
+            for object in 0..3 {
+                let position = frame.objects[object].translation;
+                if object <= task {
+                    let goal = ["a", "b", "c"][object];
+                    let target = view.resolved.scene.goals[goal].position.as_dvec3();
+                    let error = (position - target).length();
+                    assert!(
+                        error < 0.01,
+                        "after task {task}: cube {object} {error} m from {goal}"
+                    );
+                } else {
+                    let start = rest.objects[object].translation;
+                    assert!(
+                        (position - start).length() < 1e-9,
+                        "cube {object} moved early"
+                    );
+                }
+                assert_eq!(frame.held_by[object], None);
+            }
+            // Mid-transfer the robot holds this task's cube only.
+            let (start, end) = playback.stage_span(9 * task + 4).expect("a transfer");
+            let frame = playback.frame(&view, 0.5 * (start + end));
+            let held: Vec<Option<usize>> = frame.held_by.clone();
+            let expected: Vec<Option<usize>> = (0..3).map(|o| (o == task).then_some(0)).collect();
+            assert_eq!(held, expected, "during task {task} to {goal}");
+        }
+    }
 }
