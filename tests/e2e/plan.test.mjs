@@ -221,6 +221,41 @@ test('Build structure: the tower is built one cube after the other, each left at
   session.check();
 });
 
+test('Objects: three bottles on the near-wall table go to goal b, then a and c, in turn', async () => {
+  const { page } = await session.open();
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Near wall' });
+  await waitForState(page, (s) => s.scene === 'near_wall', 'the scene');
+  await page.getByLabel('Goal', { exact: true }).selectOption('b');
+  const count = page.getByLabel('Objects', { exact: true });
+  await count.fill('3');
+  await count.press('Tab');
+  let task = (await info(page)).task;
+  assert.equal(task.object_count, 3);
+  assert.equal(task.objects_m.length, 3);
+  // The copies stand apart on the table top (z of the first), away from the goals.
+  for (const position of task.objects_m) assert.ok(Math.abs(position[2] - task.objects_m[0][2]) < 1e-6);
+  await plan(page);
+  let s = await state(page);
+  assert.equal(s.plan?.success, true, `plan failed: ${s.plan?.error}`);
+  assert.equal(s.plan.tasks, 3);
+  s = await waitForState(page, (s) => s.status === 'done', 'the playback to end', 120_000);
+  task = (await info(page)).task;
+  assert.deepEqual(task.object_goals_m[0], task.goal_position_m);
+  task.objects_m.forEach((position, object) => {
+    const error = distance(position, task.object_goals_m[object]);
+    assert.ok(error < 0.01, `bottle ${object} is ${error} m from its goal`);
+  });
+  await page.mouse.move(2, 2);
+  await page.evaluate(() => window.flexgrasp.lookAt(0.6, 0.1, 0.2, 1.1, 110, 35));
+  await settle(page);
+  await writeFile(join(ARTIFACTS, 'plan-objects-near_wall.png'), await page.locator('#view').screenshot());
+  // The industry line hands one bar over: the count does not apply there.
+  await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Industry line' });
+  assert.equal(await count.isDisabled(), true);
+  assert.equal((await info(page)).task.objects_m.length, 1);
+  session.check();
+});
+
 test('playback: Play, Pause, the scrubber and the speed move the arm', async () => {
   const { page } = await session.open();
   await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });

@@ -1240,6 +1240,24 @@ impl App {
             return None;
         }
         let frame = self.task.frame()?;
+        let copies = self.copies();
+        let painted = self
+            .current
+            .and_then(|i| self.objects.get(i)?.loaded.as_ref())
+            .map(|loaded| loaded.painted.mesh());
+        if let (Some(view), Some(mesh)) = (self.task.view.as_mut(), painted.filter(|_| copies > 0))
+        {
+            // The copies show the current paint too: the version follows geometry and paint.
+            let paint = mesh
+                .forbidden()
+                .iter()
+                .enumerate()
+                .filter(|(_, red)| **red)
+                .fold(0xcbf2_9ce4_8422_2325_u64, |h, (face, _)| {
+                    (h ^ face as u64).wrapping_mul(0x0100_0000_01b3)
+                });
+            view.show_copies_as(copies, mesh, self.geometry_version ^ paint.rotate_left(17));
+        }
         let placed = self.task.view.as_mut()?.place(&frame);
         Some((frame, placed))
     }
@@ -1260,6 +1278,7 @@ impl App {
         }
         match self.task.scene.resolve() {
             Ok(resolved) => {
+                let resolved = crate::scenes::with_copies(resolved, self.copies());
                 self.task.view = Some(SceneView::new(self.task.scene, resolved, self.task.gripper));
             }
             Err(error) => self.show_error(error),
@@ -1393,6 +1412,44 @@ impl App {
         }
     }
 
+    /// Copies of the object placed besides it in this scene (none where they do not apply).
+    fn copies(&self) -> usize {
+        if self.task.scene.takes_copies() {
+            self.task.copies
+        } else {
+            0
+        }
+    }
+
+    /// The "Objects" count: the object and `count − 1` copies of it at free spots on the table
+    /// (1 to `scenes::MAX_OBJECTS`; scenes with one object on a table only), planned one after
+    /// the other.
+    pub fn set_object_count(&mut self, count: usize) {
+        let copies = count.clamp(1, crate::scenes::MAX_OBJECTS) - 1;
+        if copies == self.task.copies {
+            return;
+        }
+        self.task.copies = copies;
+        self.task.view = None;
+        if self.task.view_mode == ViewMode::Scene {
+            self.ensure_scene_view();
+        }
+        self.reset_plan();
+        let placed = self
+            .task
+            .view
+            .as_ref()
+            .map_or(0, |view| view.resolved.scene.objects.len() - 1);
+        self.message = if placed < copies && self.task.scene.takes_copies() {
+            format!(
+                "{} objects: the table has room for {placed} copies only.",
+                copies + 1
+            )
+        } else {
+            format!("{} objects.", copies + 1)
+        };
+    }
+
     /// Chooses the algorithm.
     pub fn set_algorithm(&mut self, algorithm: AlgorithmKey) {
         if algorithm != self.task.algorithm {
@@ -1456,6 +1513,7 @@ impl App {
             goal: self.task.goal.clone(),
             seed: self.task.seed,
             timeout_secs: crate::planner::DEFAULT_TIMEOUT_SECS,
+            copies: self.copies(),
         })
     }
 
@@ -1833,6 +1891,7 @@ impl App {
             object_goals_m: self.object_goals(),
             held_by: frame.as_ref().map_or_else(Vec::new, |f| f.held_by.clone()),
             robot_joints: frame.as_ref().map_or_else(Vec::new, |f| f.robots.clone()),
+            object_count: self.copies() + 1,
             dataset_running: self
                 .task
                 .running
@@ -2162,6 +2221,33 @@ mod tests {
         assert!(app.key("3", false, false, false));
         assert_eq!(app.state().object_name, "Sphere");
         assert_eq!(app.state().plan, None, "the plan was for the cube");
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_objects_count_places_copies_where_the_scene_takes_them() {
+        let mut app = ready_app();
+        app.select_scene(SceneKey::Simple);
+        app.set_object_count(3);
+        let info = app.info().task;
+        assert_eq!(info.object_count, 3);
+        assert_eq!(info.objects_m.len(), 3);
+        let goals: Vec<bool> = info.object_goals_m.iter().map(Option::is_some).collect();
+        assert_eq!(goals, [true, true, true]);
+        assert_ne!(info.object_goals_m[1], info.object_goals_m[2]);
+        let Some(WorkerCommand::Plan(request)) = app.plan_command() else {
+            panic!("a plan command");
+        };
+        assert_eq!(request.copies, 2);
+        app.cancel_job();
+        // Too many is clamped to one object per goal; the industry line takes no copies.
+        app.set_object_count(99);
+        assert_eq!(app.info().task.object_count, crate::scenes::MAX_OBJECTS);
+        app.select_scene(SceneKey::IndustryLine);
+        let info = app.info().task;
+        assert_eq!((info.object_count, info.objects_m.len()), (1, 1));
+        app.select_scene(SceneKey::InBox);
+        assert_eq!(app.info().task.objects_m.len(), crate::scenes::MAX_OBJECTS);
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

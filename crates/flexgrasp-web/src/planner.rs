@@ -22,7 +22,8 @@ use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::scenes::{
-    AlgorithmKey, GOAL_NAMES, GoalChoice, GripperKey, MeshData, SceneKey, with_object,
+    AlgorithmKey, GOAL_NAMES, GoalChoice, GripperKey, MAX_OBJECTS, MeshData, SceneKey, with_copies,
+    with_object,
 };
 
 /// The default time limit of a plan (s), as the CLI's.
@@ -51,6 +52,10 @@ pub struct PlanRequest {
     pub seed: u64,
     /// Time limit (s).
     pub timeout_secs: f64,
+    /// Copies of the object placed on the table besides it ("Objects" − 1; scenes that take
+    /// copies only, see `SceneKey::takes_copies`).
+    #[serde(default)]
+    pub copies: usize,
 }
 
 /// What the page asks of the worker.
@@ -175,8 +180,9 @@ pub enum JobKind {
     /// The industry line: the first arm picks and presents the object at the scene's
     /// `handover` goal, the second takes it and places it (analytical grasps only).
     Handover,
-    /// The build-structure tower: every object of the scene in turn, object `i` to goal
-    /// `GOAL_NAMES[i]`, object-object collisions off (stacking, as `flexgrasp plan --stack`).
+    /// Several objects, one pick after the other (`task::plan_sequence`): the build-structure
+    /// tower (object `i` to goal `GOAL_NAMES[i]`, object-object collisions off while stacking,
+    /// as `flexgrasp plan --stack`), or the page's object and its copies ("Objects").
     Sequence,
 }
 
@@ -185,26 +191,37 @@ pub fn job_kind(key: SceneKey, resolved: &ResolvedScene) -> JobKind {
     let scene = &resolved.scene;
     if scene.robots.len() >= 2 && scene.goals.contains_key("handover") {
         JobKind::Handover
-    } else if key == SceneKey::BuildStructure && scene.objects.len() > 1 {
+    } else if scene.objects.len() > 1 && (key == SceneKey::BuildStructure || key.takes_copies()) {
         JobKind::Sequence
     } else {
         JobKind::Task
     }
 }
 
-/// Which scene objects (by index) the job moves, and where: for a sequence every object to the
-/// goals a, b, c … in turn (at most one per goal), otherwise the page's object (index 0) to
-/// `goal`.
+/// Which scene objects (by index) the job moves, and where: the tower's cubes to the goals a,
+/// b, c in turn; otherwise the page's object (index 0) to `goal` and its copies to the other
+/// named goals in order (at most one object per goal).
 pub fn job_targets(
     key: SceneKey,
     resolved: &ResolvedScene,
     goal: &GoalChoice,
 ) -> Vec<(usize, GoalChoice)> {
     match job_kind(key, resolved) {
-        JobKind::Sequence => (0..resolved.scene.objects.len())
+        JobKind::Sequence if key == SceneKey::BuildStructure => (0..resolved.scene.objects.len())
             .zip(GOAL_NAMES)
             .map(|(object, name)| (object, GoalChoice::Named(name.to_owned())))
             .collect(),
+        JobKind::Sequence => {
+            let others = GOAL_NAMES
+                .into_iter()
+                .filter(|name| !matches!(goal, GoalChoice::Named(n) if n == name))
+                .map(|name| GoalChoice::Named(name.to_owned()));
+            std::iter::once(goal.clone())
+                .chain(others)
+                .take(resolved.scene.objects.len())
+                .enumerate()
+                .collect()
+        }
         JobKind::Task | JobKind::Handover => vec![(0, goal.clone())],
     }
 }
@@ -247,6 +264,9 @@ pub fn merge_sequence(tasks: &[PlanOutcome]) -> Option<PlanOutcome> {
 pub fn request_scene(request: &PlanRequest) -> Result<ResolvedScene, String> {
     let mesh = request.mesh.to_mesh()?;
     let mut resolved = with_object(request.scene.resolve()?, mesh);
+    if request.scene.takes_copies() && request.copies > 0 {
+        resolved = with_copies(resolved, request.copies.min(MAX_OBJECTS - 1));
+    }
     for robot in &mut resolved.scene.robots {
         robot.gripper = Some(request.gripper.name().to_owned());
     }
@@ -479,7 +499,9 @@ pub fn run_job(
             })
         }
         JobKind::Sequence => {
-            options.collision.filter.object_object = false;
+            if request.scene == SceneKey::BuildStructure {
+                options.collision.filter.object_object = false;
+            }
             let requests: Vec<TaskRequest> = targets
                 .iter()
                 .map(|(object, goal)| TaskRequest {
@@ -630,6 +652,7 @@ mod tests {
             goal: GoalChoice::Named("a".into()),
             seed,
             timeout_secs: 60.0,
+            copies: 0,
         }
     }
 
@@ -773,5 +796,38 @@ mod tests {
         }
         let total: f64 = job.tasks.iter().map(|t| t.timings_ms.total).sum();
         assert!((job.outcome.timings_ms.total - total).abs() < 1e-9);
+    }
+
+    #[test]
+    fn three_objects_on_a_table_go_to_the_goal_and_the_next_ones_in_turn() {
+        // The cube on the simple table, and the bottle next to the wall.
+        three_objects(request_for(SceneKey::Simple, 0, 0));
+        three_objects(request_for(SceneKey::NearWall, 3, 0));
+        // Copies are for the scenes with one object on a table only.
+        let mut line = request_for(SceneKey::IndustryLine, 0, 0);
+        line.copies = 2;
+        assert_eq!(request_scene(&line).expect("scene").scene.objects.len(), 1);
+    }
+
+    fn three_objects(mut request: PlanRequest) {
+        request.goal = GoalChoice::Named("b".into());
+        request.copies = 2;
+        let resolved = request_scene(&request).expect("scene");
+        assert_eq!(resolved.scene.objects.len(), 3);
+        assert_eq!(job_kind(request.scene, &resolved), JobKind::Sequence);
+        let goals: Vec<String> = job_targets(request.scene, &resolved, &request.goal)
+            .iter()
+            .map(|(_, g)| g.label())
+            .collect();
+        assert_eq!(goals, ["b", "a", "c"]);
+        let job = run_job(&request, &wall_clock, &|| false, &mut |_| {});
+        assert!(job.outcome.success, "{}", job.outcome.error);
+        assert_eq!(job.tasks.len(), 3);
+        for (task, goal) in job.tasks.iter().zip(["b", "a", "c"]) {
+            let placed = task.placed.expect("placed").position;
+            let target = resolved.scene.goals[goal].position.as_dvec3();
+            let error = (glam::DVec3::from_array(placed) - target).length();
+            assert!(error < 0.01, "{error} m from {goal}");
+        }
     }
 }

@@ -74,6 +74,9 @@ pub struct SceneView {
     obstacles: Vec<Placed>,
     /// Per scene object after the first (the page's own, drawn by the viewer): its slot.
     object_slots: Vec<Option<usize>>,
+    /// The version of the mesh the copies of the page's object show (see
+    /// [`SceneView::show_copies_as`]).
+    copies_version: Option<u64>,
     /// Per robot, per link: the slot of its visual mesh.
     link_slots: Vec<Vec<Option<usize>>>,
     /// Per robot: the gripper's slot and the travels its mesh shows.
@@ -107,6 +110,7 @@ impl SceneView {
             slots: Vec::new(),
             obstacles: Vec::new(),
             object_slots: Vec::new(),
+            copies_version: None,
             link_slots: Vec::new(),
             gripper_slots: Vec::new(),
             version: 0,
@@ -157,6 +161,23 @@ impl SceneView {
             .map(|mesh| Some(view.push_slot(mesh)))
             .collect();
         view
+    }
+
+    /// Draws the last `copies` scene objects (copies of the page's object, see
+    /// `scenes::with_copies`) with `mesh` (the painted object), when `version` is new.
+    pub fn show_copies_as(&mut self, copies: usize, mesh: &TriangleMesh, version: u64) {
+        if copies == 0 || self.copies_version == Some(version) {
+            return;
+        }
+        self.copies_version = Some(version);
+        let first_copy = self.object_slots.len().saturating_sub(copies);
+        for slot in self.object_slots[first_copy..].iter().flatten() {
+            self.version += 1;
+            self.slots[*slot] = Slot {
+                mesh: mesh.clone(),
+                version: self.version,
+            };
+        }
     }
 
     fn push_slot(&mut self, mesh: TriangleMesh) -> usize {
@@ -679,6 +700,7 @@ mod tests {
             goal: GoalChoice::Named(goal.into()),
             seed: 0,
             timeout_secs: 60.0,
+            copies: 0,
         }
     }
 
@@ -809,6 +831,7 @@ mod tests {
             goal: GoalChoice::Named("a".into()),
             seed: 0,
             timeout_secs: 60.0,
+            copies: 0,
         };
         let outcome = run_plan(&request, &|| 0.0, &|| false, &mut |_| {});
         assert!(outcome.success, "{}", outcome.error);

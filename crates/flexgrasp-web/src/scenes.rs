@@ -6,8 +6,8 @@
 //! chose (and painted) in place of the scene's own.
 
 use flexgrasp_core::mesh::{Rgba, TriangleMesh};
-use flexgrasp_core::scene::{ResolvedScene, Scene};
-use glam::Vec3;
+use flexgrasp_core::scene::{ResolvedScene, Scene, SceneShape};
+use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// A built-in scene of the "Scene" list.
@@ -73,6 +73,15 @@ impl SceneKey {
             SceneKey::IndustryLine => include_str!("../../../assets/scenes/industry_line.json"),
             SceneKey::BuildStructure => include_str!("../../../assets/scenes/build_structure.json"),
         })
+    }
+
+    /// Whether the "Objects" count applies: the scenes with one object on a table and one arm
+    /// (the tower has its own cubes, the industry line hands its one bar over).
+    pub fn takes_copies(self) -> bool {
+        matches!(
+            self,
+            SceneKey::Simple | SceneKey::NearWall | SceneKey::InBox
+        )
     }
 
     /// Whether the page can plan in it.
@@ -305,6 +314,174 @@ pub fn with_object(mut resolved: ResolvedScene, mesh: TriangleMesh) -> ResolvedS
     resolved
 }
 
+/// The most objects the "Objects" count places (one per goal a–d).
+pub const MAX_OBJECTS: usize = GOAL_NAMES.len();
+/// Distance kept between the centres of objects on the table, and from goals (m): room for the
+/// built-in objects (at most 8 cm wide) and the fingers around them.
+pub const COPY_SPACING_M: f32 = 0.15;
+/// Clearance of a copy's centre from an obstacle standing on the table (m).
+const COPY_CLEARANCE_M: f32 = 0.07;
+/// Distance kept between a copy and the way (in plan) from an arm's base to another object, and
+/// between an object and the way to a copy (m).
+const COPY_WAY_CLEARANCE_M: f32 = 0.12;
+/// The reach band of the arm's base (m, horizontal) where copies are put.
+const COPY_REACH_M: (f32, f32) = (0.35, 0.75);
+
+/// Up to `count` free spots (m, world; where an object's base goes) on the table under the
+/// scene's first object: on a 5 cm grid over the table top, at least [`COPY_SPACING_M`] from
+/// every object and goal, clear of the boxes standing on the table (walls, a box's sides), off
+/// the way from the arm's base to every other object (and no object on the way to it), within
+/// the arm's reach band, nearest to the first object first. Depends on the scene only, so the
+/// page and the worker find the same spots. Fewer (or none) when the table is full or there is
+/// no table under the object.
+pub fn free_spots(resolved: &ResolvedScene, count: usize) -> Vec<Vec3> {
+    let scene = &resolved.scene;
+    let Some(first) = scene.objects.first() else {
+        return Vec::new();
+    };
+    let at = first.pose.position;
+    let upright = |body: &flexgrasp_core::scene::SceneBody| {
+        body.pose.rotation.angle_between(glam::Quat::IDENTITY) < 1e-3
+    };
+    let half_size =
+        |size: &[f64; 3]| Vec3::new(size[0] as f32, size[1] as f32, size[2] as f32) * 0.5;
+    // The table: an upright box whose top is the object's base, under it.
+    let Some((centre, half)) = scene.obstacles.iter().find_map(|body| match &body.shape {
+        SceneShape::Box { size } if upright(body) => {
+            let half = half_size(size);
+            let c = body.pose.position;
+            let on_top = (c.z + half.z - at.z).abs() < 0.01;
+            let inside = (at.x - c.x).abs() <= half.x && (at.y - c.y).abs() <= half.y;
+            (on_top && inside).then_some((c, half))
+        }
+        _ => None,
+    }) else {
+        return Vec::new();
+    };
+    let top = centre.z + half.z;
+    let blocked = |p: Vec3| {
+        scene.obstacles.iter().any(|body| match &body.shape {
+            SceneShape::Plane {} => false,
+            SceneShape::Box { size } if upright(body) => {
+                let h = half_size(size);
+                let c = body.pose.position;
+                let above = c.z + h.z > top + 1e-3 && c.z - h.z < top + 0.3;
+                above
+                    && (p.x - c.x).abs() < h.x + COPY_CLEARANCE_M
+                    && (p.y - c.y).abs() < h.y + COPY_CLEARANCE_M
+            }
+            // Anything else near the table: kept well away from.
+            _ => body.pose.position.distance(p) < 0.3,
+        })
+    };
+    let reach = |p: Vec3| {
+        scene.robots.iter().any(|r| {
+            let base = r.base.position;
+            let d = Vec2::new(p.x - base.x, p.y - base.y).length();
+            (COPY_REACH_M.0..=COPY_REACH_M.1).contains(&d)
+        })
+    };
+    let step = 0.05;
+    let margin = 0.06;
+    let steps = |h: f32| ((2.0 * (h - margin)) / step).floor().max(0.0) as i32;
+    let mut candidates = Vec::new();
+    for i in 0..=steps(half.x) {
+        for j in 0..=steps(half.y) {
+            let p = Vec3::new(
+                centre.x - half.x + margin + i as f32 * step,
+                centre.y - half.y + margin + j as f32 * step,
+                top,
+            );
+            if reach(p) && !blocked(p) {
+                candidates.push(p);
+            }
+        }
+    }
+    candidates.sort_by(|a, b| {
+        let key = |p: &Vec3| Vec2::new(p.x - at.x, p.y - at.y).length();
+        key(a)
+            .total_cmp(&key(b))
+            .then(a.x.total_cmp(&b.x))
+            .then(a.y.total_cmp(&b.y))
+    });
+    let mut taken: Vec<Vec3> = scene
+        .objects
+        .iter()
+        .map(|o| o.pose.position)
+        .chain(scene.goals.values().map(|g| g.position))
+        .collect();
+    // The arm reaches each object over the table from its base: no copy under that way, and no
+    // object under the way to a copy.
+    let bases: Vec<Vec2> = scene
+        .robots
+        .iter()
+        .map(|r| Vec2::new(r.base.position.x, r.base.position.y))
+        .collect();
+    let flat = |p: Vec3| Vec2::new(p.x, p.y);
+    let off_the_way = |p: Vec2, to: Vec2| {
+        bases
+            .iter()
+            .all(|&base| distance_to_segment(p, base, to) >= COPY_WAY_CLEARANCE_M)
+    };
+    let objects: Vec<Vec2> = scene
+        .objects
+        .iter()
+        .map(|o| flat(o.pose.position))
+        .collect();
+    let mut spots: Vec<Vec3> = Vec::new();
+    for p in candidates {
+        if spots.len() == count {
+            break;
+        }
+        let apart = taken
+            .iter()
+            .all(|q| flat(p).distance(flat(*q)) >= COPY_SPACING_M - 1e-4);
+        let standing = objects
+            .iter()
+            .copied()
+            .chain(spots.iter().map(|s| flat(*s)));
+        let clear = standing
+            .collect::<Vec<_>>()
+            .iter()
+            .all(|&q| off_the_way(flat(p), q) && off_the_way(q, flat(p)));
+        if apart && clear {
+            spots.push(p);
+            taken.push(p);
+        }
+    }
+    spots
+}
+
+/// The distance from `p` to the segment from `a` to `b` (m).
+fn distance_to_segment(p: Vec2, a: Vec2, b: Vec2) -> f32 {
+    let ab = b - a;
+    let t = if ab.length_squared() > 0.0 {
+        ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    p.distance(a + t * ab)
+}
+
+/// `resolved` with `copies` more copies of its first object (its shape, mesh and paint) at
+/// [`free_spots`], named `<name>_2`, `<name>_3`, …
+pub fn with_copies(mut resolved: ResolvedScene, copies: usize) -> ResolvedScene {
+    let (Some(first), Some(mesh)) = (
+        resolved.scene.objects.first().cloned(),
+        resolved.object_meshes.first().cloned(),
+    ) else {
+        return resolved;
+    };
+    for (k, spot) in free_spots(&resolved, copies).into_iter().enumerate() {
+        let mut body = first.clone();
+        body.name = format!("{}_{}", first.name, k + 2);
+        body.pose.position = spot;
+        resolved.scene.objects.push(body);
+        resolved.object_meshes.push(mesh.clone());
+    }
+    resolved
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -365,5 +542,54 @@ mod tests {
         let cube = flexgrasp_core::shapes::BuiltinObject::Cube.mesh();
         let placed = with_object(again, cube);
         assert!((placed.object_meshes[0].bounds().0.z - bar.bounds().0.z).abs() < 1e-6);
+    }
+
+    #[test]
+    fn copies_stand_on_the_table_apart_from_everything_and_clear_of_walls() {
+        for key in [SceneKey::Simple, SceneKey::NearWall, SceneKey::InBox] {
+            let resolved = key.resolve().expect("scene");
+            let more = with_copies(resolved.clone(), MAX_OBJECTS - 1);
+            assert_eq!(more.scene.objects.len(), MAX_OBJECTS, "{key:?}");
+            assert_eq!(more.object_meshes.len(), MAX_OBJECTS);
+            let z = resolved.scene.objects[0].pose.position.z;
+            let placed: Vec<Vec3> = more.scene.objects.iter().map(|o| o.pose.position).collect();
+            for (i, p) in placed.iter().enumerate() {
+                assert!((p.z - z).abs() < 1e-6, "{key:?}: copy {i} not on the table");
+                for q in placed.iter().skip(i + 1) {
+                    assert!(
+                        p.distance(*q) >= COPY_SPACING_M - 1e-3,
+                        "{key:?}: {p} near {q}"
+                    );
+                }
+                if i > 0 {
+                    for goal in resolved.scene.goals.values() {
+                        assert!(p.distance(goal.position) >= COPY_SPACING_M - 1e-3);
+                    }
+                }
+            }
+            let names: std::collections::BTreeSet<&str> =
+                more.scene.objects.iter().map(|o| o.name.as_str()).collect();
+            assert_eq!(names.len(), MAX_OBJECTS, "unique names");
+            // Off the arm's way to the others, and the others off the way to it.
+            let base = Vec2::ZERO;
+            let flat: Vec<Vec2> = placed.iter().map(|p| Vec2::new(p.x, p.y)).collect();
+            for (i, p) in flat.iter().enumerate() {
+                for (j, q) in flat.iter().enumerate() {
+                    if i != j {
+                        assert!(distance_to_segment(*p, base, *q) >= 0.12 - 1e-4, "{key:?}");
+                    }
+                }
+            }
+            // The same spots every time (the page and the worker agree).
+            assert_eq!(free_spots(&resolved, 3), free_spots(&resolved, 3));
+        }
+        // Near the wall: no copy within the wall's clearance.
+        let near_wall = SceneKey::NearWall.resolve().expect("scene");
+        for p in free_spots(&near_wall, 3) {
+            assert!(
+                p.x < 0.87 - COPY_CLEARANCE_M + 1e-4,
+                "{p} too near the wall"
+            );
+        }
     }
 }

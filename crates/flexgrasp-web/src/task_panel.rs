@@ -94,6 +94,8 @@ pub struct TaskInfo {
     pub held_by: Vec<Option<usize>>,
     /// Each robot's joint values now (rad).
     pub robot_joints: Vec<Vec<f64>>,
+    /// The "Objects" count (the page's object and its copies; 1 where copies do not apply).
+    pub object_count: usize,
     /// Whether a dataset is being generated.
     pub dataset_running: bool,
     /// The last dataset: grasps found and poses tested.
@@ -131,6 +133,8 @@ pub struct TaskPanel {
     /// A CSV ready to be saved by the page (taken once).
     pub(crate) dataset_download: Option<String>,
     pub(crate) seed: u64,
+    /// Copies of the object placed besides it ("Objects" − 1).
+    pub(crate) copies: usize,
 }
 
 /// What the worker is doing.

@@ -245,6 +245,7 @@ struct Dom {
     gripper: HtmlSelectElement,
     algorithm: HtmlSelectElement,
     goal: HtmlSelectElement,
+    object_count: HtmlInputElement,
     view_object: HtmlButtonElement,
     view_scene: HtmlButtonElement,
     plan: HtmlButtonElement,
@@ -316,6 +317,7 @@ impl Dom {
             gripper: cast(element("gripper")?, "gripper")?,
             algorithm: cast(element("algorithm")?, "algorithm")?,
             goal: cast(element("goal")?, "goal")?,
+            object_count: cast(element("object-count")?, "object-count")?,
             view_object: cast(element("view-object")?, "view-object")?,
             view_scene: cast(element("view-scene")?, "view-scene")?,
             plan: cast(element("plan")?, "plan")?,
@@ -990,6 +992,12 @@ impl Page {
                 page.app.borrow_mut().set_goal(GoalChoice::Named(value));
             }
         })?;
+        listen(self, &dom.object_count, "change", |page, _: Event| {
+            let count = page.dom.object_count.value_as_number();
+            if count.is_finite() && count >= 1.0 {
+                page.app.borrow_mut().set_object_count(count as usize);
+            }
+        })?;
         listen(self, &dom.view_object, "click", |page, _: Event| {
             page.app.borrow_mut().set_view_mode(ViewMode::Object);
         })?;
@@ -1158,6 +1166,14 @@ impl Page {
         dom.cancel.set_disabled(!running);
         dom.job_progress.set_hidden(!running);
         let info = app.info().task;
+        // Not while the user types in it (playback refreshes the panel every frame).
+        let typing = dom.document.active_element().as_ref()
+            == Some(dom.object_count.unchecked_ref::<Element>());
+        if !typing {
+            dom.object_count.set_value(&info.object_count.to_string());
+        }
+        dom.object_count
+            .set_disabled(!state.scene.takes_copies() || running);
         match info.progress.as_ref().and_then(|p| p.fraction) {
             Some(fraction) => {
                 let _ = dom.job_progress.set_attribute("max", "1");

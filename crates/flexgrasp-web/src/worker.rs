@@ -262,6 +262,7 @@ mod tests {
             goal: GoalChoice::Named("b".into()),
             seed: 5,
             timeout_secs: 60.0,
+            copies: 0,
         };
         let command = WorkerCommand::Plan(request.clone());
         let received: WorkerCommand = decode(encode(&command).expect("encodes")).expect("decodes");
@@ -311,6 +312,7 @@ mod tests {
             goal: GoalChoice::Named("c".into()),
             seed: 2,
             timeout_secs: 60.0,
+            copies: 0,
         };
         let command = WorkerCommand::Plan(request.clone());
         let WorkerCommand::Plan(received) =
