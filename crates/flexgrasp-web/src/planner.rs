@@ -415,28 +415,48 @@ pub fn run_job(
     } else {
         DEFAULT_TIMEOUT_SECS
     };
-    // One dataset per object moved (the tower's cubes are alike but may differ in paint).
+    // One dataset per distinct mesh moved (copies share their object's; the tower's cubes are
+    // alike but cube 1 may be painted): `dataset_of[k]` is task k's.
     let targets = job_targets(request.scene, &resolved, &request.goal);
-    let mut datasets = Vec::new();
+    let mut datasets: Vec<Dataset> = Vec::new();
+    let mut dataset_of: Vec<usize> = Vec::new();
     if algorithm == AlgorithmKey::Dataset {
         let Some(gripper) = Gripper::builtin(request.gripper.name()) else {
             let failed = PlanOutcome::failed("gripper", "unknown gripper", algorithm.name(), seed);
             return single(failed);
         };
+        let first_of_its_mesh = |k: usize| {
+            let mesh = resolved.object_meshes.get(targets[k].0);
+            !targets[..k]
+                .iter()
+                .any(|(earlier, _)| resolved.object_meshes.get(*earlier) == mesh)
+        };
+        let distinct = (0..targets.len()).filter(|&k| first_of_its_mesh(k)).count();
+        let share = 1.0 / distinct.max(1) as f64;
         for (k, (object, _)) in targets.iter().enumerate() {
             let Some(mesh) = resolved.object_meshes.get(*object) else {
                 let error = "the scene has no object";
                 return single(PlanOutcome::failed("scene", error, algorithm.name(), seed));
             };
-            let share = 1.0 / targets.len() as f64;
-            report("dataset", Some(k as f64 * share));
+            let same = targets[..k]
+                .iter()
+                .position(|(earlier, _)| resolved.object_meshes.get(*earlier) == Some(mesh));
+            if let Some(earlier) = same {
+                dataset_of.push(dataset_of[earlier]);
+                continue;
+            }
+            let done_before = datasets.len() as f64;
+            report("dataset", Some(done_before * share));
             let made = generate_dataset(mesh, &gripper, &request.object_name, &mut |done, all| {
-                let fraction = (k as f64 + done as f64 / all.max(1) as f64) * share;
+                let fraction = (done_before + done as f64 / all.max(1) as f64) * share;
                 report("dataset", Some(fraction));
                 !stop()
             });
             match made {
-                Ok(Some((dataset, _))) => datasets.push(dataset),
+                Ok(Some((dataset, _))) => {
+                    dataset_of.push(datasets.len());
+                    datasets.push(dataset);
+                }
                 Ok(None) => {
                     let error = "planning was cancelled";
                     return single(PlanOutcome::failed(
@@ -457,7 +477,8 @@ pub fn run_job(
             }
         }
     }
-    let algorithm_for = |k: usize| match datasets.get(k) {
+    let task_datasets: Vec<&Dataset> = dataset_of.iter().map(|&i| &datasets[i]).collect();
+    let algorithm_for = |k: usize| match task_datasets.get(k) {
         Some(dataset) => Algorithm::Dataset(dataset),
         None => Algorithm::Analytical,
     };
@@ -512,7 +533,7 @@ pub fn run_job(
                 .collect();
             // Each task with its own object's dataset: the tasks one at a time, as
             // `task::plan_sequence` runs them, when datasets differ per object.
-            let result = if datasets.is_empty() {
+            let result = if task_datasets.is_empty() {
                 flexgrasp_core::task::plan_sequence(
                     &resolved,
                     &requests,
@@ -521,7 +542,7 @@ pub fn run_job(
                     &budget,
                 )
             } else {
-                sequence_with_datasets(&resolved, &requests, &datasets, &options, &budget)
+                sequence_with_datasets(&resolved, &requests, &task_datasets, &options, &budget)
             };
             let to_report = |p: &flexgrasp_core::task::TaskPlan| {
                 PlanOutcome::from_plan(p, &resolved, algorithm.name(), seed)
@@ -554,7 +575,7 @@ pub fn run_job(
 fn sequence_with_datasets(
     resolved: &ResolvedScene,
     requests: &[TaskRequest],
-    datasets: &[Dataset],
+    datasets: &[&Dataset],
     options: &TaskOptions,
     budget: &Budget<'_>,
 ) -> Result<Vec<flexgrasp_core::task::TaskPlan>, Box<flexgrasp_core::task::SequenceError>> {
@@ -829,5 +850,30 @@ mod tests {
             let error = (glam::DVec3::from_array(placed) - target).length();
             assert!(error < 0.01, "{error} m from {goal}");
         }
+    }
+
+    #[test]
+    fn copies_share_one_dataset_and_plan_with_it() {
+        let mut request = request_for(SceneKey::Simple, 0, 0);
+        request.algorithm = AlgorithmKey::Dataset;
+        request.copies = 1;
+        let mut fractions = Vec::new();
+        let job = run_job(&request, &wall_clock, &|| false, &mut |p| {
+            if p.stage == "dataset" {
+                fractions.push(p.fraction.unwrap_or(-1.0));
+            }
+        });
+        assert!(job.outcome.success, "{}", job.outcome.error);
+        assert_eq!(job.tasks.len(), 2);
+        assert!(job.tasks.iter().all(|t| t.algorithm == "dataset"));
+        // One generation (a message before it and one per slice), from 0 to the whole.
+        let mesh = request.mesh.to_mesh().expect("mesh");
+        let gripper = Gripper::builtin(request.gripper.name()).expect("gripper");
+        let poses = Generator::new(&mesh, &gripper, DatasetOptions::default())
+            .expect("generator")
+            .pose_count();
+        assert_eq!(fractions.len(), 1 + poses.div_ceil(DATASET_SLICE));
+        assert!(fractions.windows(2).all(|w| w[0] <= w[1]), "{fractions:?}");
+        assert!((fractions.last().copied().unwrap_or(0.0) - 1.0).abs() < 1e-9);
     }
 }
