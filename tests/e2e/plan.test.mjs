@@ -249,6 +249,11 @@ test('Objects: three bottles on the near-wall table go to goal b, then a and c, 
   await page.evaluate(() => window.flexgrasp.lookAt(0.6, 0.1, 0.2, 1.1, 110, 35));
   await settle(page);
   await writeFile(join(ARTIFACTS, 'plan-objects-near_wall.png'), await page.locator('#view').screenshot());
+  // A shared link keeps the count.
+  const href = await page.locator('#share-link').getAttribute('href');
+  assert.match(href, /objects=3/);
+  const other = await session.open(href);
+  assert.equal((await info(other.page)).task.objects_m.length, 3);
   // The industry line hands one bar over: the count does not apply there.
   await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Industry line' });
   assert.equal(await count.isDisabled(), true);

@@ -1778,8 +1778,8 @@ impl App {
         Some((format!("{stem}_{}.csv", self.task.gripper.name()), csv))
     }
 
-    /// The URL query that restores scene, object, gripper, goal and algorithm (`None` for an
-    /// uploaded object, which stays on this machine).
+    /// The URL query that restores scene, object, gripper, goal and algorithm, and the "Objects"
+    /// count when above 1 (`None` for an uploaded object, which stays on this machine).
     pub fn share_query(&self) -> Option<String> {
         let entry = self.objects.get(self.current?)?;
         if entry.origin == Origin::Upload {
@@ -1789,8 +1789,12 @@ impl App {
             GoalChoice::Named(name) => name.clone(),
             GoalChoice::Custom(p) => format!("{:.3},{:.3},{:.3}", p[0], p[1], p[2]),
         };
+        let objects = match self.copies() {
+            0 => String::new(),
+            copies => format!("&objects={}", copies + 1),
+        };
         Some(format!(
-            "scene={}&object={}&gripper={}&goal={}&algorithm={}",
+            "scene={}&object={}&gripper={}&goal={}&algorithm={}{objects}",
             self.task.scene.name(),
             entry.stem,
             self.task.gripper.name(),
@@ -1839,6 +1843,9 @@ impl App {
                 }
             }
             None => {}
+        }
+        if let Some(count) = get("objects").and_then(|v| v.trim().parse::<usize>().ok()) {
+            self.set_object_count(count);
         }
     }
 
@@ -2248,6 +2255,18 @@ mod tests {
         assert_eq!((info.object_count, info.objects_m.len()), (1, 1));
         app.select_scene(SceneKey::InBox);
         assert_eq!(app.info().task.objects_m.len(), crate::scenes::MAX_OBJECTS);
+        // A shared link keeps the count.
+        let query = app.share_query().expect("a built-in object");
+        assert!(query.ends_with("&objects=4"), "{query}");
+        let mut other = ready_app();
+        let pairs: Vec<(String, String)> = query
+            .split('&')
+            .filter_map(|pair| pair.split_once('='))
+            .map(|(k, v)| (k.to_owned(), v.to_owned()))
+            .collect();
+        other.apply_query(&pairs);
+        assert_eq!(other.info().task.object_count, 4);
+        assert_eq!(other.state().scene, SceneKey::InBox);
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

@@ -1117,7 +1117,8 @@ impl Page {
         let Ok(params) = web_sys::UrlSearchParams::new_with_str(&search) else {
             return;
         };
-        let pairs: Vec<(String, String)> = ["scene", "object", "gripper", "goal", "algorithm"]
+        let names = ["scene", "object", "gripper", "goal", "algorithm", "objects"];
+        let pairs: Vec<(String, String)> = names
             .iter()
             .filter_map(|name| params.get(name).map(|value| ((*name).to_owned(), value)))
             .collect();
