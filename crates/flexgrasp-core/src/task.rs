@@ -1287,6 +1287,35 @@ mod tests {
         }
     }
 
+    /// The near-wall scene with the three-finger gripper's objects in the bottle's place (the
+    /// thesis's Table 5.4): a standing cylinder and a sphere are grasped from above there, so
+    /// the object must be within the arm's reach from above.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn near_wall_plans_with_the_three_finger_gripper() {
+        for object in ["cylinder", "sphere"] {
+            let mut scene = Scene::from_json(include_str!("../../../assets/scenes/near_wall.json"))
+                .expect("scene");
+            scene.objects[0].name = object.into();
+            scene.objects[0].shape =
+                serde_json::from_value(serde_json::json!({ "builtin": object })).expect("shape");
+            let resolved = scene.resolve_builtin().expect("resolved");
+            let plan = plan_task(
+                &resolved,
+                &TaskRequest {
+                    gripper: Some("three_finger_parallel".into()),
+                    ..request(object, "a")
+                },
+                Algorithm::Analytical,
+                &TaskOptions::default(),
+                &Budget::iterations(u64::MAX),
+            )
+            .unwrap_or_else(|e| panic!("{object}: {e}"));
+            check_plan(&resolved, &plan, "a");
+            assert_eq!(plan.grasp.contacts.len(), 3, "{object}");
+        }
+    }
+
     /// Each example scene's own task plans, and its free-space stages pass a fresh collision
     /// check: transit in the scene as it was, retract in the scene as the task left it.
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
