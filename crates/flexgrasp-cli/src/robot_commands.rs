@@ -91,6 +91,12 @@ struct IkResult {
     iterations: usize,
     restarts: usize,
     time_us: f64,
+    /// Why a failed solve failed (`invalid`, `unreachable`, `joint_limits` or `not_converged`, and the message); absent on
+    /// success.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error_kind: Option<&'static str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
 }
 
 /// The `ik` JSON report.
@@ -234,6 +240,8 @@ pub(crate) fn run_ik(args: &IkArgs, out: &mut dyn Write) -> anyhow::Result<()> {
                 iterations: s.iterations,
                 restarts: s.restarts,
                 time_us,
+                error_kind: None,
+                error: None,
             },
             Err(error) => {
                 let (q, iterations, restarts) = match error.best() {
@@ -245,8 +253,7 @@ pub(crate) fn run_ik(args: &IkArgs, out: &mut dyn Write) -> anyhow::Result<()> {
                     }
                 };
                 let (position_error_m, rotation_error_rad) = pose_errors(&robot, &q, link, target)?;
-                failures.push((results.len(), error));
-                IkResult {
+                let result = IkResult {
                     success: false,
                     q,
                     position_error_m,
@@ -254,7 +261,11 @@ pub(crate) fn run_ik(args: &IkArgs, out: &mut dyn Write) -> anyhow::Result<()> {
                     iterations,
                     restarts,
                     time_us,
-                }
+                    error_kind: Some(error.kind_name()),
+                    error: Some(error.to_string()),
+                };
+                failures.push((results.len(), error));
+                result
             }
         };
         results.push(result);

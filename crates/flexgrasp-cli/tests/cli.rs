@@ -1,22 +1,9 @@
 //! The `flexgrasp` binary as a user runs it: exit codes, stdout JSON, stderr messages.
 
+mod common;
+use common::{asset, flexgrasp, json};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn flexgrasp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flexgrasp"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn asset(relative: &str) -> String {
-    repo().join("assets").join(relative).display().to_string()
-}
 
 struct Scratch(PathBuf);
 
@@ -38,21 +25,6 @@ impl Drop for Scratch {
     fn drop(&mut self) {
         std::fs::remove_dir_all(&self.0).ok();
     }
-}
-
-fn json(output: &Output) -> serde_json::Value {
-    assert!(
-        output.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let stdout = String::from_utf8(output.stdout.clone()).expect("utf-8");
-    assert_eq!(
-        stdout.trim().lines().count(),
-        1,
-        "exactly one JSON object: {stdout}"
-    );
-    serde_json::from_str(&stdout).expect("JSON")
 }
 
 #[test]

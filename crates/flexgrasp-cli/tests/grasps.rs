@@ -1,34 +1,7 @@
 //! `flexgrasp grasps` and `flexgrasp bench grasps` as a user runs them.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn flexgrasp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flexgrasp"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn asset(relative: &str) -> String {
-    let repo: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    repo.join("assets").join(relative).display().to_string()
-}
-
-fn json(output: &Output) -> serde_json::Value {
-    assert!(
-        output.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let stdout = String::from_utf8(output.stdout.clone()).expect("utf-8");
-    assert_eq!(
-        stdout.trim().lines().count(),
-        1,
-        "one JSON object: {stdout}"
-    );
-    serde_json::from_str(&stdout).expect("JSON")
-}
+mod common;
+use common::{asset, flexgrasp, json};
 
 #[test]
 fn grasps_json_has_the_documented_fields() {

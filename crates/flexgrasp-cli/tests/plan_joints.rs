@@ -1,24 +1,12 @@
 //! `flexgrasp plan-joints` and `flexgrasp bench plan` as a user runs them.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::{asset, flexgrasp};
+
+use std::path::PathBuf;
+use std::process::Output;
 
 use serde_json::Value;
-
-fn flexgrasp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flexgrasp"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn asset(relative: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets")
-        .join(relative)
-        .display()
-        .to_string()
-}
 
 fn scratch(name: &str, contents: &str) -> PathBuf {
     let path = std::env::temp_dir().join(format!("flexgrasp-plan-{}-{name}", std::process::id()));

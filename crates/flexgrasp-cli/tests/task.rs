@@ -1,33 +1,9 @@
 //! `flexgrasp plan`, `flexgrasp dataset` and `flexgrasp experiment` as a user runs them.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
+use common::{asset, flexgrasp, json};
 
 use serde_json::Value;
-
-fn flexgrasp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flexgrasp"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn asset(relative: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets")
-        .join(relative)
-        .display()
-        .to_string()
-}
-
-fn json(out: &Output) -> Value {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object")
-}
 
 /// Every stage's waypoints have 7 joints; consecutive stages of a robot join up.
 fn check_stages(plan: &Value) {
