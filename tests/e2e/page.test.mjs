@@ -88,6 +88,7 @@ test('window.flexgrasp.state() is a plain object with the documented fields', as
     goal: 'a',
     status: 'idle',
     plan: null,
+    candidates_shown: 0,
   });
 });
 

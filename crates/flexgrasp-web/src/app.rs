@@ -17,6 +17,7 @@ use flexgrasp_render::OrbitCamera;
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
+use crate::candidates::{CandidateKey, CandidateOverlay};
 use crate::controls::{
     CLICK_SLOP_PX, PointerInput, Tool, orbit_by_drag, pan_by_drag, zoom_by_factor, zoom_by_wheel,
 };
@@ -81,6 +82,8 @@ pub struct AppState {
     pub status: Status,
     /// The last plan, `null` before the first.
     pub plan: Option<PlanSummary>,
+    /// Grasp candidates drawn ("Show candidates"; 0 while unticked).
+    pub candidates_shown: usize,
 }
 
 /// Facts about the display that the DOM glue measures, reported in [`AppInfo`].
@@ -316,6 +319,8 @@ pub struct App {
     task: TaskPanel,
     /// Where the current press started (a click in the scene sets the goal).
     press_start: Option<Vec2>,
+    /// "Show candidates".
+    candidates: CandidateOverlay,
 }
 
 impl Default for App {
@@ -370,6 +375,7 @@ impl App {
                 ..TaskPanel::default()
             },
             press_start: None,
+            candidates: CandidateOverlay::default(),
         };
         app.select_object(0);
         app
@@ -830,6 +836,8 @@ impl App {
                 thousands(loaded.painted.forbidden_count())
             );
         }
+        // The candidates wait for the end of a stroke (`update_candidates`).
+        self.redraw |= self.candidates.enabled();
         self.ui_changed = true;
     }
 
@@ -1816,6 +1824,46 @@ impl App {
         }
     }
 
+    // --- grasp candidates ("Show candidates") --------------------------------------------------
+
+    /// Ticks or unticks "Show candidates" (computing them at once when ticked).
+    pub fn set_show_candidates(&mut self, show: bool) {
+        if self.candidates.set_enabled(show) {
+            self.update_candidates();
+            self.redraw = true;
+            self.ui_changed = true;
+        }
+    }
+
+    /// The candidate overlay (what is drawn, why nothing is).
+    pub fn candidates(&self) -> &CandidateOverlay {
+        &self.candidates
+    }
+
+    /// Brings the shown candidates up to date with the object, its paint and the gripper (not
+    /// during a paint stroke: its end asks for a frame). Returns whether they changed.
+    pub fn update_candidates(&mut self) -> bool {
+        if !self.candidates.enabled() || matches!(self.gesture, Gesture::Stroke { .. }) {
+            return false;
+        }
+        let Some(current) = self.current else {
+            return false;
+        };
+        // Disjoint fields: the mesh is borrowed from `objects`, the overlay is updated.
+        let Some(mesh) = self
+            .objects
+            .get(current)
+            .and_then(|entry| entry.loaded.as_ref())
+            .map(|loaded| loaded.painted.mesh())
+        else {
+            return false;
+        };
+        let key = CandidateKey::new((current, self.geometry_version), mesh, self.task.gripper);
+        let changed = self.candidates.update(key, mesh, self.clock);
+        self.ui_changed |= changed;
+        changed
+    }
+
     // --- what the page shows -------------------------------------------------------------------
 
     fn show_error(&mut self, error: String) {
@@ -1855,6 +1903,7 @@ impl App {
             goal: self.task.goal.label(),
             status: self.task.status,
             plan: self.task.summary(),
+            candidates_shown: self.candidates.shown().len(),
         }
     }
 
@@ -2073,7 +2122,7 @@ mod tests {
                 "ready": true, "renderer": "webgl", "faces": 48, "forbidden_faces": 0,
                 "object_name": "Cube", "tool": "orbit", "scene": "simple",
                 "gripper": "two_finger_adaptive", "algorithm": "analytical", "goal": "a",
-                "status": "idle", "plan": null
+                "status": "idle", "plan": null, "candidates_shown": 0
             })
         );
         let info = serde_json::to_value(app.info()).expect("the info serialises");

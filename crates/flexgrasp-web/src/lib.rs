@@ -38,7 +38,8 @@
 //!
 //! - **Task** (issue 7): Scene, Gripper, Algorithm and Goal ([`scenes`]); "Plan" and "Generate
 //!   dataset CSV" run in a Web Worker ([`worker`], messages in [`planner`]); the scene, the arm
-//!   and the playback are [`scene_view`]; the panel's state is [`task_panel`].
+//!   and the playback are [`scene_view`]; the panel's state is [`task_panel`]. "Show candidates"
+//!   draws the object's best grasp candidates for the gripper ([`candidates`]).
 //!
 //! # Test API (`window.flexgrasp`)
 //!
@@ -50,6 +51,7 @@
 //! `resetPickStats()` (brush picks timed with `performance.now()`); `framesDrawn()`.
 
 pub mod app;
+pub mod candidates;
 pub mod controls;
 pub mod objects;
 pub mod planner;

@@ -1,5 +1,6 @@
 //! The 3D view in the page's canvas: a wgpu surface on the canvas (WebGPU where the browser has
-//! it, WebGL2 otherwise) drawing the [`App`]'s mesh with the shared renderer.
+//! it, WebGL2 otherwise) drawing the [`App`]'s mesh with the shared renderer (and, when ticked,
+//! its grasp candidates).
 //!
 //! It keeps the GPU copy of the mesh in step with the app (re-uploading after a geometry change,
 //! rewriting only the changed face colours after painting) and redraws only when asked. The
@@ -191,6 +192,7 @@ impl Viewer {
         self.scene.meshes.clear();
         self.scene.lines.clear();
         self.scene.points.clear();
+        app.update_candidates();
         let prepared = app.prepare_scene();
         let (Some((frame, placed)), Some(view)) = (prepared, app.scene_view()) else {
             if let Some(id) = self.mesh {
@@ -198,6 +200,7 @@ impl Viewer {
                     .meshes
                     .push(MeshInstance::new(id, Mat4::IDENTITY));
             }
+            self.add_candidates(app, Mat4::IDENTITY);
             self.scene.grid = self.object_grid;
             return Ok(());
         };
@@ -257,12 +260,25 @@ impl Viewer {
                     size_px: 9.0,
                 }));
         }
+        self.add_candidates(app, world_from_object);
         self.scene.grid = Some(FloorGrid {
             spacing_m: 0.1,
             half_extent_m: 2.0,
             ..FloorGrid::default()
         });
         Ok(())
+    }
+}
+
+impl Viewer {
+    /// Adds the shown grasp candidates ("Show candidates") with the object at
+    /// `world_from_object`.
+    fn add_candidates(&mut self, app: &App, world_from_object: Mat4) {
+        app.candidates().draw(
+            world_from_object,
+            &mut self.scene.lines,
+            &mut self.scene.points,
+        );
     }
 }
 

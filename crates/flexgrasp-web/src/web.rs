@@ -53,7 +53,8 @@ pub struct WebHandle {
 #[wasm_bindgen]
 impl WebHandle {
     /// The application state as a plain object
-    /// `{ ready, renderer: "webgpu"|"webgl"|null, faces, forbidden_faces, object_name, tool }`.
+    /// `{ ready, renderer: "webgpu"|"webgl"|null, faces, forbidden_faces, object_name, tool, scene,
+    /// gripper, algorithm, goal, status, plan, candidates_shown }` (see `AppState`).
     pub fn state(&self) -> Result<JsValue, JsValue> {
         to_js(&self.page.app.borrow().state())
     }
@@ -159,11 +160,31 @@ impl WebHandle {
         to_js(&*self.page.frame_gaps.borrow())
     }
 
+    /// The grasp candidates drawn by "Show candidates": `{ shown: [{ mode, faces, contacts,
+    /// normals, quality, pad_radius_m }], note, compute_ms }` (object frame, best first; `shown`
+    /// is empty while unticked, `note` says why nothing is shown, `compute_ms` is the last search).
+    pub fn candidates(&self) -> Result<JsValue, JsValue> {
+        let app = self.page.app.borrow();
+        let overlay = app.candidates();
+        to_js(&CandidatesReport {
+            shown: overlay.shown(),
+            note: overlay.note(),
+            compute_ms: overlay.compute_ms(),
+        })
+    }
+
     /// Frames drawn so far (the view redraws only when something changed).
     #[wasm_bindgen(js_name = framesDrawn)]
     pub fn frames_drawn(&self) -> f64 {
         self.page.app.borrow().info().frames_drawn as f64
     }
+}
+
+#[derive(Serialize)]
+struct CandidatesReport<'a> {
+    shown: &'a [crate::candidates::ShownCandidate],
+    note: &'a str,
+    compute_ms: f64,
 }
 
 #[derive(Serialize)]
@@ -247,6 +268,8 @@ struct Dom {
     goal: HtmlSelectElement,
     view_object: HtmlButtonElement,
     view_scene: HtmlButtonElement,
+    show_candidates: HtmlInputElement,
+    candidates_note: Element,
     plan: HtmlButtonElement,
     cancel: HtmlButtonElement,
     job_progress: HtmlElement,
@@ -318,6 +341,8 @@ impl Dom {
             goal: cast(element("goal")?, "goal")?,
             view_object: cast(element("view-object")?, "view-object")?,
             view_scene: cast(element("view-scene")?, "view-scene")?,
+            show_candidates: cast(element("show-candidates")?, "show-candidates")?,
+            candidates_note: element("candidates-note")?,
             plan: cast(element("plan")?, "plan")?,
             cancel: cast(element("cancel")?, "cancel")?,
             job_progress: cast(element("job-progress")?, "job-progress")?,
@@ -996,6 +1021,10 @@ impl Page {
         listen(self, &dom.view_scene, "click", |page, _: Event| {
             page.app.borrow_mut().set_view_mode(ViewMode::Scene);
         })?;
+        listen(self, &dom.show_candidates, "change", |page, _: Event| {
+            let show = page.dom.show_candidates.checked();
+            page.app.borrow_mut().set_show_candidates(show);
+        })?;
         listen(self, &dom.plan, "click", |page, _: Event| {
             let command = page.app.borrow_mut().plan_command();
             if let Some(command) = command {
@@ -1152,6 +1181,8 @@ impl Page {
         let _ = dom
             .view_scene
             .set_attribute("aria-pressed", pressed(scene_view));
+        dom.show_candidates.set_checked(app.candidates().enabled());
+        set_text(&dom.candidates_note, app.candidates().note());
         let running = app.job_running();
         dom.plan.set_disabled(running);
         dom.dataset.set_disabled(running);
