@@ -1548,11 +1548,12 @@ impl App {
     pub fn plan_finished(&mut self, outcome: PlanOutcome) {
         self.task.advice = advice(&outcome, self.task.gripper);
         self.ensure_scene_view();
-        self.task.playback = self
-            .task
-            .view
-            .as_ref()
-            .and_then(|view| Playback::new(view, &outcome));
+        self.task.playback = crate::timings::time("plan finished: playback", || {
+            self.task
+                .view
+                .as_ref()
+                .and_then(|view| Playback::new(view, &outcome))
+        });
         self.task.time_secs = 0.0;
         if outcome.success && self.task.playback.is_some() {
             self.task.status = Status::Executing;

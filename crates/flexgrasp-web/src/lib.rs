@@ -48,7 +48,8 @@
 //! object list, units, size, undo steps, camera, first-frame time, adapter); `statusText()`;
 //! `error()`; `projectFace(i)` → `{ x, y }` (canvas CSS px) of face `i`'s centroid;
 //! `faceAt(x, y)`; `faceVisible(i)`; `pickTimeMs()`, `pickStats()`, `pickTimes()` and
-//! `resetPickStats()` (brush picks timed with `performance.now()`); `framesDrawn()`.
+//! `resetPickStats()` (brush picks timed with `performance.now()`); `framesDrawn()`;
+//! `timings()` and `resetTimings()` (named main-thread spans, [`timings`]).
 
 pub mod app;
 pub mod candidates;
@@ -58,6 +59,7 @@ pub mod planner;
 pub mod scene_view;
 pub mod scenes;
 pub mod task_panel;
+pub mod timings;
 #[cfg(target_arch = "wasm32")]
 pub mod viewer;
 #[cfg(target_arch = "wasm32")]

@@ -15,6 +15,7 @@ use flexgrasp_render::{
 use web_sys::HtmlCanvasElement;
 
 use crate::app::{App, RendererKind};
+use crate::timings;
 
 /// Why the view could not start or draw.
 #[derive(Debug, thiserror::Error)]
@@ -168,9 +169,10 @@ impl Viewer {
     /// Draws one frame of the app's scene. Returns whether a frame was presented (a surface
     /// that is momentarily unavailable skips the frame; the caller asks again).
     pub fn draw(&mut self, app: &mut App) -> Result<bool, RenderError> {
-        self.sync(app)?;
-        self.compose(app)?;
-        let frame = match self.surface.get_current_texture() {
+        timings::time("draw: sync", || self.sync(app))?;
+        timings::time("draw: compose", || self.compose(app))?;
+        let acquired = timings::time("draw: acquire", || self.surface.get_current_texture());
+        let frame = match acquired {
             wgpu::CurrentSurfaceTexture::Success(frame)
             | wgpu::CurrentSurfaceTexture::Suboptimal(frame) => frame,
             wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
@@ -179,9 +181,11 @@ impl Viewer {
             }
             _ => return Ok(false),
         };
-        self.renderer
-            .render(&self.scene, app.camera(), &frame.texture)?;
-        self.context.queue().present(frame);
+        timings::time("draw: render", || {
+            self.renderer
+                .render(&self.scene, app.camera(), &frame.texture)
+        })?;
+        timings::time("draw: present", || self.context.queue().present(frame));
         Ok(true)
     }
 }

@@ -31,6 +31,7 @@ use crate::objects::{SourceFile, Units};
 use crate::planner::WorkerReply;
 use crate::scenes::{AlgorithmKey, GOAL_NAMES, GoalChoice, GripperKey, SceneKey};
 use crate::task_panel::{Status, ViewMode};
+use crate::timings;
 use crate::viewer::Viewer;
 use crate::worker::PlanWorker;
 
@@ -171,6 +172,18 @@ impl WebHandle {
             note: overlay.note(),
             compute_ms: overlay.compute_ms(),
         })
+    }
+
+    /// Named main-thread timings so far: `{ name: { count, total_ms, max_ms, recent_ms } }`
+    /// (`frame`, `frame: draw`, `draw: render`, `worker reply: decode`, `refresh ui`, …).
+    pub fn timings(&self) -> Result<JsValue, JsValue> {
+        to_js(&timings::snapshot())
+    }
+
+    /// Forgets the timings.
+    #[wasm_bindgen(js_name = resetTimings)]
+    pub fn reset_timings(&self) {
+        timings::reset();
     }
 
     /// Frames drawn so far (the view redraws only when something changed).
@@ -383,6 +396,8 @@ struct Page {
     shown_results: Cell<Option<u64>>,
     /// Frame-to-frame times (ms) measured while the worker runs, for the test API.
     frame_gaps: RefCell<FrameGaps>,
+    /// When the last job was sent (`performance.now()`, ms).
+    job_sent_ms: Cell<f64>,
 }
 
 /// The longest gap between frames, and their count, while the worker ran.
@@ -426,6 +441,7 @@ impl Page {
             worker: RefCell::new(None),
             shown_results: Cell::new(None),
             frame_gaps: RefCell::new(FrameGaps::default()),
+            job_sent_ms: Cell::new(0.0),
         });
         let weak = Rc::downgrade(&page);
         *page.frame_callback.borrow_mut() = Some(Closure::new(move |_time: f64| {
@@ -484,6 +500,10 @@ impl Page {
     /// Draws a frame if one was asked for and refreshes the controls if that was deferred (run
     /// by `requestAnimationFrame`).
     fn frame(self: &Rc<Self>) {
+        timings::time("frame", || self.frame_inner());
+    }
+
+    fn frame_inner(self: &Rc<Self>) {
         self.frame_scheduled.set(false);
         let now = now_ms();
         self.app.borrow_mut().tick(now);
@@ -524,7 +544,7 @@ impl Page {
                 canvas.client_width().max(1) as f32,
                 canvas.client_height().max(1) as f32,
             ));
-            match viewer.draw(&mut app) {
+            match timings::time("frame: draw", || viewer.draw(&mut app)) {
                 Ok(true) => {
                     app.frame_drawn();
                     if app.display_info().first_frame_ms.is_none() {
@@ -545,7 +565,7 @@ impl Page {
                 app.request_redraw();
             }
         }
-        self.place_goal_labels();
+        timings::time("frame: goal labels", || self.place_goal_labels());
         if self.ui_pending.replace(false) {
             self.refresh_ui();
         }
@@ -592,6 +612,10 @@ impl Page {
 
     /// Writes the app's state into the page's controls and texts.
     fn refresh_ui(&self) {
+        timings::time("refresh ui", || self.refresh_ui_inner());
+    }
+
+    fn refresh_ui_inner(&self) {
         let app = self.app.borrow();
         let dom = &self.dom;
         set_text(&dom.status, &app.status_text());
@@ -608,7 +632,7 @@ impl Page {
                 set_text(&dom.error, "");
             }
         }
-        let state = app.state();
+        let state = timings::time("refresh ui: state", || app.state());
         set_text(
             &dom.renderer,
             state.renderer.map_or("starting…", RendererKind::label),
@@ -628,7 +652,7 @@ impl Page {
             dom.object
                 .set_selected_index(i32::try_from(index).unwrap_or(-1));
         }
-        let info = app.info();
+        let info = timings::time("refresh ui: info", || app.info());
         match app.units() {
             Some((units, guessed)) => {
                 dom.units.set_value(units.symbol());
@@ -672,7 +696,7 @@ impl Page {
         dom.brush_cursor
             .set_hidden(!(brush_tool && self.pointer_over_canvas.get()));
         drop(app);
-        self.refresh_task_ui();
+        timings::time("refresh ui: task panel", || self.refresh_task_ui());
     }
 
     /// Wires the controls (everything but the canvas, which may still be replaced).
@@ -1075,12 +1099,42 @@ impl Page {
 
     /// Sends a job to the worker, starting one when there is none.
     fn send_job(self: &Rc<Self>, command: &crate::planner::WorkerCommand) {
+        if !self.ensure_worker() {
+            return;
+        }
+        *self.frame_gaps.borrow_mut() = FrameGaps::default();
+        self.job_sent_ms.set(timings::now_ms());
+        let sent = timings::time("job: encode and post", || {
+            self.worker
+                .borrow()
+                .as_ref()
+                .map(|worker| worker.send(command))
+        });
+        if let Some(Err(error)) = sent {
+            self.app.borrow_mut().worker_failed(&format!(
+                "the planner did not take the job: {}",
+                describe_js_error(&error)
+            ));
+        }
+    }
+
+    /// Starts the planning worker when there is none; false when it cannot start (the app
+    /// then shows why).
+    fn ensure_worker(self: &Rc<Self>) -> bool {
         if self.worker.borrow().is_none() {
             let on_reply = {
                 let weak = Rc::downgrade(self);
                 move |reply: WorkerReply| {
                     if let Some(page) = weak.upgrade() {
-                        page.app.borrow_mut().worker_reply(reply);
+                        if matches!(reply, WorkerReply::Planned { .. }) {
+                            timings::record(
+                                "job: sent to planned reply",
+                                timings::now_ms() - page.job_sent_ms.get(),
+                            );
+                        }
+                        timings::time("worker reply: handle", || {
+                            page.app.borrow_mut().worker_reply(reply);
+                        });
                         let csv = page.app.borrow_mut().take_dataset_csv();
                         if let Some((name, csv)) = csv
                             && let Err(error) = download(&page.dom.document, &name, &csv)
@@ -1111,22 +1165,11 @@ impl Page {
                         "the planner could not start: {}",
                         describe_js_error(&error)
                     ));
-                    return;
+                    return false;
                 }
             }
         }
-        *self.frame_gaps.borrow_mut() = FrameGaps::default();
-        let sent = self
-            .worker
-            .borrow()
-            .as_ref()
-            .map(|worker| worker.send(command));
-        if let Some(Err(error)) = sent {
-            self.app.borrow_mut().worker_failed(&format!(
-                "the planner did not take the job: {}",
-                describe_js_error(&error)
-            ));
-        }
+        true
     }
 
     /// Restores the choices of a shared URL (`?scene=…&object=…&gripper=…&goal=…&algorithm=…`).
@@ -1222,6 +1265,7 @@ impl Page {
             self.shown_results.set(results_key);
             dom.results.set_inner_html(&results_html(&app));
         }
+        let share = timings::now_ms();
         match app.share_query() {
             Some(query) => {
                 let href = self.share_href(&query);
@@ -1237,6 +1281,7 @@ impl Page {
                 let _ = dom.share_link.set_attribute("aria-disabled", "true");
             }
         }
+        timings::record("refresh ui: share link", timings::now_ms() - share);
         let status = match state.status {
             Status::Idle => "idle",
             Status::Planning => "planning",

@@ -192,7 +192,7 @@ impl PlanWorker {
                 error_for_messages(format!("the planner could not start: {message}"));
                 return;
             }
-            match decode::<WorkerReply>(data) {
+            match crate::timings::time("worker reply: decode", || decode::<WorkerReply>(data)) {
                 Ok(reply) => on_reply(reply),
                 Err(error) => error_for_messages(format!(
                     "the planner sent a message the page does not understand ({error:?})"
