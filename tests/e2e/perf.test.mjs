@@ -217,7 +217,7 @@ async function watchedPlan(page, { orbit = false } = {}) {
  * two differ by the time a thread waited for a core.
  */
 async function tracedPlan(page) {
-  await session.browser.startTracing(page, { categories: ['devtools.timeline', 'toplevel', 'blink'] });
+  await session.browser.startTracing(page, { categories: ['devtools.timeline', 'toplevel', 'blink', 'cc'] });
   await page.getByRole('button', { name: 'Plan', exact: true }).click();
   await waitForState(page, (s) => s.status !== 'planning', 'the traced plan');
   await page.waitForTimeout(300);

@@ -1687,10 +1687,11 @@ impl App {
         }
     }
 
-    /// Whether the view changes every frame: a playback runs, or the worker plans while the
-    /// scene is shown.
+    /// Whether the view changes every frame: a playback runs. Nothing moves while the worker
+    /// plans, so the view is then redrawn only after a change (the camera turned), which leaves
+    /// the CPU to the worker (software rendering competes with it for the cores).
     pub fn animating(&self) -> bool {
-        self.task.playing || (self.task.running.is_some() && self.task.view_mode == ViewMode::Scene)
+        self.task.playing
     }
 
     /// The plan as JSON (the CLI's format) and its file name.

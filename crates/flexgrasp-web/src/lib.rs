@@ -62,6 +62,7 @@ pub mod task_panel;
 pub mod timings;
 #[cfg(target_arch = "wasm32")]
 pub mod viewer;
+pub mod warm_up;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
 #[cfg(target_arch = "wasm32")]

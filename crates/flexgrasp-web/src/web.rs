@@ -240,6 +240,8 @@ pub fn start() -> Result<(), JsValue> {
             page.app.borrow_mut().renderer_failed(&message);
             page.after_event(UiRefresh::Now);
         }
+        // Once the view is up: the planning worker starts and warms up in the background.
+        page.warm_up_worker();
     });
     Ok(())
 }
@@ -398,6 +400,8 @@ struct Page {
     frame_gaps: RefCell<FrameGaps>,
     /// When the last job was sent (`performance.now()`, ms).
     job_sent_ms: Cell<f64>,
+    /// The share link shown (its href, and whether the address bar got it too).
+    shown_share: RefCell<Option<(String, bool)>>,
 }
 
 /// The longest gap between frames, and their count, while the worker ran.
@@ -442,6 +446,7 @@ impl Page {
             shown_results: Cell::new(None),
             frame_gaps: RefCell::new(FrameGaps::default()),
             job_sent_ms: Cell::new(0.0),
+            shown_share: RefCell::new(None),
         });
         let weak = Rc::downgrade(&page);
         *page.frame_callback.borrow_mut() = Some(Closure::new(move |_time: f64| {
@@ -558,7 +563,7 @@ impl Page {
             }
         }
         drop(viewer);
-        // Playback and planning draw every frame (the view keeps moving).
+        // Playback draws every frame (the view keeps moving).
         {
             let mut app = self.app.borrow_mut();
             if app.animating() {
@@ -1067,6 +1072,8 @@ impl Page {
                 if let Some(worker) = page.worker.borrow_mut().take() {
                     worker.terminate();
                 }
+                // The next job finds a fresh worker on warm code.
+                page.warm_up_worker();
             }
         })?;
         listen(self, &dom.play, "click", |page, _: Event| {
@@ -1118,6 +1125,28 @@ impl Page {
         }
     }
 
+    /// Starts the worker (when there is none) and sends it the warm-up plans
+    /// ([`crate::warm_up`]), so that the user's first plan runs on warm code.
+    fn warm_up_worker(self: &Rc<Self>) {
+        let requests = {
+            let app = self.app.borrow();
+            let Some(mesh) = app.mesh() else {
+                return;
+            };
+            crate::warm_up::requests(mesh, app.task().gripper)
+        };
+        if !self.ensure_worker() {
+            return;
+        }
+        if let Some(worker) = self.worker.borrow().as_ref() {
+            for request in requests {
+                if let Err(error) = worker.send(&crate::planner::WorkerCommand::Plan(request)) {
+                    web_sys::console::warn_1(&error);
+                }
+            }
+        }
+    }
+
     /// Starts the planning worker when there is none; false when it cannot start (the app
     /// then shows why).
     fn ensure_worker(self: &Rc<Self>) -> bool {
@@ -1126,11 +1155,19 @@ impl Page {
                 let weak = Rc::downgrade(self);
                 move |reply: WorkerReply| {
                     if let Some(page) = weak.upgrade() {
-                        if matches!(reply, WorkerReply::Planned { .. }) {
-                            timings::record(
+                        match &reply {
+                            WorkerReply::Planned { id, outcome }
+                                if crate::warm_up::is_warm_up(*id) =>
+                            {
+                                // When (ms since the page started loading) and how long.
+                                timings::record("warm-up plan: done at", timings::now_ms());
+                                timings::record("warm-up plan: total", outcome.timings_ms.total);
+                            }
+                            WorkerReply::Planned { .. } => timings::record(
                                 "job: sent to planned reply",
                                 timings::now_ms() - page.job_sent_ms.get(),
-                            );
+                            ),
+                            _ => {}
                         }
                         timings::time("worker reply: handle", || {
                             page.app.borrow_mut().worker_reply(reply);
@@ -1266,20 +1303,27 @@ impl Page {
             dom.results.set_inner_html(&results_html(&app));
         }
         let share = timings::now_ms();
-        match app.share_query() {
-            Some(query) => {
-                let href = self.share_href(&query);
-                dom.share_link.set_href(&href);
-                let _ = dom.share_link.remove_attribute("aria-disabled");
-                if scene_view
-                    && let Some(history) = web_sys::window().and_then(|w| w.history().ok())
-                {
-                    let _ = history.replace_state_with_url(&JsValue::NULL, "", Some(&href));
+        // Only when it changes: replacing the history entry costs about 7 ms (it was done at
+        // every frame of a playback).
+        let shared = app
+            .share_query()
+            .map(|query| (self.share_href(&query), scene_view));
+        if *self.shown_share.borrow() != shared {
+            match &shared {
+                Some((href, in_scene)) => {
+                    dom.share_link.set_href(href);
+                    let _ = dom.share_link.remove_attribute("aria-disabled");
+                    if *in_scene
+                        && let Some(history) = web_sys::window().and_then(|w| w.history().ok())
+                    {
+                        let _ = history.replace_state_with_url(&JsValue::NULL, "", Some(href));
+                    }
+                }
+                None => {
+                    let _ = dom.share_link.set_attribute("aria-disabled", "true");
                 }
             }
-            None => {
-                let _ = dom.share_link.set_attribute("aria-disabled", "true");
-            }
+            *self.shown_share.borrow_mut() = shared;
         }
         timings::record("refresh ui: share link", timings::now_ms() - share);
         let status = match state.status {
