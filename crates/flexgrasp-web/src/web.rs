@@ -511,7 +511,7 @@ impl Page {
     fn frame_inner(self: &Rc<Self>) {
         self.frame_scheduled.set(false);
         let now = now_ms();
-        self.app.borrow_mut().tick(now);
+        timings::time("frame: tick", || self.app.borrow_mut().tick(now));
         if self.app.borrow().job_running() {
             let mut gaps = self.frame_gaps.borrow_mut();
             if let Some(last) = gaps.last_ms {
@@ -530,7 +530,7 @@ impl Page {
         {
             let mut app = self.app.borrow_mut();
             let canvas = self.canvas.borrow();
-            let (width, height) = self.canvas_device_size();
+            let (width, height) = timings::time("frame: canvas size", || self.canvas_device_size());
             if canvas.width() != width || canvas.height() != height {
                 canvas.set_width(width);
                 canvas.set_height(height);
