@@ -38,7 +38,8 @@
 //!
 //! - **Task** (issue 7): Scene, Gripper, Algorithm and Goal ([`scenes`]); "Plan" and "Generate
 //!   dataset CSV" run in a Web Worker ([`worker`], messages in [`planner`]); the scene, the arm
-//!   and the playback are [`scene_view`]; the panel's state is [`task_panel`].
+//!   and the playback are [`scene_view`]; the panel's state is [`task_panel`]. "Show candidates"
+//!   draws the object's best grasp candidates for the gripper ([`candidates`]).
 //!
 //! # Test API (`window.flexgrasp`)
 //!
@@ -47,17 +48,21 @@
 //! object list, units, size, undo steps, camera, first-frame time, adapter); `statusText()`;
 //! `error()`; `projectFace(i)` → `{ x, y }` (canvas CSS px) of face `i`'s centroid;
 //! `faceAt(x, y)`; `faceVisible(i)`; `pickTimeMs()`, `pickStats()`, `pickTimes()` and
-//! `resetPickStats()` (brush picks timed with `performance.now()`); `framesDrawn()`.
+//! `resetPickStats()` (brush picks timed with `performance.now()`); `framesDrawn()`;
+//! `timings()` and `resetTimings()` (named main-thread spans, [`timings`]).
 
 pub mod app;
+pub mod candidates;
 pub mod controls;
 pub mod objects;
 pub mod planner;
 pub mod scene_view;
 pub mod scenes;
 pub mod task_panel;
+pub mod timings;
 #[cfg(target_arch = "wasm32")]
 pub mod viewer;
+pub mod warm_up;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
 #[cfg(target_arch = "wasm32")]

@@ -1,5 +1,6 @@
 //! The 3D view in the page's canvas: a wgpu surface on the canvas (WebGPU where the browser has
-//! it, WebGL2 otherwise) drawing the [`App`]'s mesh with the shared renderer.
+//! it, WebGL2 otherwise) drawing the [`App`]'s mesh with the shared renderer (and, when ticked,
+//! its grasp candidates).
 //!
 //! It keeps the GPU copy of the mesh in step with the app (re-uploading after a geometry change,
 //! rewriting only the changed face colours after painting) and redraws only when asked. The
@@ -14,6 +15,7 @@ use flexgrasp_render::{
 use web_sys::HtmlCanvasElement;
 
 use crate::app::{App, RendererKind};
+use crate::timings;
 
 /// Why the view could not start or draw.
 #[derive(Debug, thiserror::Error)]
@@ -167,9 +169,10 @@ impl Viewer {
     /// Draws one frame of the app's scene. Returns whether a frame was presented (a surface
     /// that is momentarily unavailable skips the frame; the caller asks again).
     pub fn draw(&mut self, app: &mut App) -> Result<bool, RenderError> {
-        self.sync(app)?;
-        self.compose(app)?;
-        let frame = match self.surface.get_current_texture() {
+        timings::time("draw: sync", || self.sync(app))?;
+        timings::time("draw: compose", || self.compose(app))?;
+        let acquired = timings::time("draw: acquire", || self.surface.get_current_texture());
+        let frame = match acquired {
             wgpu::CurrentSurfaceTexture::Success(frame)
             | wgpu::CurrentSurfaceTexture::Suboptimal(frame) => frame,
             wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
@@ -178,9 +181,11 @@ impl Viewer {
             }
             _ => return Ok(false),
         };
-        self.renderer
-            .render(&self.scene, app.camera(), &frame.texture)?;
-        self.context.queue().present(frame);
+        timings::time("draw: render", || {
+            self.renderer
+                .render(&self.scene, app.camera(), &frame.texture)
+        })?;
+        timings::time("draw: present", || self.context.queue().present(frame));
         Ok(true)
     }
 }
@@ -191,6 +196,7 @@ impl Viewer {
         self.scene.meshes.clear();
         self.scene.lines.clear();
         self.scene.points.clear();
+        app.update_candidates();
         let prepared = app.prepare_scene();
         let (Some((frame, placed)), Some(view)) = (prepared, app.scene_view()) else {
             if let Some(id) = self.mesh {
@@ -198,6 +204,7 @@ impl Viewer {
                     .meshes
                     .push(MeshInstance::new(id, Mat4::IDENTITY));
             }
+            self.add_candidates(app, Mat4::IDENTITY);
             self.scene.grid = self.object_grid;
             return Ok(());
         };
@@ -240,15 +247,19 @@ impl Viewer {
         self.scene.lines.extend(lines);
         self.scene.points.extend(points);
         if let Some(playback) = &task.playback {
-            let path = Rgba::rgb(1.0, 0.45, 0.1);
-            self.scene
-                .lines
-                .extend(playback.tool_path.windows(2).map(|w| LineSegment {
-                    start: w[0],
-                    end: w[1],
-                    color: path,
-                    width_px: 2.0,
-                }));
+            // Each arm's tool path: the first arm's orange, a second arm's violet.
+            let colours = [Rgba::rgb(1.0, 0.45, 0.1), Rgba::rgb(0.75, 0.35, 1.0)];
+            for (robot, path) in playback.tool_paths.iter().enumerate() {
+                let color = colours[robot % colours.len()];
+                self.scene
+                    .lines
+                    .extend(path.windows(2).map(|w| LineSegment {
+                        start: w[0],
+                        end: w[1],
+                        color,
+                        width_px: 2.0,
+                    }));
+            }
             self.scene
                 .points
                 .extend(playback.contacts.iter().map(|c| Point {
@@ -257,12 +268,25 @@ impl Viewer {
                     size_px: 9.0,
                 }));
         }
+        self.add_candidates(app, world_from_object);
         self.scene.grid = Some(FloorGrid {
             spacing_m: 0.1,
             half_extent_m: 2.0,
             ..FloorGrid::default()
         });
         Ok(())
+    }
+}
+
+impl Viewer {
+    /// Adds the shown grasp candidates ("Show candidates") with the object at
+    /// `world_from_object`.
+    fn add_candidates(&mut self, app: &App, world_from_object: Mat4) {
+        app.candidates().draw(
+            world_from_object,
+            &mut self.scene.lines,
+            &mut self.scene.points,
+        );
     }
 }
 

@@ -31,6 +31,7 @@ use crate::objects::{SourceFile, Units};
 use crate::planner::WorkerReply;
 use crate::scenes::{AlgorithmKey, GOAL_NAMES, GoalChoice, GripperKey, SceneKey};
 use crate::task_panel::{Status, ViewMode};
+use crate::timings;
 use crate::viewer::Viewer;
 use crate::worker::PlanWorker;
 
@@ -53,7 +54,8 @@ pub struct WebHandle {
 #[wasm_bindgen]
 impl WebHandle {
     /// The application state as a plain object
-    /// `{ ready, renderer: "webgpu"|"webgl"|null, faces, forbidden_faces, object_name, tool }`.
+    /// `{ ready, renderer: "webgpu"|"webgl"|null, faces, forbidden_faces, object_name, tool, scene,
+    /// gripper, algorithm, goal, status, plan, candidates_shown }` (see `AppState`).
     pub fn state(&self) -> Result<JsValue, JsValue> {
         to_js(&self.page.app.borrow().state())
     }
@@ -159,11 +161,43 @@ impl WebHandle {
         to_js(&*self.page.frame_gaps.borrow())
     }
 
+    /// The grasp candidates drawn by "Show candidates": `{ shown: [{ mode, faces, contacts,
+    /// normals, quality, pad_radius_m }], note, compute_ms }` (object frame, best first; `shown`
+    /// is empty while unticked, `note` says why nothing is shown, `compute_ms` is the last search).
+    pub fn candidates(&self) -> Result<JsValue, JsValue> {
+        let app = self.page.app.borrow();
+        let overlay = app.candidates();
+        to_js(&CandidatesReport {
+            shown: overlay.shown(),
+            note: overlay.note(),
+            compute_ms: overlay.compute_ms(),
+        })
+    }
+
+    /// Named main-thread timings so far: `{ name: { count, total_ms, max_ms, recent_ms } }`
+    /// (`frame`, `frame: draw`, `draw: render`, `worker reply: decode`, `refresh ui`, …).
+    pub fn timings(&self) -> Result<JsValue, JsValue> {
+        to_js(&timings::snapshot())
+    }
+
+    /// Forgets the timings.
+    #[wasm_bindgen(js_name = resetTimings)]
+    pub fn reset_timings(&self) {
+        timings::reset();
+    }
+
     /// Frames drawn so far (the view redraws only when something changed).
     #[wasm_bindgen(js_name = framesDrawn)]
     pub fn frames_drawn(&self) -> f64 {
         self.page.app.borrow().info().frames_drawn as f64
     }
+}
+
+#[derive(Serialize)]
+struct CandidatesReport<'a> {
+    shown: &'a [crate::candidates::ShownCandidate],
+    note: &'a str,
+    compute_ms: f64,
 }
 
 #[derive(Serialize)]
@@ -206,6 +240,8 @@ pub fn start() -> Result<(), JsValue> {
             page.app.borrow_mut().renderer_failed(&message);
             page.after_event(UiRefresh::Now);
         }
+        // Once the view is up: the planning worker starts and warms up in the background.
+        page.warm_up_worker();
     });
     Ok(())
 }
@@ -248,6 +284,8 @@ struct Dom {
     object_count: HtmlInputElement,
     view_object: HtmlButtonElement,
     view_scene: HtmlButtonElement,
+    show_candidates: HtmlInputElement,
+    candidates_note: Element,
     plan: HtmlButtonElement,
     cancel: HtmlButtonElement,
     job_progress: HtmlElement,
@@ -320,6 +358,8 @@ impl Dom {
             object_count: cast(element("object-count")?, "object-count")?,
             view_object: cast(element("view-object")?, "view-object")?,
             view_scene: cast(element("view-scene")?, "view-scene")?,
+            show_candidates: cast(element("show-candidates")?, "show-candidates")?,
+            candidates_note: element("candidates-note")?,
             plan: cast(element("plan")?, "plan")?,
             cancel: cast(element("cancel")?, "cancel")?,
             job_progress: cast(element("job-progress")?, "job-progress")?,
@@ -360,6 +400,10 @@ struct Page {
     shown_results: Cell<Option<u64>>,
     /// Frame-to-frame times (ms) measured while the worker runs, for the test API.
     frame_gaps: RefCell<FrameGaps>,
+    /// When the last job was sent (`performance.now()`, ms).
+    job_sent_ms: Cell<f64>,
+    /// The share link shown (its href, and whether the address bar got it too).
+    shown_share: RefCell<Option<(String, bool)>>,
 }
 
 /// The longest gap between frames, and their count, while the worker ran.
@@ -403,6 +447,8 @@ impl Page {
             worker: RefCell::new(None),
             shown_results: Cell::new(None),
             frame_gaps: RefCell::new(FrameGaps::default()),
+            job_sent_ms: Cell::new(0.0),
+            shown_share: RefCell::new(None),
         });
         let weak = Rc::downgrade(&page);
         *page.frame_callback.borrow_mut() = Some(Closure::new(move |_time: f64| {
@@ -461,9 +507,13 @@ impl Page {
     /// Draws a frame if one was asked for and refreshes the controls if that was deferred (run
     /// by `requestAnimationFrame`).
     fn frame(self: &Rc<Self>) {
+        timings::time("frame", || self.frame_inner());
+    }
+
+    fn frame_inner(self: &Rc<Self>) {
         self.frame_scheduled.set(false);
         let now = now_ms();
-        self.app.borrow_mut().tick(now);
+        timings::time("frame: tick", || self.app.borrow_mut().tick(now));
         if self.app.borrow().job_running() {
             let mut gaps = self.frame_gaps.borrow_mut();
             if let Some(last) = gaps.last_ms {
@@ -482,7 +532,7 @@ impl Page {
         {
             let mut app = self.app.borrow_mut();
             let canvas = self.canvas.borrow();
-            let (width, height) = self.canvas_device_size();
+            let (width, height) = timings::time("frame: canvas size", || self.canvas_device_size());
             if canvas.width() != width || canvas.height() != height {
                 canvas.set_width(width);
                 canvas.set_height(height);
@@ -501,7 +551,7 @@ impl Page {
                 canvas.client_width().max(1) as f32,
                 canvas.client_height().max(1) as f32,
             ));
-            match viewer.draw(&mut app) {
+            match timings::time("frame: draw", || viewer.draw(&mut app)) {
                 Ok(true) => {
                     app.frame_drawn();
                     if app.display_info().first_frame_ms.is_none() {
@@ -515,14 +565,14 @@ impl Page {
             }
         }
         drop(viewer);
-        // Playback and planning draw every frame (the view keeps moving).
+        // Playback draws every frame (the view keeps moving).
         {
             let mut app = self.app.borrow_mut();
             if app.animating() {
                 app.request_redraw();
             }
         }
-        self.place_goal_labels();
+        timings::time("frame: goal labels", || self.place_goal_labels());
         if self.ui_pending.replace(false) {
             self.refresh_ui();
         }
@@ -569,6 +619,10 @@ impl Page {
 
     /// Writes the app's state into the page's controls and texts.
     fn refresh_ui(&self) {
+        timings::time("refresh ui", || self.refresh_ui_inner());
+    }
+
+    fn refresh_ui_inner(&self) {
         let app = self.app.borrow();
         let dom = &self.dom;
         set_text(&dom.status, &app.status_text());
@@ -585,7 +639,7 @@ impl Page {
                 set_text(&dom.error, "");
             }
         }
-        let state = app.state();
+        let state = timings::time("refresh ui: state", || app.state());
         set_text(
             &dom.renderer,
             state.renderer.map_or("starting…", RendererKind::label),
@@ -605,7 +659,7 @@ impl Page {
             dom.object
                 .set_selected_index(i32::try_from(index).unwrap_or(-1));
         }
-        let info = app.info();
+        let info = timings::time("refresh ui: info", || app.info());
         match app.units() {
             Some((units, guessed)) => {
                 dom.units.set_value(units.symbol());
@@ -649,7 +703,7 @@ impl Page {
         dom.brush_cursor
             .set_hidden(!(brush_tool && self.pointer_over_canvas.get()));
         drop(app);
-        self.refresh_task_ui();
+        timings::time("refresh ui: task panel", || self.refresh_task_ui());
     }
 
     /// Wires the controls (everything but the canvas, which may still be replaced).
@@ -1004,6 +1058,10 @@ impl Page {
         listen(self, &dom.view_scene, "click", |page, _: Event| {
             page.app.borrow_mut().set_view_mode(ViewMode::Scene);
         })?;
+        listen(self, &dom.show_candidates, "change", |page, _: Event| {
+            let show = page.dom.show_candidates.checked();
+            page.app.borrow_mut().set_show_candidates(show);
+        })?;
         listen(self, &dom.plan, "click", |page, _: Event| {
             let command = page.app.borrow_mut().plan_command();
             if let Some(command) = command {
@@ -1022,6 +1080,8 @@ impl Page {
                 if let Some(worker) = page.worker.borrow_mut().take() {
                     worker.terminate();
                 }
+                // The next job finds a fresh worker on warm code.
+                page.warm_up_worker();
             }
         })?;
         listen(self, &dom.play, "click", |page, _: Event| {
@@ -1054,12 +1114,72 @@ impl Page {
 
     /// Sends a job to the worker, starting one when there is none.
     fn send_job(self: &Rc<Self>, command: &crate::planner::WorkerCommand) {
+        if !self.ensure_worker() {
+            return;
+        }
+        *self.frame_gaps.borrow_mut() = FrameGaps::default();
+        self.job_sent_ms.set(timings::now_ms());
+        let sent = timings::time("job: encode and post", || {
+            self.worker
+                .borrow()
+                .as_ref()
+                .map(|worker| worker.send(command))
+        });
+        if let Some(Err(error)) = sent {
+            self.app.borrow_mut().worker_failed(&format!(
+                "the planner did not take the job: {}",
+                describe_js_error(&error)
+            ));
+        }
+    }
+
+    /// Starts the worker (when there is none) and sends it the warm-up plans
+    /// ([`crate::warm_up`]), so that the user's first plan runs on warm code.
+    fn warm_up_worker(self: &Rc<Self>) {
+        let requests = {
+            let app = self.app.borrow();
+            let Some(mesh) = app.mesh() else {
+                return;
+            };
+            crate::warm_up::requests(mesh, app.task().gripper)
+        };
+        if !self.ensure_worker() {
+            return;
+        }
+        if let Some(worker) = self.worker.borrow().as_ref() {
+            for request in requests {
+                if let Err(error) = worker.send(&crate::planner::WorkerCommand::Plan(request)) {
+                    web_sys::console::warn_1(&error);
+                }
+            }
+        }
+    }
+
+    /// Starts the planning worker when there is none; false when it cannot start (the app
+    /// then shows why).
+    fn ensure_worker(self: &Rc<Self>) -> bool {
         if self.worker.borrow().is_none() {
             let on_reply = {
                 let weak = Rc::downgrade(self);
                 move |reply: WorkerReply| {
                     if let Some(page) = weak.upgrade() {
-                        page.app.borrow_mut().worker_reply(reply);
+                        match &reply {
+                            WorkerReply::Planned { id, outcome, .. }
+                                if crate::warm_up::is_warm_up(*id) =>
+                            {
+                                // When (ms since the page started loading) and how long.
+                                timings::record("warm-up plan: done at", timings::now_ms());
+                                timings::record("warm-up plan: total", outcome.timings_ms.total);
+                            }
+                            WorkerReply::Planned { .. } => timings::record(
+                                "job: sent to planned reply",
+                                timings::now_ms() - page.job_sent_ms.get(),
+                            ),
+                            _ => {}
+                        }
+                        timings::time("worker reply: handle", || {
+                            page.app.borrow_mut().worker_reply(reply);
+                        });
                         let csv = page.app.borrow_mut().take_dataset_csv();
                         if let Some((name, csv)) = csv
                             && let Err(error) = download(&page.dom.document, &name, &csv)
@@ -1090,22 +1210,11 @@ impl Page {
                         "the planner could not start: {}",
                         describe_js_error(&error)
                     ));
-                    return;
+                    return false;
                 }
             }
         }
-        *self.frame_gaps.borrow_mut() = FrameGaps::default();
-        let sent = self
-            .worker
-            .borrow()
-            .as_ref()
-            .map(|worker| worker.send(command));
-        if let Some(Err(error)) = sent {
-            self.app.borrow_mut().worker_failed(&format!(
-                "the planner did not take the job: {}",
-                describe_js_error(&error)
-            ));
-        }
+        true
     }
 
     /// Restores the choices of a shared URL (`?scene=…&object=…&gripper=…&goal=…&algorithm=…`).
@@ -1161,6 +1270,8 @@ impl Page {
         let _ = dom
             .view_scene
             .set_attribute("aria-pressed", pressed(scene_view));
+        dom.show_candidates.set_checked(app.candidates().enabled());
+        set_text(&dom.candidates_note, app.candidates().note());
         let running = app.job_running();
         dom.plan.set_disabled(running);
         dom.dataset.set_disabled(running);
@@ -1208,21 +1319,30 @@ impl Page {
             self.shown_results.set(results_key);
             dom.results.set_inner_html(&results_html(&app));
         }
-        match app.share_query() {
-            Some(query) => {
-                let href = self.share_href(&query);
-                dom.share_link.set_href(&href);
-                let _ = dom.share_link.remove_attribute("aria-disabled");
-                if scene_view
-                    && let Some(history) = web_sys::window().and_then(|w| w.history().ok())
-                {
-                    let _ = history.replace_state_with_url(&JsValue::NULL, "", Some(&href));
+        let share = timings::now_ms();
+        // Only when it changes: replacing the history entry costs about 7 ms (it was done at
+        // every frame of a playback).
+        let shared = app
+            .share_query()
+            .map(|query| (self.share_href(&query), scene_view));
+        if *self.shown_share.borrow() != shared {
+            match &shared {
+                Some((href, in_scene)) => {
+                    dom.share_link.set_href(href);
+                    let _ = dom.share_link.remove_attribute("aria-disabled");
+                    if *in_scene
+                        && let Some(history) = web_sys::window().and_then(|w| w.history().ok())
+                    {
+                        let _ = history.replace_state_with_url(&JsValue::NULL, "", Some(href));
+                    }
+                }
+                None => {
+                    let _ = dom.share_link.set_attribute("aria-disabled", "true");
                 }
             }
-            None => {
-                let _ = dom.share_link.set_attribute("aria-disabled", "true");
-            }
+            *self.shown_share.borrow_mut() = shared;
         }
+        timings::record("refresh ui: share link", timings::now_ms() - share);
         let status = match state.status {
             Status::Idle => "idle",
             Status::Planning => "planning",
