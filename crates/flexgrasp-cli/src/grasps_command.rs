@@ -88,6 +88,9 @@ pub struct BenchGraspsArgs {
     /// Runs per measurement; the median is reported.
     #[arg(long, default_value_t = 7)]
     pub repeats: usize,
+    /// Only the cases whose object name contains this text (e.g. `sphere`, `koala`).
+    #[arg(long)]
+    pub only: Option<String>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -318,7 +321,11 @@ pub(crate) fn run_bench(args: &BenchGraspsArgs, out: &mut dyn Write) -> anyhow::
         (BuiltinObject::Flashlight, GripperChoice::TwoFinger, "pinch"),
         (BuiltinObject::Bottle, GripperChoice::Robotiq, "basic"),
     ];
+    let wanted = |name: &str| args.only.as_deref().is_none_or(|only| name.contains(only));
     for &(object, choice, mode) in builtin {
+        if !wanted(object.file_stem()) {
+            continue;
+        }
         cases.push(time_case(
             object.file_stem(),
             &object.mesh(),
@@ -336,6 +343,9 @@ pub(crate) fn run_bench(args: &BenchGraspsArgs, out: &mut dyn Write) -> anyhow::
         (GripperChoice::Robotiq, "basic"),
     ];
     for (label, relative) in MESH_CASES {
+        if !wanted(&format!("{label} {relative}")) {
+            continue;
+        }
         let path = folder.join(relative);
         let (loaded, _) = load_file(&path, None, &LoadOptions::default())
             .with_context(|| format!("benchmark mesh {}", path.display()))?;

@@ -49,10 +49,15 @@ pub(crate) struct FlatBvh {
 impl FlatBvh {
     /// Builds the hierarchy of `mesh`'s faces.
     pub(crate) fn new(mesh: &TriangleMesh) -> Self {
+        Self::over_faces(mesh, (0..mesh.face_count() as u32).collect())
+    }
+
+    /// Builds the hierarchy of some of `mesh`'s faces (face indices stay `mesh`'s).
+    pub(crate) fn over_faces(mesh: &TriangleMesh, mut order: Vec<u32>) -> Self {
         let faces = mesh.face_count();
-        let mut order: Vec<u32> = (0..faces as u32).collect();
+        order.retain(|&face| (face as usize) < faces);
         let centroids = mesh.centroids();
-        let mut nodes = Vec::with_capacity(2 * faces / LEAF + 1);
+        let mut nodes = Vec::with_capacity(2 * order.len() / LEAF + 1);
         let all = mesh
             .triangles()
             .iter()
@@ -62,7 +67,9 @@ impl FlatBvh {
                 (a.min(b).min(c), a.max(b).max(c))
             })
             .collect::<Vec<_>>();
-        build(&mut nodes, &mut order, 0, &all, centroids);
+        if !order.is_empty() {
+            build(&mut nodes, &mut order, 0, &all, centroids);
+        }
         let triangles = order
             .iter()
             .map(|&face| {
@@ -140,6 +147,47 @@ impl FlatBvh {
             }
         }
         best.map(|(face, t)| (face as usize, t))
+    }
+}
+
+impl FlatBvh {
+    /// Whether `test` holds for a face in a leaf whose box overlaps the box `min`–`max` (every
+    /// face overlapping that box is among them; faces are tested in the hierarchy's order,
+    /// stopping at the first `true`).
+    pub(crate) fn any_overlapping(
+        &self,
+        min: Vec3,
+        max: Vec3,
+        mut test: impl FnMut(usize) -> bool,
+    ) -> bool {
+        let overlaps = |lo: Vec3, hi: Vec3| lo.cmple(max).all() && hi.cmpge(min).all();
+        let mut stack = [0u32; 64];
+        let mut top = usize::from(!self.nodes.is_empty());
+        while top > 0 {
+            top -= 1;
+            let index = stack[top];
+            let Some(node) = self.nodes.get(index as usize) else {
+                continue;
+            };
+            if !overlaps(node.min, node.max) {
+                continue;
+            }
+            if node.count > 0 {
+                let start = node.start as usize;
+                let end = start + node.count as usize;
+                let leaf = self.triangles.get(start..end).unwrap_or_default();
+                if leaf.iter().any(|triangle| test(triangle.face as usize)) {
+                    return true;
+                }
+                continue;
+            }
+            if top + 2 <= stack.len() {
+                stack[top] = node.start;
+                stack[top + 1] = index + 1;
+                top += 2;
+            }
+        }
+        false
     }
 }
 

@@ -276,8 +276,12 @@ pub enum GraspError {
 #[derive(Clone)]
 pub struct GraspMesh<'a> {
     mesh: &'a TriangleMesh,
-    trimesh: TriMesh,
+    /// The parry3d mesh, built on first use ([`GraspMesh::trimesh`]): the search itself does not
+    /// need it (its BVH build was most of the time of a 100k-face search).
+    trimesh: std::sync::OnceLock<TriMesh>,
     bvh: bvh::FlatBvh,
+    /// The forbidden faces alone, for the pad check (`None` when there are none).
+    forbidden_bvh: Option<bvh::FlatBvh>,
     centre: DVec3,
     radius_m: f64,
     /// Whether any face is forbidden (the pad check is skipped otherwise; counting them per
@@ -301,8 +305,9 @@ impl<'a> GraspMesh<'a> {
         if mesh.face_count() == 0 {
             return Err(GraspError::BadMesh("no faces".into()));
         }
-        let trimesh = TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec())
-            .map_err(|error| GraspError::BadMesh(error.to_string()))?;
+        let forbidden: Vec<u32> = (0..mesh.face_count() as u32)
+            .filter(|&face| mesh.forbidden().get(face as usize).copied().unwrap_or(true))
+            .collect();
         let centre = object_centre(mesh);
         let radius_m = mesh
             .positions()
@@ -311,11 +316,13 @@ impl<'a> GraspMesh<'a> {
             .fold(0.0, f64::max);
         Ok(Self {
             mesh,
-            trimesh,
+            trimesh: std::sync::OnceLock::new(),
             bvh: bvh::FlatBvh::new(mesh),
+            any_forbidden: !forbidden.is_empty(),
+            forbidden_bvh: (!forbidden.is_empty())
+                .then(|| bvh::FlatBvh::over_faces(mesh, forbidden)),
             centre,
             radius_m,
-            any_forbidden: mesh.forbidden().iter().any(|&f| f),
         })
     }
 
@@ -336,9 +343,24 @@ impl<'a> GraspMesh<'a> {
         self.radius_m
     }
 
-    /// The parry3d mesh (with its BVH) of the object.
+    /// The parry3d mesh (with its BVH) of the object, built on the first call.
     pub fn trimesh(&self) -> &TriMesh {
-        &self.trimesh
+        self.trimesh.get_or_init(|| {
+            match TriMesh::new(
+                self.mesh.positions().to_vec(),
+                self.mesh.triangles().to_vec(),
+            ) {
+                Ok(trimesh) => trimesh,
+                // `TriMesh::new` without flags fails only on an empty index buffer, which
+                // `GraspMesh::new` rejects.
+                Err(error) => unreachable!("GraspMesh has faces: {error}"),
+            }
+        })
+    }
+
+    /// The hierarchy of the forbidden faces (`None` when there are none).
+    pub(crate) fn forbidden_bvh(&self) -> Option<&bvh::FlatBvh> {
+        self.forbidden_bvh.as_ref()
     }
 
     /// The flat BVH the search's rays use.

@@ -14,6 +14,7 @@ use std::collections::HashSet;
 
 use glam::DVec3;
 use parry3d::query::{Ray, RayCast};
+use parry3d::shape::Triangle;
 
 use super::bvh::Culling;
 
@@ -65,10 +66,10 @@ fn partner_by_scan(mesh: &GraspMesh<'_>, face: usize) -> Option<(usize, f64)> {
     let origin = mesh.mesh().centroids()[face];
     let direction = -mesh.mesh().normals()[face];
     let ray = Ray::new(origin, direction);
-    let trimesh = mesh.trimesh();
     let mut best: Option<(usize, f32)> = None;
     for other in 0..mesh.mesh().face_count() {
-        let triangle = trimesh.triangle(other as u32);
+        let [a, b, c] = mesh.mesh().face_vertices(other);
+        let triangle = Triangle::new(a, b, c);
         if triangle.scaled_normal().dot(direction) <= 0.0 {
             continue;
         }
