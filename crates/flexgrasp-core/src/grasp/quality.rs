@@ -623,75 +623,198 @@ pub fn hull_epsilon(points: &[Wrench]) -> Option<f64> {
         return hull_epsilon_full(points);
     }
     let (points, scale) = joggled(points)?;
+    match expanding_hull(&points, scale) {
+        Expansion::Epsilon(epsilon) => epsilon,
+        // Bookkeeping that does not close up (rounding on nearly degenerate input): the whole
+        // hull decides.
+        Expansion::Inconsistent => hull_epsilon_full_joggled(&points, scale),
+    }
+}
+
+/// The outcome of [`expanding_hull`].
+enum Expansion {
+    /// The answer of [`hull_epsilon`].
+    Epsilon(Option<f64>),
+    /// The facets' adjacency did not close up.
+    Inconsistent,
+}
+
+/// A facet of the expanding polytope with its neighbours: `neighbours[k]` shares every vertex
+/// but `vertices[k]`.
+#[derive(Debug, Clone, Copy)]
+struct LinkedFacet {
+    vertices: [usize; D],
+    neighbours: [usize; D],
+    normal: Wrench,
+    offset: f64,
+    alive: bool,
+}
+
+/// The expanding polytope of [`hull_epsilon`] on joggled points (at most 128).
+///
+/// Each facet knows its neighbours, so a new facet (a horizon ridge and the added point) gets
+/// its plane as the combination of the planes of the two facets that met at the ridge (the
+/// visible one and the hidden one: every combination contains the ridge, and one contains the
+/// point) instead of solving for it; the new facets' neighbours are each other (matched by
+/// their ridges through the point) and the hidden facet.
+fn expanding_hull(points: &[Wrench], scale: f64) -> Expansion {
     let tiny = 1e-12 * scale;
     let visible_eps = 1e-12 * scale;
     let converged = 1e-10 * scale;
-    let simplex = initial_simplex(&points, scale)?;
+    let Some(simplex) = initial_simplex(points, scale) else {
+        return Expansion::Epsilon(None);
+    };
     let interior: Wrench = std::array::from_fn(|k| {
         simplex.iter().map(|&i| points[i][k]).sum::<f64>() / (D + 1) as f64
     });
-    let mut facets: Vec<Facet> = Vec::with_capacity(64);
+    let mut facets: Vec<LinkedFacet> = Vec::with_capacity(256);
+    // Facet `skip` omits simplex vertex `skip`; across its vertex `simplex[t]` lies facet `t`.
     for skip in 0..=D {
         let mut vertices = [0; D];
+        let mut neighbours = [0; D];
         let mut n = 0;
         for (k, &index) in simplex.iter().enumerate() {
             if k != skip {
                 vertices[n] = index;
+                neighbours[n] = k;
                 n += 1;
             }
         }
-        facets.push(facet(&points, vertices, &interior, tiny)?);
+        let Some(plane) = facet(points, vertices, &interior, tiny) else {
+            return Expansion::Epsilon(None);
+        };
+        facets.push(LinkedFacet {
+            vertices,
+            neighbours,
+            normal: plane.normal,
+            offset: plane.offset,
+            alive: true,
+        });
     }
-    // Ridges by the bit mask of their five vertices (at most 128 points).
-    let mut ridges: Vec<(u128, [usize; D - 1])> = Vec::with_capacity(64);
+    let mut visible: Vec<usize> = Vec::with_capacity(64);
+    let mut created: Vec<usize> = Vec::with_capacity(64);
+    let mut ridges: Vec<(u128, usize, usize)> = Vec::with_capacity(256);
+    // The facets of the current polytope (indices into `facets`).
+    let mut alive: Vec<usize> = (0..=D).collect();
     loop {
-        let nearest = facets.iter().min_by(|a, b| a.offset.total_cmp(&b.offset))?;
-        let (index, support) = points
+        let Some(nearest) = alive
+            .iter()
+            .copied()
+            .min_by(|&a, &b| facets[a].offset.total_cmp(&facets[b].offset))
+        else {
+            return Expansion::Inconsistent;
+        };
+        let normal = facets[nearest].normal;
+        let Some((index, support)) = points
             .iter()
             .enumerate()
-            .map(|(i, p)| (i, dot(&nearest.normal, p)))
-            .max_by(|a, b| a.1.total_cmp(&b.1))?;
-        if support - nearest.offset <= converged {
-            let epsilon = nearest.offset;
-            return (epsilon > 0.0).then_some(epsilon);
+            .map(|(i, p)| (i, dot(&normal, p)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            return Expansion::Epsilon(None);
+        };
+        if support - facets[nearest].offset <= converged {
+            // The plane through the facet's own vertices (the combined planes carry rounding).
+            let epsilon = facet(points, facets[nearest].vertices, &interior, tiny)
+                .map_or(facets[nearest].offset, |f| f.offset);
+            return Expansion::Epsilon((epsilon > 0.0).then_some(epsilon));
         }
         let point = points[index];
+        visible.clear();
+        alive.retain(|&f| {
+            let candidate = &mut facets[f];
+            let seen = dot(&candidate.normal, &point) - candidate.offset > visible_eps;
+            if seen {
+                candidate.alive = false;
+                visible.push(f);
+            }
+            !seen
+        });
+        created.clear();
+        for &f in &visible {
+            let old = facets[f];
+            for k in 0..D {
+                let hidden = old.neighbours[k];
+                let Some(&across) = facets.get(hidden) else {
+                    return Expansion::Inconsistent;
+                };
+                if !across.alive {
+                    continue;
+                }
+                // The horizon ridge: `old` without vertex k; the new facet puts the point there.
+                let lambda = dot(&old.normal, &point) - old.offset;
+                let mu = (across.offset - dot(&across.normal, &point)).max(0.0);
+                let mut normal: Wrench =
+                    std::array::from_fn(|i| lambda * across.normal[i] + mu * old.normal[i]);
+                let mut offset = lambda * across.offset + mu * old.offset;
+                let length = dot(&normal, &normal).sqrt();
+                if !(length.is_finite() && length > tiny) {
+                    return Expansion::Inconsistent;
+                }
+                normal = normal.map(|v| v / length);
+                offset /= length;
+                let mut vertices = old.vertices;
+                vertices[k] = index;
+                let mut neighbours = [usize::MAX; D];
+                neighbours[k] = hidden;
+                let new = facets.len();
+                let Some(slot) = across.neighbours.iter().position(|&g| g == f) else {
+                    return Expansion::Inconsistent;
+                };
+                facets[hidden].neighbours[slot] = new;
+                facets.push(LinkedFacet {
+                    vertices,
+                    neighbours,
+                    normal,
+                    offset,
+                    alive: true,
+                });
+                created.push(new);
+            }
+        }
+        // The new facets' other ridges all contain the point: each is shared by two new facets,
+        // matched by their vertex masks in a small open-addressing table.
+        let entries = created.len() * (D - 1);
+        let size = (2 * entries).next_power_of_two().max(16);
         ridges.clear();
-        facets.retain(|f| {
-            let visible = dot(&f.normal, &point) - f.offset > visible_eps;
-            if visible {
-                for skip in 0..D {
-                    let mut ridge = [0; D - 1];
-                    let mut mask = 0u128;
-                    let mut n = 0;
-                    for (k, &v) in f.vertices.iter().enumerate() {
-                        if k != skip {
-                            ridge[n] = v;
-                            mask |= 1u128 << v;
-                            n += 1;
-                        }
+        ridges.resize(size, (0, usize::MAX, 0));
+        let shift = 64 - size.trailing_zeros();
+        let mut matched = 0;
+        for &f in &created {
+            let vertices = facets[f].vertices;
+            let all = vertices.iter().fold(0u128, |m, &v| m | 1u128 << v);
+            for (j, &v) in vertices.iter().enumerate() {
+                if v == index {
+                    continue;
+                }
+                let mask = all & !(1u128 << v);
+                let folded = (mask as u64) ^ ((mask >> 64) as u64);
+                let mut slot = (folded.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> shift) as usize;
+                loop {
+                    let (key, other, other_j) = ridges[slot];
+                    if key == 0 {
+                        ridges[slot] = (mask, f, j);
+                        break;
                     }
-                    ridges.push((mask, ridge));
+                    if key == mask {
+                        if other == usize::MAX || other == f {
+                            return Expansion::Inconsistent;
+                        }
+                        facets[f].neighbours[j] = other;
+                        facets[other].neighbours[other_j] = f;
+                        // A third facet on this ridge would be inconsistent.
+                        ridges[slot].1 = usize::MAX;
+                        matched += 2;
+                        break;
+                    }
+                    slot = (slot + 1) & (size - 1);
                 }
             }
-            !visible
-        });
-        // Ridges seen once bound the visible region (the horizon); ridges seen twice lie inside.
-        ridges.sort_unstable_by_key(|r| r.0);
-        let mut i = 0;
-        while i < ridges.len() {
-            let mut j = i + 1;
-            while j < ridges.len() && ridges[j].0 == ridges[i].0 {
-                j += 1;
-            }
-            if j - i == 1 {
-                let mut vertices = [0; D];
-                vertices[..D - 1].copy_from_slice(&ridges[i].1);
-                vertices[D - 1] = index;
-                facets.push(facet(&points, vertices, &interior, tiny)?);
-            }
-            i = j;
         }
+        if matched != entries {
+            return Expansion::Inconsistent;
+        }
+        alive.extend_from_slice(&created);
     }
 }
 
@@ -699,10 +822,15 @@ pub fn hull_epsilon(points: &[Wrench]) -> Option<f64> {
 /// 128 points, and as the reference in tests.
 fn hull_epsilon_full(points: &[Wrench]) -> Option<f64> {
     let (points, scale) = joggled(points)?;
+    hull_epsilon_full_joggled(&points, scale)
+}
+
+/// [`hull_epsilon_full`] on points already joggled, of scale `scale`.
+fn hull_epsilon_full_joggled(points: &[Wrench], scale: f64) -> Option<f64> {
     let tiny = 1e-12 * scale;
     // Wrenches spanning fewer than 6 dimensions (beyond the joggle) leave some wrench
     // unresisted: no force closure (`initial_simplex` is then `None`).
-    let simplex = initial_simplex(&points, scale)?;
+    let simplex = initial_simplex(points, scale)?;
     let interior: Wrench = std::array::from_fn(|k| {
         simplex.iter().map(|&i| points[i][k]).sum::<f64>() / (D + 1) as f64
     });
@@ -717,7 +845,7 @@ fn hull_epsilon_full(points: &[Wrench]) -> Option<f64> {
             }
         }
         vertices.sort_unstable();
-        facets.push(facet(&points, vertices, &interior, tiny)?);
+        facets.push(facet(points, vertices, &interior, tiny)?);
     }
 
     let mut ridges: Vec<[usize; D - 1]> = Vec::new();
@@ -763,7 +891,7 @@ fn hull_epsilon_full(points: &[Wrench]) -> Option<f64> {
                 vertices[..D - 1].copy_from_slice(&ridge);
                 vertices[D - 1] = index;
                 vertices.sort_unstable();
-                facets.push(facet(&points, vertices, &interior, tiny)?);
+                facets.push(facet(points, vertices, &interior, tiny)?);
             }
             i = j;
         }
