@@ -94,24 +94,37 @@ impl FlatBvh {
         max_t: f32,
         culling: Culling,
     ) -> Option<(usize, f32)> {
-        if self.nodes.is_empty() {
-            return None;
-        }
         let inverse = direction.recip();
+        let start = origin;
         let mut best: Option<(u32, f32)> = None;
         let mut limit = max_t;
-        let mut stack = [0u32; 64];
-        let mut top = 1usize;
+        // Nodes to visit with the ray's entry t into their boxes (each box is tested once, when
+        // its parent is visited; a node is skipped when a hit nearer than its entry was found).
+        let mut stack = [(0u32, 0f32); 64];
+        let mut top = 0usize;
+        if let Some(root) = self.nodes.first()
+            && let Some(entry) = slab(root, start, inverse, limit)
+        {
+            stack[0] = (0, entry);
+            top = 1;
+        }
         while top > 0 {
             top -= 1;
-            let node = self.nodes[stack[top] as usize];
-            let Some(entry) = slab(&node, origin, inverse, limit) else {
+            let (index, entry) = stack[top];
+            // As the slab test's slack: a hit at exactly `limit` may still win by its index.
+            if entry > limit * (1.0 + 4.0 * f32::EPSILON) {
+                continue;
+            }
+            let Some(node) = self.nodes.get(index as usize) else {
                 continue;
             };
-            let _ = entry;
             if node.count > 0 {
-                let start = node.start as usize;
-                for triangle in &self.triangles[start..start + node.count as usize] {
+                let first = node.start as usize;
+                let leaf = self
+                    .triangles
+                    .get(first..first + node.count as usize)
+                    .unwrap_or_default();
+                for triangle in leaf {
                     if let Some(t) = intersect(triangle, origin, direction, culling)
                         && t <= limit
                         && best.is_none_or(|(face, b)| t < b || (t == b && triangle.face < face))
@@ -122,28 +135,38 @@ impl FlatBvh {
                 }
                 continue;
             }
-            let (left, right) = (stack[top] + 1, node.start);
-            let near_left = slab(&self.nodes[left as usize], origin, inverse, limit);
-            let near_right = slab(&self.nodes[right as usize], origin, inverse, limit);
+            let (left, right) = (index + 1, node.start);
+            let near_left = self
+                .nodes
+                .get(left as usize)
+                .and_then(|n| slab(n, start, inverse, limit));
+            let near_right = self
+                .nodes
+                .get(right as usize)
+                .and_then(|n| slab(n, start, inverse, limit));
             // Push the farther first so the nearer is visited first.
             match (near_left, near_right) {
                 (Some(l), Some(r)) => {
-                    let (first, second) = if l <= r { (left, right) } else { (right, left) };
+                    let (first, second) = if l <= r {
+                        ((left, l), (right, r))
+                    } else {
+                        ((right, r), (left, l))
+                    };
                     if top + 2 <= stack.len() {
                         stack[top] = second;
                         stack[top + 1] = first;
                         top += 2;
                     }
                 }
-                (Some(_), None) => {
-                    stack[top] = left;
+                (Some(l), None) if top < stack.len() => {
+                    stack[top] = (left, l);
                     top += 1;
                 }
-                (None, Some(_)) => {
-                    stack[top] = right;
+                (None, Some(r)) if top < stack.len() => {
+                    stack[top] = (right, r);
                     top += 1;
                 }
-                (None, None) => {}
+                _ => {}
             }
         }
         best.map(|(face, t)| (face as usize, t))

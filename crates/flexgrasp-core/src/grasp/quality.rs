@@ -258,8 +258,9 @@ fn pair_epsilon(
                       (wf, uf): ([f64; 2], Wrench),
                       free_bound: bool| {
         let det = we[0] * wf[1] - we[1] * wf[0];
-        let size = (we[0].hypot(we[1])) * (wf[0].hypot(wf[1]));
-        if det.abs() <= 1e-12 * size || det.is_nan() {
+        // |det| ≤ 1e-12 |we| |wf|, squared (no square roots: this runs 88 times a pair).
+        let size2 = (we[0] * we[0] + we[1] * we[1]) * (wf[0] * wf[0] + wf[1] * wf[1]);
+        if det * det <= 1e-24 * size2 || det.is_nan() {
             return;
         }
         let s = (-w0[0] * wf[1] + w0[1] * wf[0]) / det;
