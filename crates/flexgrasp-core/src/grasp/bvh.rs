@@ -2,8 +2,11 @@
 //! search's rays (inward chords, approach checks): nodes in one array in depth-first order (the
 //! left child follows its parent), leaves of at most [`LEAF`] triangles stored contiguously with
 //! precomputed edges, Möller–Trumbore intersection in f32 (as parry3d's), nearer child first.
-//! Several times faster than parry3d's general-purpose ray cast on these queries, and built in
-//! O(n log n) by median splits.
+//! Several times faster than parry3d's general-purpose ray cast on these queries. Built in
+//! O(n log n): nodes of at least [`SAH_MIN_FACES`] faces are split by the binned surface area
+//! heuristic (on the built-in objects the search took about a third less time than with median
+//! splits), smaller ones and any below [`SAH_DEPTH`] levels at the median. The same hits
+//! whatever the tree: the nearest, ties to the smaller face index.
 
 use glam::Vec3;
 
@@ -68,7 +71,7 @@ impl FlatBvh {
             })
             .collect::<Vec<_>>();
         if !order.is_empty() {
-            build(&mut nodes, &mut order, 0, &all, centroids);
+            build(&mut nodes, &mut order, 0, &all, centroids, 0);
         }
         let triangles = order
             .iter()
@@ -221,6 +224,7 @@ fn build(
     offset: usize,
     bounds: &[(Vec3, Vec3)],
     centroids: &[Vec3],
+    depth: usize,
 ) -> usize {
     let (mut min, mut max) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     let (mut cmin, mut cmax) = (min, max);
@@ -242,6 +246,118 @@ fn build(
     if order.len() <= LEAF {
         return index;
     }
+    let middle = if depth < SAH_DEPTH && order.len() >= SAH_MIN_FACES {
+        sah_partition(order, centroids, bounds, cmin, cmax)
+    } else {
+        None
+    };
+    let middle = middle.unwrap_or_else(|| median_partition(order, centroids, cmin, cmax));
+    let (left, right) = order.split_at_mut(middle);
+    build(nodes, left, offset, bounds, centroids, depth + 1);
+    let right_index = build(nodes, right, offset + middle, bounds, centroids, depth + 1);
+    nodes[index].start = right_index as u32;
+    nodes[index].count = 0;
+    index
+}
+
+/// Levels split by the surface area heuristic; deeper ones by the median, so that the depth
+/// stays within the traversal stacks (64) whatever the mesh.
+const SAH_DEPTH: usize = 24;
+
+/// Nodes of fewer faces are split by the median (binning every face on three axes at every
+/// level doubled the build time for little gain near the leaves).
+const SAH_MIN_FACES: usize = 48;
+
+/// Bins per axis of the surface area heuristic.
+const BINS: usize = 16;
+
+/// Half the surface area of a box (0 when empty).
+fn half_area(min: Vec3, max: Vec3) -> f32 {
+    let e = (max - min).max(Vec3::ZERO);
+    e.x * e.y + e.y * e.z + e.z * e.x
+}
+
+/// Splits `order` by the binned surface area heuristic (the split of the centroids' bins, on any
+/// axis, with the least sum of child area times child faces): faces of the lower bins first.
+/// Returns the number of faces on the lower side, or `None` when every face falls in one bin.
+fn sah_partition(
+    order: &mut [u32],
+    centroids: &[Vec3],
+    bounds: &[(Vec3, Vec3)],
+    cmin: Vec3,
+    cmax: Vec3,
+) -> Option<usize> {
+    let extent = cmax - cmin;
+    if !(extent.max_element() > 0.0 && extent.is_finite()) {
+        return None;
+    }
+    // Per axis (a zero extent puts every face in bin 0, never split).
+    let scale = Vec3::select(
+        extent.cmpgt(Vec3::ZERO),
+        Vec3::splat(BINS as f32) / extent,
+        Vec3::ZERO,
+    );
+    let bins_of = |face: u32| -> [usize; 3] {
+        let at = ((centroids[face as usize] - cmin) * scale).max(Vec3::ZERO);
+        at.to_array().map(|v| (v as usize).min(BINS - 1))
+    };
+    let empty = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    let mut counts = [[0usize; BINS]; 3];
+    let mut boxes = [[empty; BINS]; 3];
+    // One pass over the faces for the three axes.
+    for &face in order.iter() {
+        let (lo, hi) = bounds[face as usize];
+        for (axis, bin) in bins_of(face).into_iter().enumerate() {
+            counts[axis][bin] += 1;
+            let b = &mut boxes[axis][bin];
+            *b = (b.0.min(lo), b.1.max(hi));
+        }
+    }
+    let mut best: Option<(f32, usize, usize)> = None;
+    for axis in 0..3 {
+        if extent[axis] <= 0.0 {
+            continue;
+        }
+        let (counts, boxes) = (&counts[axis], &boxes[axis]);
+        // Left sweep: cost of the lower side of each split.
+        let mut lower = [(0.0f32, 0usize); BINS];
+        let (mut grown, mut count) = (empty, 0usize);
+        for split in 1..BINS {
+            grown = (
+                grown.0.min(boxes[split - 1].0),
+                grown.1.max(boxes[split - 1].1),
+            );
+            count += counts[split - 1];
+            lower[split] = (count as f32 * half_area(grown.0, grown.1), count);
+        }
+        let (mut grown, mut count) = (empty, 0usize);
+        for split in (1..BINS).rev() {
+            grown = (grown.0.min(boxes[split].0), grown.1.max(boxes[split].1));
+            count += counts[split];
+            let (lower_cost, below) = lower[split];
+            if count == 0 || below == 0 {
+                continue;
+            }
+            let cost = lower_cost + count as f32 * half_area(grown.0, grown.1);
+            if best.is_none_or(|(c, _, _)| cost < c) {
+                best = Some((cost, axis, split));
+            }
+        }
+    }
+    let (_, axis, split) = best?;
+    // In-place partition: faces of bins below `split` first.
+    let mut middle = 0;
+    for i in 0..order.len() {
+        if bins_of(order[i])[axis] < split {
+            order.swap(i, middle);
+            middle += 1;
+        }
+    }
+    (middle > 0 && middle < order.len()).then_some(middle)
+}
+
+/// Splits `order` at its median along the centroids' longest axis; returns the lower half's size.
+fn median_partition(order: &mut [u32], centroids: &[Vec3], cmin: Vec3, cmax: Vec3) -> usize {
     let extent = cmax - cmin;
     let axis = if extent.x >= extent.y && extent.x >= extent.z {
         0
@@ -256,12 +372,7 @@ fn build(
             .total_cmp(&centroids[b as usize][axis])
             .then(a.cmp(&b))
     });
-    let (left, right) = order.split_at_mut(middle);
-    build(nodes, left, offset, bounds, centroids);
-    let right_index = build(nodes, right, offset + middle, bounds, centroids);
-    nodes[index].start = right_index as u32;
-    nodes[index].count = 0;
-    index
+    middle
 }
 
 /// The entry t of the ray into the node's box within `[0, limit]`, if any.
