@@ -17,6 +17,8 @@ pub mod quality;
 pub mod three_finger;
 pub mod two_finger;
 
+use std::collections::HashMap;
+
 use glam::DVec3;
 use parry3d::shape::TriMesh;
 use thiserror::Error;
@@ -506,11 +508,23 @@ pub(crate) fn rank(
     stats: &mut SearchStats,
 ) -> Vec<GraspCandidate> {
     let limit = options.max_candidates.unwrap_or(usize::MAX);
-    let score = |candidate: &mut GraspCandidate| {
-        let quality = mesh.quality(&contacts_of(candidate), &options.friction);
+    // Congruent triples (a symmetric object's) share one exact score, see [`CongruenceKey`].
+    let mut scores: HashMap<CongruenceKey, Quality> = HashMap::new();
+    let score = |candidate: &mut GraspCandidate, scores: &mut HashMap<CongruenceKey, Quality>| {
+        let contacts = contacts_of(candidate);
+        let key = congruence_key(mesh, &contacts);
+        let cached = key.as_ref().and_then(|k| scores.get(k)).copied();
+        let quality = cached.unwrap_or_else(|| mesh.quality(&contacts, &options.friction));
+        if let (Some(key), None) = (key, cached) {
+            scores.insert(key, quality);
+        }
         candidate.quality = quality.epsilon;
         candidate.force_closure = quality.force_closure;
         quality.force_closure || !options.require_force_closure
+    };
+    // Whether a congruent candidate has been scored already (then scoring costs nothing).
+    let known = |candidate: &GraspCandidate, scores: &HashMap<CongruenceKey, Quality>| {
+        congruence_key(mesh, &contacts_of(candidate)).is_some_and(|k| scores.contains_key(&k))
     };
     let mut out = Vec::new();
     match options.order {
@@ -528,7 +542,7 @@ pub(crate) fn rank(
                 // Pairs are scored at once: their epsilon has a closed form
                 // ([`quality::grasp_quality`]) cheaper than the bounds.
                 if c.contacts.len() == 2 {
-                    if score(c) {
+                    if score(c, &mut scores) {
                         heap.push(Pending {
                             key: c.quality,
                             level: Level::Exact,
@@ -551,7 +565,7 @@ pub(crate) fn rank(
                 let Some(mut top) = heap.pop() else { break };
                 match top.level {
                     Level::Exact => out.push(top.index),
-                    Level::Coarse => {
+                    Level::Coarse if !known(&candidates[top.index], &scores) => {
                         let candidate = &candidates[top.index];
                         top.key = top
                             .key
@@ -559,9 +573,9 @@ pub(crate) fn rank(
                         top.level = Level::Refined;
                         heap.push(top);
                     }
-                    Level::Refined => {
+                    Level::Coarse | Level::Refined => {
                         let candidate = &mut candidates[top.index];
-                        if score(candidate) {
+                        if score(candidate, &mut scores) {
                             top.key = candidate.quality;
                             top.level = Level::Exact;
                             heap.push(top);
@@ -590,7 +604,7 @@ pub(crate) fn rank(
                     break;
                 }
                 scored += 1;
-                if score(&mut candidates[index]) {
+                if score(&mut candidates[index], &mut scores) {
                     out.push(index);
                 } else {
                     stats.not_force_closure += 1;
@@ -604,6 +618,54 @@ pub(crate) fn rank(
     out.into_iter()
         .filter_map(|index| slots.get_mut(index).and_then(Option::take))
         .collect()
+}
+
+/// What determines a triple's primitive wrenches up to a rotation or reflection about the
+/// object's centre: the Gram matrix of the contacts' arms (divided by the characteristic length)
+/// and normals, rounded to [`CONGRUENCE_QUANTUM`], and each contact's cone-frame choice
+/// ([`quality::cone_frame_choice`]). Orthogonal maps carry such wrenches isometrically, so two
+/// triples with one key have the same epsilon but for the hull's joggle (1e-7 of the scale,
+/// below [`BOUND_MARGIN`]) and the rounding (two triples differing by less than the quantum can
+/// share a key, and congruent ones straddling a rounding step merely miss the cache).
+type CongruenceKey = ([i64; 21], [u8; 3]);
+
+/// The rounding step of [`CongruenceKey`] (unit: the Gram entries, of order 1).
+const CONGRUENCE_QUANTUM: f64 = 1e-9;
+
+/// The [`CongruenceKey`] of three contacts (`None` for pairs, more contacts, or non-finite
+/// input).
+fn congruence_key(mesh: &GraspMesh<'_>, contacts: &[Contact]) -> Option<CongruenceKey> {
+    let [a, b, c] = contacts else { return None };
+    let scale = if mesh.radius_m > 0.0 {
+        1.0 / mesh.radius_m
+    } else {
+        1.0
+    };
+    let vectors = [
+        (a.point - mesh.centre) * scale,
+        (b.point - mesh.centre) * scale,
+        (c.point - mesh.centre) * scale,
+        a.outward_normal,
+        b.outward_normal,
+        c.outward_normal,
+    ];
+    let mut gram = [0_i64; 21];
+    let mut k = 0;
+    for i in 0..6 {
+        for j in i..6 {
+            let value = (vectors[i].dot(vectors[j]) / CONGRUENCE_QUANTUM).round();
+            if !(value.is_finite() && value.abs() < 9.0e18) {
+                return None;
+            }
+            gram[k] = value as i64;
+            k += 1;
+        }
+    }
+    let choices: [u8; 3] = std::array::from_fn(|i| {
+        let inward = -contacts[i].outward_normal.normalize_or_zero();
+        quality::cone_frame_choice(contacts, i, inward).map_or(0, |step| step as u8)
+    });
+    Some((gram, choices))
 }
 
 /// The candidate's contacts.

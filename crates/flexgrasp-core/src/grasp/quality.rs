@@ -85,9 +85,9 @@ pub fn primitive_wrenches(
     };
     let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
     let mut out = Vec::with_capacity(contacts.len() * (edges + 2));
-    for contact in contacts {
+    for (i, contact) in contacts.iter().enumerate() {
         let inward = -contact.outward_normal.normalize_or_zero();
-        let (t1, t2) = inward.any_orthonormal_pair();
+        let (t1, t2) = cone_frame(contacts, i, inward);
         let arm = contact.point - centre;
         let mut push = |force: DVec3, extra_torque: DVec3| {
             let torque = (arm.cross(force) + extra_torque) * scale;
@@ -107,6 +107,46 @@ pub fn primitive_wrenches(
         }
     }
     out
+}
+
+/// The tangents `(t1, t2)` of contact `i`'s friction cone (`t2 = inward × t1`).
+///
+/// With three or more contacts the frame is canonical: `t1` is the tangential part of the
+/// direction to the next contact (cyclically), or to the one after when that is nearly along
+/// the normal, so that congruent grasps (the same contacts moved by a rotation or reflection
+/// about the centre) get congruent primitive wrenches and the same epsilon, which lets
+/// [`rank`](super::rank) score a symmetric object's congruent candidates once. Pairs (and a
+/// contact with no usable direction) keep `any_orthonormal_pair`, as [`pair_epsilon`] does.
+/// [`cone_frame_choice`] tells which direction was used.
+fn cone_frame(contacts: &[Contact], i: usize, inward: DVec3) -> (DVec3, DVec3) {
+    match cone_frame_choice(contacts, i, inward) {
+        Some(step) => {
+            let d = contacts[(i + step) % contacts.len()].point - contacts[i].point;
+            let t1 = (d - inward * d.dot(inward)).normalize();
+            (t1, inward.cross(t1))
+        }
+        None => inward.any_orthonormal_pair(),
+    }
+}
+
+/// The smallest tangential fraction of the direction to another contact that defines a
+/// canonical cone frame.
+const CANONICAL_MIN_TANGENTIAL: f64 = 0.05;
+
+/// Which contact (steps ahead, cyclically) defines contact `i`'s cone frame in [`cone_frame`];
+/// `None` for `any_orthonormal_pair`. Part of the key under which [`rank`](super::rank) shares
+/// a score between congruent candidates (the choice compares with a threshold, so congruent
+/// candidates near it could choose differently).
+pub(crate) fn cone_frame_choice(contacts: &[Contact], i: usize, inward: DVec3) -> Option<usize> {
+    if contacts.len() < 3 {
+        return None;
+    }
+    (1..contacts.len()).find(|&step| {
+        let d = contacts[(i + step) % contacts.len()].point - contacts[i].point;
+        let tangential = d - inward * d.dot(inward);
+        let length = tangential.length();
+        length > CANONICAL_MIN_TANGENTIAL * d.length() && length > 0.0 && length.is_finite()
+    })
 }
 
 /// Force closure and epsilon of `contacts` on an object with centre `centre` and characteristic
@@ -1270,6 +1310,44 @@ mod tests {
                 }
                 None => assert!(!inside, "brute force says inside at {best}"),
             }
+        }
+    }
+
+    /// With three contacts the cone frame is canonical, so a grasp moved by a rotation or a
+    /// reflection about the centre keeps its epsilon (up to the hull's joggle), whatever the
+    /// world axes; this is what lets `rank` score congruent candidates once.
+    #[test]
+    fn triple_epsilon_is_invariant_under_rotations_and_reflections() {
+        let triple = [
+            contact([0.03, 0.004, 0.01], [1.0, 0.1, 0.2]),
+            contact([-0.012, 0.028, -0.004], [-0.5, 0.85, -0.1]),
+            contact([-0.016, -0.026, 0.006], [-0.45, -0.9, 0.15]),
+        ];
+        let friction = FrictionModel::default();
+        let reference = grasp_quality(&triple, &friction, DVec3::ZERO, 0.05);
+        assert!(reference.force_closure);
+        let rotation = glam::DQuat::from_axis_angle(DVec3::new(0.3, -0.5, 0.8).normalize(), 1.234);
+        let mirror = |v: DVec3| DVec3::new(v.x, -v.y, v.z);
+        let moved: [[Contact; 3]; 2] = [
+            triple.map(|c| Contact {
+                point: rotation * c.point,
+                outward_normal: rotation * c.outward_normal,
+            }),
+            triple.map(|c| Contact {
+                point: mirror(c.point),
+                outward_normal: mirror(c.outward_normal),
+            }),
+        ];
+        for contacts in moved {
+            let quality = grasp_quality(&contacts, &friction, DVec3::ZERO, 0.05);
+            assert!(quality.force_closure);
+            let difference = (quality.epsilon - reference.epsilon).abs();
+            assert!(
+                difference < 1e-6,
+                "{} vs {}",
+                quality.epsilon,
+                reference.epsilon
+            );
         }
     }
 }
