@@ -508,23 +508,23 @@ pub(crate) fn rank(
     stats: &mut SearchStats,
 ) -> Vec<GraspCandidate> {
     let limit = options.max_candidates.unwrap_or(usize::MAX);
-    // Congruent triples (a symmetric object's) share one exact score, see [`CongruenceKey`].
-    let mut scores: HashMap<CongruenceKey, Quality> = HashMap::new();
-    let score = |candidate: &mut GraspCandidate, scores: &mut HashMap<CongruenceKey, Quality>| {
+    // Congruent triples (a symmetric object's) share one exact score, see [`CongruentScores`].
+    let mut scores = CongruentScores::default();
+    let score = |candidate: &mut GraspCandidate, scores: &mut CongruentScores| {
         let contacts = contacts_of(candidate);
-        let key = congruence_key(mesh, &contacts);
-        let cached = key.as_ref().and_then(|k| scores.get(k)).copied();
+        let shape = TripleShape::of(mesh, &contacts);
+        let cached = shape.as_ref().and_then(|s| scores.get(s));
         let quality = cached.unwrap_or_else(|| mesh.quality(&contacts, &options.friction));
-        if let (Some(key), None) = (key, cached) {
-            scores.insert(key, quality);
+        if let (Some(shape), None) = (&shape, cached) {
+            scores.insert(shape, quality);
         }
         candidate.quality = quality.epsilon;
         candidate.force_closure = quality.force_closure;
         quality.force_closure || !options.require_force_closure
     };
     // Whether a congruent candidate has been scored already (then scoring costs nothing).
-    let known = |candidate: &GraspCandidate, scores: &HashMap<CongruenceKey, Quality>| {
-        congruence_key(mesh, &contacts_of(candidate)).is_some_and(|k| scores.contains_key(&k))
+    let known = |candidate: &GraspCandidate, scores: &CongruentScores| {
+        TripleShape::of(mesh, &contacts_of(candidate)).is_some_and(|s| scores.get(&s).is_some())
     };
     let mut out = Vec::new();
     match options.order {
@@ -622,50 +622,100 @@ pub(crate) fn rank(
 
 /// What determines a triple's primitive wrenches up to a rotation or reflection about the
 /// object's centre: the Gram matrix of the contacts' arms (divided by the characteristic length)
-/// and normals, rounded to [`CONGRUENCE_QUANTUM`], and each contact's cone-frame choice
-/// ([`quality::cone_frame_choice`]). Orthogonal maps carry such wrenches isometrically, so two
-/// triples with one key have the same epsilon but for the hull's joggle (1e-7 of the scale,
-/// below [`BOUND_MARGIN`]) and the rounding (two triples differing by less than the quantum can
-/// share a key, and congruent ones straddling a rounding step merely miss the cache).
-type CongruenceKey = ([i64; 21], [u8; 3]);
+/// and normals, and each contact's cone-frame choice ([`quality::cone_frame_choice`]).
+/// Orthogonal maps carry such wrenches isometrically, so congruent triples have the same
+/// epsilon but for the hull's joggle (1e-7 of the scale).
+struct TripleShape {
+    gram: [f64; 21],
+    choices: [u8; 3],
+}
 
-/// The rounding step of [`CongruenceKey`] (unit: the Gram entries, of order 1).
-const CONGRUENCE_QUANTUM: f64 = 1e-9;
+/// Epsilons of triples already scored, by [`TripleShape`]: a triple within
+/// [`CONGRUENCE_TOLERANCE`] (every Gram entry) of a scored one with the same frame choices gets
+/// its score. Shapes are filed in cells of [`CONGRUENCE_CELL`] (far above the f32 rounding of the
+/// mesh's centroids and normals, ~1e-7, which breaks a symmetric mesh's exact congruence); two
+/// congruent triples in neighbouring cells merely both get scored.
+#[derive(Default)]
+struct CongruentScores {
+    cells: HashMap<Cell, Vec<([f64; 21], Quality)>>,
+}
 
-/// The [`CongruenceKey`] of three contacts (`None` for pairs, more contacts, or non-finite
-/// input).
-fn congruence_key(mesh: &GraspMesh<'_>, contacts: &[Contact]) -> Option<CongruenceKey> {
-    let [a, b, c] = contacts else { return None };
-    let scale = if mesh.radius_m > 0.0 {
-        1.0 / mesh.radius_m
-    } else {
-        1.0
-    };
-    let vectors = [
-        (a.point - mesh.centre) * scale,
-        (b.point - mesh.centre) * scale,
-        (c.point - mesh.centre) * scale,
-        a.outward_normal,
-        b.outward_normal,
-        c.outward_normal,
-    ];
-    let mut gram = [0_i64; 21];
-    let mut k = 0;
-    for i in 0..6 {
-        for j in i..6 {
-            let value = (vectors[i].dot(vectors[j]) / CONGRUENCE_QUANTUM).round();
-            if !(value.is_finite() && value.abs() < 9.0e18) {
-                return None;
+/// A cell of [`CongruentScores`]: the Gram entries in units of [`CONGRUENCE_CELL`] (rounded
+/// down) and the frame choices.
+type Cell = ([i64; 21], [u8; 3]);
+
+/// The largest difference of Gram entries (of order 1) between triples sharing a score: the
+/// epsilons then differ by about as much, below [`BOUND_MARGIN`].
+const CONGRUENCE_TOLERANCE: f64 = 1e-6;
+
+/// The cell size of [`CongruentScores`].
+const CONGRUENCE_CELL: f64 = 1e-4;
+
+impl TripleShape {
+    /// The shape of three contacts (`None` for pairs, more contacts, or non-finite input).
+    fn of(mesh: &GraspMesh<'_>, contacts: &[Contact]) -> Option<TripleShape> {
+        let [a, b, c] = contacts else { return None };
+        let scale = if mesh.radius_m > 0.0 {
+            1.0 / mesh.radius_m
+        } else {
+            1.0
+        };
+        let vectors = [
+            (a.point - mesh.centre) * scale,
+            (b.point - mesh.centre) * scale,
+            (c.point - mesh.centre) * scale,
+            a.outward_normal,
+            b.outward_normal,
+            c.outward_normal,
+        ];
+        let mut gram = [0.0; 21];
+        let mut k = 0;
+        for (i, u) in vectors.iter().enumerate() {
+            for v in &vectors[i..] {
+                let value = u.dot(*v);
+                if !(value.is_finite() && value.abs() < 1e12) {
+                    return None;
+                }
+                gram[k] = value;
+                k += 1;
             }
-            gram[k] = value as i64;
-            k += 1;
         }
+        let choices: [u8; 3] = std::array::from_fn(|i| {
+            let inward = -contacts[i].outward_normal.normalize_or_zero();
+            quality::cone_frame_choice(contacts, i, inward).map_or(0, |step| step as u8)
+        });
+        Some(TripleShape { gram, choices })
     }
-    let choices: [u8; 3] = std::array::from_fn(|i| {
-        let inward = -contacts[i].outward_normal.normalize_or_zero();
-        quality::cone_frame_choice(contacts, i, inward).map_or(0, |step| step as u8)
-    });
-    Some((gram, choices))
+
+    fn cell(&self) -> Cell {
+        // Finite and below 1e12 (`of`): the cast is exact.
+        (
+            self.gram.map(|v| (v / CONGRUENCE_CELL).floor() as i64),
+            self.choices,
+        )
+    }
+}
+
+impl CongruentScores {
+    /// The score of a triple congruent to `shape`, if one was scored.
+    fn get(&self, shape: &TripleShape) -> Option<Quality> {
+        self.cells
+            .get(&shape.cell())?
+            .iter()
+            .find_map(|(gram, quality)| {
+                gram.iter()
+                    .zip(&shape.gram)
+                    .all(|(a, b)| (a - b).abs() <= CONGRUENCE_TOLERANCE)
+                    .then_some(*quality)
+            })
+    }
+
+    fn insert(&mut self, shape: &TripleShape, quality: Quality) {
+        self.cells
+            .entry(shape.cell())
+            .or_default()
+            .push((shape.gram, quality));
+    }
 }
 
 /// The candidate's contacts.

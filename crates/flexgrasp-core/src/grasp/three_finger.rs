@@ -337,6 +337,7 @@ pub fn search(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grasp::Contact;
     use crate::shapes::BuiltinObject;
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
@@ -362,6 +363,40 @@ mod tests {
                 for p in &c.contacts {
                     assert!((p - centre).dot(axis).abs() < 1e-4, "coplanar");
                 }
+            }
+        }
+    }
+
+    /// `rank` shares one score between congruent triples: every returned quality must still be
+    /// the candidate's own epsilon (to the hull's joggle), in order, on symmetric objects.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn shared_scores_are_each_candidates_own_epsilon() {
+        let gripper = Gripper::builtin("three_finger_parallel").expect("built-in");
+        let options = GraspOptions {
+            max_candidates: None,
+            ..GraspOptions::three_finger()
+        };
+        for object in [BuiltinObject::Cylinder, BuiltinObject::Sphere] {
+            let triangles = object.mesh();
+            let mesh = GraspMesh::new(&triangles).expect("mesh");
+            let found = candidates(&mesh, &gripper, 0, &options).expect("found");
+            let mut previous = f64::INFINITY;
+            for c in &found.candidates {
+                let contacts: Vec<Contact> = c
+                    .contacts
+                    .iter()
+                    .zip(&c.normals)
+                    .map(|(&point, &outward_normal)| Contact {
+                        point,
+                        outward_normal,
+                    })
+                    .collect();
+                let own = mesh.quality(&contacts, &options.friction);
+                assert!(own.force_closure, "{object:?}");
+                assert!((own.epsilon - c.quality).abs() < 1e-5, "{object:?}");
+                assert!(c.quality <= previous + 1e-5, "{object:?}: order");
+                previous = c.quality;
             }
         }
     }
