@@ -508,9 +508,9 @@ pub(crate) fn rank(
     stats: &mut SearchStats,
 ) -> Vec<GraspCandidate> {
     let limit = options.max_candidates.unwrap_or(usize::MAX);
-    // Congruent triples (a symmetric object's) share one exact score, see [`CongruentScores`].
-    let mut scores = CongruentScores::default();
-    let score = |candidate: &mut GraspCandidate, scores: &mut CongruentScores| {
+    // Congruent triples (a symmetric object's) share one exact score, see [`Congruent`].
+    let mut scores: Congruent<Quality> = Congruent::default();
+    let score = |candidate: &mut GraspCandidate, scores: &mut Congruent<Quality>| {
         let contacts = contacts_of(candidate);
         let shape = TripleShape::of(mesh, &contacts);
         let cached = shape.as_ref().and_then(|s| scores.get(s));
@@ -523,9 +523,27 @@ pub(crate) fn rank(
         quality.force_closure || !options.require_force_closure
     };
     // Whether a congruent candidate has been scored already (then scoring costs nothing).
-    let known = |candidate: &GraspCandidate, scores: &CongruentScores| {
+    let known = |candidate: &GraspCandidate, scores: &Congruent<Quality>| {
         TripleShape::of(mesh, &contacts_of(candidate)).is_some_and(|s| scores.get(&s).is_some())
     };
+    // So do their bounds: a congruent triple's bound, with one more margin for the difference
+    // the tolerance allows, bounds this one's epsilon too.
+    let mut coarse_bounds: Congruent<f64> = Congruent::default();
+    let mut refined_bounds: Congruent<f64> = Congruent::default();
+    let bound =
+        |candidate: &GraspCandidate,
+         cache: &mut Congruent<f64>,
+         compute: fn(&GraspMesh<'_>, &GraspCandidate, &FrictionModel) -> f64| {
+            let shape = TripleShape::of(mesh, &contacts_of(candidate));
+            if let Some(known) = shape.as_ref().and_then(|s| cache.get(s)) {
+                return known + BOUND_MARGIN;
+            }
+            let value = compute(mesh, candidate, &options.friction) + BOUND_MARGIN;
+            if let Some(shape) = &shape {
+                cache.insert(shape, value);
+            }
+            value
+        };
     let mut out = Vec::new();
     match options.order {
         CandidateOrder::Quality => {
@@ -555,7 +573,7 @@ pub(crate) fn rank(
                     continue;
                 }
                 heap.push(Pending {
-                    key: coarse_bound(mesh, c, &options.friction) + BOUND_MARGIN,
+                    key: bound(c, &mut coarse_bounds, coarse_bound),
                     level: Level::Coarse,
                     index,
                     faces: c.faces.clone(),
@@ -569,7 +587,7 @@ pub(crate) fn rank(
                         let candidate = &candidates[top.index];
                         top.key = top
                             .key
-                            .min(refined_bound(mesh, candidate, &options.friction) + BOUND_MARGIN);
+                            .min(bound(candidate, &mut refined_bounds, refined_bound));
                         top.level = Level::Refined;
                         heap.push(top);
                     }
@@ -635,12 +653,19 @@ struct TripleShape {
 /// its score. Shapes are filed in cells of [`CONGRUENCE_CELL`] (far above the f32 rounding of the
 /// mesh's centroids and normals, ~1e-7, which breaks a symmetric mesh's exact congruence); two
 /// congruent triples in neighbouring cells merely both get scored.
-#[derive(Default)]
-struct CongruentScores {
-    cells: HashMap<Cell, Vec<([f64; 21], Quality)>>,
+struct Congruent<T> {
+    cells: HashMap<Cell, Vec<([f64; 21], T)>>,
 }
 
-/// A cell of [`CongruentScores`]: the Gram entries in units of [`CONGRUENCE_CELL`] (rounded
+impl<T> Default for Congruent<T> {
+    fn default() -> Self {
+        Self {
+            cells: HashMap::new(),
+        }
+    }
+}
+
+/// A cell of [`Congruent`]: the Gram entries in units of [`CONGRUENCE_CELL`] (rounded
 /// down) and the frame choices.
 type Cell = ([i64; 21], [u8; 3]);
 
@@ -648,7 +673,7 @@ type Cell = ([i64; 21], [u8; 3]);
 /// epsilons then differ by about as much, below [`BOUND_MARGIN`].
 const CONGRUENCE_TOLERANCE: f64 = 1e-6;
 
-/// The cell size of [`CongruentScores`].
+/// The cell size of [`Congruent`].
 const CONGRUENCE_CELL: f64 = 1e-4;
 
 impl TripleShape {
@@ -696,25 +721,25 @@ impl TripleShape {
     }
 }
 
-impl CongruentScores {
-    /// The score of a triple congruent to `shape`, if one was scored.
-    fn get(&self, shape: &TripleShape) -> Option<Quality> {
+impl<T: Copy> Congruent<T> {
+    /// The value of a triple congruent to `shape`, if one was stored.
+    fn get(&self, shape: &TripleShape) -> Option<T> {
         self.cells
             .get(&shape.cell())?
             .iter()
-            .find_map(|(gram, quality)| {
+            .find_map(|(gram, value)| {
                 gram.iter()
                     .zip(&shape.gram)
                     .all(|(a, b)| (a - b).abs() <= CONGRUENCE_TOLERANCE)
-                    .then_some(*quality)
+                    .then_some(*value)
             })
     }
 
-    fn insert(&mut self, shape: &TripleShape, quality: Quality) {
+    fn insert(&mut self, shape: &TripleShape, value: T) {
         self.cells
             .entry(shape.cell())
             .or_default()
-            .push((shape.gram, quality));
+            .push((shape.gram, value));
     }
 }
 
