@@ -2,8 +2,11 @@
 //! search's rays (inward chords, approach checks): nodes in one array in depth-first order (the
 //! left child follows its parent), leaves of at most [`LEAF`] triangles stored contiguously with
 //! precomputed edges, Möller–Trumbore intersection in f32 (as parry3d's), nearer child first.
-//! Several times faster than parry3d's general-purpose ray cast on these queries, and built in
-//! O(n log n) by median splits.
+//! Several times faster than parry3d's general-purpose ray cast on these queries. Built in
+//! O(n log n): nodes of at least [`SAH_MIN_FACES`] faces are split by the binned surface area
+//! heuristic (on the built-in objects the search took about a third less time than with median
+//! splits), smaller ones and any below [`SAH_DEPTH`] levels at the median. The same hits
+//! whatever the tree: the nearest, ties to the smaller face index.
 
 use glam::Vec3;
 
@@ -49,10 +52,15 @@ pub(crate) struct FlatBvh {
 impl FlatBvh {
     /// Builds the hierarchy of `mesh`'s faces.
     pub(crate) fn new(mesh: &TriangleMesh) -> Self {
+        Self::over_faces(mesh, (0..mesh.face_count() as u32).collect())
+    }
+
+    /// Builds the hierarchy of some of `mesh`'s faces (face indices stay `mesh`'s).
+    pub(crate) fn over_faces(mesh: &TriangleMesh, mut order: Vec<u32>) -> Self {
         let faces = mesh.face_count();
-        let mut order: Vec<u32> = (0..faces as u32).collect();
+        order.retain(|&face| (face as usize) < faces);
         let centroids = mesh.centroids();
-        let mut nodes = Vec::with_capacity(2 * faces / LEAF + 1);
+        let mut nodes = Vec::with_capacity(2 * order.len() / LEAF + 1);
         let all = mesh
             .triangles()
             .iter()
@@ -62,7 +70,9 @@ impl FlatBvh {
                 (a.min(b).min(c), a.max(b).max(c))
             })
             .collect::<Vec<_>>();
-        build(&mut nodes, &mut order, 0, &all, centroids);
+        if !order.is_empty() {
+            build(&mut nodes, &mut order, 0, &all, centroids, 0);
+        }
         let triangles = order
             .iter()
             .map(|&face| {
@@ -87,24 +97,37 @@ impl FlatBvh {
         max_t: f32,
         culling: Culling,
     ) -> Option<(usize, f32)> {
-        if self.nodes.is_empty() {
-            return None;
-        }
         let inverse = direction.recip();
+        let start = origin;
         let mut best: Option<(u32, f32)> = None;
         let mut limit = max_t;
-        let mut stack = [0u32; 64];
-        let mut top = 1usize;
+        // Nodes to visit with the ray's entry t into their boxes (each box is tested once, when
+        // its parent is visited; a node is skipped when a hit nearer than its entry was found).
+        let mut stack = [(0u32, 0f32); 64];
+        let mut top = 0usize;
+        if let Some(root) = self.nodes.first()
+            && let Some(entry) = slab(root, start, inverse, limit)
+        {
+            stack[0] = (0, entry);
+            top = 1;
+        }
         while top > 0 {
             top -= 1;
-            let node = self.nodes[stack[top] as usize];
-            let Some(entry) = slab(&node, origin, inverse, limit) else {
+            let (index, entry) = stack[top];
+            // As the slab test's slack: a hit at exactly `limit` may still win by its index.
+            if entry > limit * (1.0 + 4.0 * f32::EPSILON) {
+                continue;
+            }
+            let Some(node) = self.nodes.get(index as usize) else {
                 continue;
             };
-            let _ = entry;
             if node.count > 0 {
-                let start = node.start as usize;
-                for triangle in &self.triangles[start..start + node.count as usize] {
+                let first = node.start as usize;
+                let leaf = self
+                    .triangles
+                    .get(first..first + node.count as usize)
+                    .unwrap_or_default();
+                for triangle in leaf {
                     if let Some(t) = intersect(triangle, origin, direction, culling)
                         && t <= limit
                         && best.is_none_or(|(face, b)| t < b || (t == b && triangle.face < face))
@@ -115,31 +138,82 @@ impl FlatBvh {
                 }
                 continue;
             }
-            let (left, right) = (stack[top] + 1, node.start);
-            let near_left = slab(&self.nodes[left as usize], origin, inverse, limit);
-            let near_right = slab(&self.nodes[right as usize], origin, inverse, limit);
+            let (left, right) = (index + 1, node.start);
+            let near_left = self
+                .nodes
+                .get(left as usize)
+                .and_then(|n| slab(n, start, inverse, limit));
+            let near_right = self
+                .nodes
+                .get(right as usize)
+                .and_then(|n| slab(n, start, inverse, limit));
             // Push the farther first so the nearer is visited first.
             match (near_left, near_right) {
                 (Some(l), Some(r)) => {
-                    let (first, second) = if l <= r { (left, right) } else { (right, left) };
+                    let (first, second) = if l <= r {
+                        ((left, l), (right, r))
+                    } else {
+                        ((right, r), (left, l))
+                    };
                     if top + 2 <= stack.len() {
                         stack[top] = second;
                         stack[top + 1] = first;
                         top += 2;
                     }
                 }
-                (Some(_), None) => {
-                    stack[top] = left;
+                (Some(l), None) if top < stack.len() => {
+                    stack[top] = (left, l);
                     top += 1;
                 }
-                (None, Some(_)) => {
-                    stack[top] = right;
+                (None, Some(r)) if top < stack.len() => {
+                    stack[top] = (right, r);
                     top += 1;
                 }
-                (None, None) => {}
+                _ => {}
             }
         }
         best.map(|(face, t)| (face as usize, t))
+    }
+}
+
+impl FlatBvh {
+    /// Whether `test` holds for a face in a leaf whose box overlaps the box `min`–`max` (every
+    /// face overlapping that box is among them; faces are tested in the hierarchy's order,
+    /// stopping at the first `true`).
+    pub(crate) fn any_overlapping(
+        &self,
+        min: Vec3,
+        max: Vec3,
+        mut test: impl FnMut(usize) -> bool,
+    ) -> bool {
+        let overlaps = |lo: Vec3, hi: Vec3| lo.cmple(max).all() && hi.cmpge(min).all();
+        let mut stack = [0u32; 64];
+        let mut top = usize::from(!self.nodes.is_empty());
+        while top > 0 {
+            top -= 1;
+            let index = stack[top];
+            let Some(node) = self.nodes.get(index as usize) else {
+                continue;
+            };
+            if !overlaps(node.min, node.max) {
+                continue;
+            }
+            if node.count > 0 {
+                let start = node.start as usize;
+                let end = start + node.count as usize;
+                let leaf = self.triangles.get(start..end).unwrap_or_default();
+                if leaf.iter().any(|triangle| test(triangle.face as usize)) {
+                    return true;
+                }
+                continue;
+            }
+            if top + 2 <= stack.len() {
+                stack[top] = node.start;
+                stack[top + 1] = index + 1;
+                top += 2;
+            }
+        }
+        false
     }
 }
 
@@ -150,6 +224,7 @@ fn build(
     offset: usize,
     bounds: &[(Vec3, Vec3)],
     centroids: &[Vec3],
+    depth: usize,
 ) -> usize {
     let (mut min, mut max) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     let (mut cmin, mut cmax) = (min, max);
@@ -171,6 +246,118 @@ fn build(
     if order.len() <= LEAF {
         return index;
     }
+    let middle = if depth < SAH_DEPTH && order.len() >= SAH_MIN_FACES {
+        sah_partition(order, centroids, bounds, cmin, cmax)
+    } else {
+        None
+    };
+    let middle = middle.unwrap_or_else(|| median_partition(order, centroids, cmin, cmax));
+    let (left, right) = order.split_at_mut(middle);
+    build(nodes, left, offset, bounds, centroids, depth + 1);
+    let right_index = build(nodes, right, offset + middle, bounds, centroids, depth + 1);
+    nodes[index].start = right_index as u32;
+    nodes[index].count = 0;
+    index
+}
+
+/// Levels split by the surface area heuristic; deeper ones by the median, so that the depth
+/// stays within the traversal stacks (64) whatever the mesh.
+const SAH_DEPTH: usize = 24;
+
+/// Nodes of fewer faces are split by the median (binning every face on three axes at every
+/// level doubled the build time for little gain near the leaves).
+const SAH_MIN_FACES: usize = 48;
+
+/// Bins per axis of the surface area heuristic.
+const BINS: usize = 16;
+
+/// Half the surface area of a box (0 when empty).
+fn half_area(min: Vec3, max: Vec3) -> f32 {
+    let e = (max - min).max(Vec3::ZERO);
+    e.x * e.y + e.y * e.z + e.z * e.x
+}
+
+/// Splits `order` by the binned surface area heuristic (the split of the centroids' bins, on any
+/// axis, with the least sum of child area times child faces): faces of the lower bins first.
+/// Returns the number of faces on the lower side, or `None` when every face falls in one bin.
+fn sah_partition(
+    order: &mut [u32],
+    centroids: &[Vec3],
+    bounds: &[(Vec3, Vec3)],
+    cmin: Vec3,
+    cmax: Vec3,
+) -> Option<usize> {
+    let extent = cmax - cmin;
+    if !(extent.max_element() > 0.0 && extent.is_finite()) {
+        return None;
+    }
+    // Per axis (a zero extent puts every face in bin 0, never split).
+    let scale = Vec3::select(
+        extent.cmpgt(Vec3::ZERO),
+        Vec3::splat(BINS as f32) / extent,
+        Vec3::ZERO,
+    );
+    let bins_of = |face: u32| -> [usize; 3] {
+        let at = ((centroids[face as usize] - cmin) * scale).max(Vec3::ZERO);
+        at.to_array().map(|v| (v as usize).min(BINS - 1))
+    };
+    let empty = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    let mut counts = [[0usize; BINS]; 3];
+    let mut boxes = [[empty; BINS]; 3];
+    // One pass over the faces for the three axes.
+    for &face in order.iter() {
+        let (lo, hi) = bounds[face as usize];
+        for (axis, bin) in bins_of(face).into_iter().enumerate() {
+            counts[axis][bin] += 1;
+            let b = &mut boxes[axis][bin];
+            *b = (b.0.min(lo), b.1.max(hi));
+        }
+    }
+    let mut best: Option<(f32, usize, usize)> = None;
+    for axis in 0..3 {
+        if extent[axis] <= 0.0 {
+            continue;
+        }
+        let (counts, boxes) = (&counts[axis], &boxes[axis]);
+        // Left sweep: cost of the lower side of each split.
+        let mut lower = [(0.0f32, 0usize); BINS];
+        let (mut grown, mut count) = (empty, 0usize);
+        for split in 1..BINS {
+            grown = (
+                grown.0.min(boxes[split - 1].0),
+                grown.1.max(boxes[split - 1].1),
+            );
+            count += counts[split - 1];
+            lower[split] = (count as f32 * half_area(grown.0, grown.1), count);
+        }
+        let (mut grown, mut count) = (empty, 0usize);
+        for split in (1..BINS).rev() {
+            grown = (grown.0.min(boxes[split].0), grown.1.max(boxes[split].1));
+            count += counts[split];
+            let (lower_cost, below) = lower[split];
+            if count == 0 || below == 0 {
+                continue;
+            }
+            let cost = lower_cost + count as f32 * half_area(grown.0, grown.1);
+            if best.is_none_or(|(c, _, _)| cost < c) {
+                best = Some((cost, axis, split));
+            }
+        }
+    }
+    let (_, axis, split) = best?;
+    // In-place partition: faces of bins below `split` first.
+    let mut middle = 0;
+    for i in 0..order.len() {
+        if bins_of(order[i])[axis] < split {
+            order.swap(i, middle);
+            middle += 1;
+        }
+    }
+    (middle > 0 && middle < order.len()).then_some(middle)
+}
+
+/// Splits `order` at its median along the centroids' longest axis; returns the lower half's size.
+fn median_partition(order: &mut [u32], centroids: &[Vec3], cmin: Vec3, cmax: Vec3) -> usize {
     let extent = cmax - cmin;
     let axis = if extent.x >= extent.y && extent.x >= extent.z {
         0
@@ -185,12 +372,7 @@ fn build(
             .total_cmp(&centroids[b as usize][axis])
             .then(a.cmp(&b))
     });
-    let (left, right) = order.split_at_mut(middle);
-    build(nodes, left, offset, bounds, centroids);
-    let right_index = build(nodes, right, offset + middle, bounds, centroids);
-    nodes[index].start = right_index as u32;
-    nodes[index].count = 0;
-    index
+    middle
 }
 
 /// The entry t of the ray into the node's box within `[0, limit]`, if any.

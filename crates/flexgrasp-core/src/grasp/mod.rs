@@ -17,6 +17,8 @@ pub mod quality;
 pub mod three_finger;
 pub mod two_finger;
 
+use std::collections::HashMap;
+
 use glam::DVec3;
 use parry3d::shape::TriMesh;
 use thiserror::Error;
@@ -276,8 +278,12 @@ pub enum GraspError {
 #[derive(Clone)]
 pub struct GraspMesh<'a> {
     mesh: &'a TriangleMesh,
-    trimesh: TriMesh,
+    /// The parry3d mesh, built on first use ([`GraspMesh::trimesh`]): the search itself does not
+    /// need it (its BVH build was most of the time of a 100k-face search).
+    trimesh: std::sync::OnceLock<TriMesh>,
     bvh: bvh::FlatBvh,
+    /// The forbidden faces alone, for the pad check (`None` when there are none).
+    forbidden_bvh: Option<bvh::FlatBvh>,
     centre: DVec3,
     radius_m: f64,
     /// Whether any face is forbidden (the pad check is skipped otherwise; counting them per
@@ -301,8 +307,9 @@ impl<'a> GraspMesh<'a> {
         if mesh.face_count() == 0 {
             return Err(GraspError::BadMesh("no faces".into()));
         }
-        let trimesh = TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec())
-            .map_err(|error| GraspError::BadMesh(error.to_string()))?;
+        let forbidden: Vec<u32> = (0..mesh.face_count() as u32)
+            .filter(|&face| mesh.forbidden().get(face as usize).copied().unwrap_or(true))
+            .collect();
         let centre = object_centre(mesh);
         let radius_m = mesh
             .positions()
@@ -311,11 +318,13 @@ impl<'a> GraspMesh<'a> {
             .fold(0.0, f64::max);
         Ok(Self {
             mesh,
-            trimesh,
+            trimesh: std::sync::OnceLock::new(),
             bvh: bvh::FlatBvh::new(mesh),
+            any_forbidden: !forbidden.is_empty(),
+            forbidden_bvh: (!forbidden.is_empty())
+                .then(|| bvh::FlatBvh::over_faces(mesh, forbidden)),
             centre,
             radius_m,
-            any_forbidden: mesh.forbidden().iter().any(|&f| f),
         })
     }
 
@@ -336,9 +345,24 @@ impl<'a> GraspMesh<'a> {
         self.radius_m
     }
 
-    /// The parry3d mesh (with its BVH) of the object.
+    /// The parry3d mesh (with its BVH) of the object, built on the first call.
     pub fn trimesh(&self) -> &TriMesh {
-        &self.trimesh
+        self.trimesh.get_or_init(|| {
+            match TriMesh::new(
+                self.mesh.positions().to_vec(),
+                self.mesh.triangles().to_vec(),
+            ) {
+                Ok(trimesh) => trimesh,
+                // `TriMesh::new` without flags fails only on an empty index buffer, which
+                // `GraspMesh::new` rejects.
+                Err(error) => unreachable!("GraspMesh has faces: {error}"),
+            }
+        })
+    }
+
+    /// The hierarchy of the forbidden faces (`None` when there are none).
+    pub(crate) fn forbidden_bvh(&self) -> Option<&bvh::FlatBvh> {
+        self.forbidden_bvh.as_ref()
     }
 
     /// The flat BVH the search's rays use.
@@ -484,12 +508,42 @@ pub(crate) fn rank(
     stats: &mut SearchStats,
 ) -> Vec<GraspCandidate> {
     let limit = options.max_candidates.unwrap_or(usize::MAX);
-    let score = |candidate: &mut GraspCandidate| {
-        let quality = mesh.quality(&contacts_of(candidate), &options.friction);
+    // Congruent triples (a symmetric object's) share one exact score, see [`Congruent`].
+    let mut scores: Congruent<Quality> = Congruent::default();
+    let score = |candidate: &mut GraspCandidate, scores: &mut Congruent<Quality>| {
+        let contacts = contacts_of(candidate);
+        let shape = TripleShape::of(mesh, &contacts);
+        let cached = shape.as_ref().and_then(|s| scores.get(s));
+        let quality = cached.unwrap_or_else(|| mesh.quality(&contacts, &options.friction));
+        if let (Some(shape), None) = (&shape, cached) {
+            scores.insert(shape, quality);
+        }
         candidate.quality = quality.epsilon;
         candidate.force_closure = quality.force_closure;
         quality.force_closure || !options.require_force_closure
     };
+    // Whether a congruent candidate has been scored already (then scoring costs nothing).
+    let known = |candidate: &GraspCandidate, scores: &Congruent<Quality>| {
+        TripleShape::of(mesh, &contacts_of(candidate)).is_some_and(|s| scores.get(&s).is_some())
+    };
+    // So do their bounds: a congruent triple's bound, with one more margin for the difference
+    // the tolerance allows, bounds this one's epsilon too.
+    let mut coarse_bounds: Congruent<f64> = Congruent::default();
+    let mut refined_bounds: Congruent<f64> = Congruent::default();
+    let bound =
+        |candidate: &GraspCandidate,
+         cache: &mut Congruent<f64>,
+         compute: fn(&GraspMesh<'_>, &GraspCandidate, &FrictionModel) -> f64| {
+            let shape = TripleShape::of(mesh, &contacts_of(candidate));
+            if let Some(known) = shape.as_ref().and_then(|s| cache.get(s)) {
+                return known + BOUND_MARGIN;
+            }
+            let value = compute(mesh, candidate, &options.friction) + BOUND_MARGIN;
+            if let Some(shape) = &shape {
+                cache.insert(shape, value);
+            }
+            value
+        };
     let mut out = Vec::new();
     match options.order {
         CandidateOrder::Quality => {
@@ -506,7 +560,7 @@ pub(crate) fn rank(
                 // Pairs are scored at once: their epsilon has a closed form
                 // ([`quality::grasp_quality`]) cheaper than the bounds.
                 if c.contacts.len() == 2 {
-                    if score(c) {
+                    if score(c, &mut scores) {
                         heap.push(Pending {
                             key: c.quality,
                             level: Level::Exact,
@@ -519,7 +573,7 @@ pub(crate) fn rank(
                     continue;
                 }
                 heap.push(Pending {
-                    key: coarse_bound(mesh, c, &options.friction) + BOUND_MARGIN,
+                    key: bound(c, &mut coarse_bounds, coarse_bound),
                     level: Level::Coarse,
                     index,
                     faces: c.faces.clone(),
@@ -529,17 +583,17 @@ pub(crate) fn rank(
                 let Some(mut top) = heap.pop() else { break };
                 match top.level {
                     Level::Exact => out.push(top.index),
-                    Level::Coarse => {
+                    Level::Coarse if !known(&candidates[top.index], &scores) => {
                         let candidate = &candidates[top.index];
                         top.key = top
                             .key
-                            .min(refined_bound(mesh, candidate, &options.friction) + BOUND_MARGIN);
+                            .min(bound(candidate, &mut refined_bounds, refined_bound));
                         top.level = Level::Refined;
                         heap.push(top);
                     }
-                    Level::Refined => {
+                    Level::Coarse | Level::Refined => {
                         let candidate = &mut candidates[top.index];
-                        if score(candidate) {
+                        if score(candidate, &mut scores) {
                             top.key = candidate.quality;
                             top.level = Level::Exact;
                             heap.push(top);
@@ -568,7 +622,7 @@ pub(crate) fn rank(
                     break;
                 }
                 scored += 1;
-                if score(&mut candidates[index]) {
+                if score(&mut candidates[index], &mut scores) {
                     out.push(index);
                 } else {
                     stats.not_force_closure += 1;
@@ -582,6 +636,111 @@ pub(crate) fn rank(
     out.into_iter()
         .filter_map(|index| slots.get_mut(index).and_then(Option::take))
         .collect()
+}
+
+/// What determines a triple's primitive wrenches up to a rotation or reflection about the
+/// object's centre: the Gram matrix of the contacts' arms (divided by the characteristic length)
+/// and normals, and each contact's cone-frame choice ([`quality::cone_frame_choice`]).
+/// Orthogonal maps carry such wrenches isometrically, so congruent triples have the same
+/// epsilon but for the hull's joggle (1e-7 of the scale).
+struct TripleShape {
+    gram: [f64; 21],
+    choices: [u8; 3],
+}
+
+/// Epsilons of triples already scored, by [`TripleShape`]: a triple within
+/// [`CONGRUENCE_TOLERANCE`] (every Gram entry) of a scored one with the same frame choices gets
+/// its score. Shapes are filed in cells of [`CONGRUENCE_CELL`] (far above the f32 rounding of the
+/// mesh's centroids and normals, ~1e-7, which breaks a symmetric mesh's exact congruence); two
+/// congruent triples in neighbouring cells merely both get scored.
+struct Congruent<T> {
+    cells: HashMap<Cell, Vec<([f64; 21], T)>>,
+}
+
+impl<T> Default for Congruent<T> {
+    fn default() -> Self {
+        Self {
+            cells: HashMap::new(),
+        }
+    }
+}
+
+/// A cell of [`Congruent`]: the Gram entries in units of [`CONGRUENCE_CELL`] (rounded
+/// down) and the frame choices.
+type Cell = ([i64; 21], [u8; 3]);
+
+/// The largest difference of Gram entries (of order 1) between triples sharing a score: the
+/// epsilons then differ by about as much, below [`BOUND_MARGIN`].
+const CONGRUENCE_TOLERANCE: f64 = 1e-6;
+
+/// The cell size of [`Congruent`].
+const CONGRUENCE_CELL: f64 = 1e-4;
+
+impl TripleShape {
+    /// The shape of three contacts (`None` for pairs, more contacts, or non-finite input).
+    fn of(mesh: &GraspMesh<'_>, contacts: &[Contact]) -> Option<TripleShape> {
+        let [a, b, c] = contacts else { return None };
+        let scale = if mesh.radius_m > 0.0 {
+            1.0 / mesh.radius_m
+        } else {
+            1.0
+        };
+        let vectors = [
+            (a.point - mesh.centre) * scale,
+            (b.point - mesh.centre) * scale,
+            (c.point - mesh.centre) * scale,
+            a.outward_normal,
+            b.outward_normal,
+            c.outward_normal,
+        ];
+        let mut gram = [0.0; 21];
+        let mut k = 0;
+        for (i, u) in vectors.iter().enumerate() {
+            for v in &vectors[i..] {
+                let value = u.dot(*v);
+                if !(value.is_finite() && value.abs() < 1e12) {
+                    return None;
+                }
+                gram[k] = value;
+                k += 1;
+            }
+        }
+        let choices: [u8; 3] = std::array::from_fn(|i| {
+            let inward = -contacts[i].outward_normal.normalize_or_zero();
+            quality::cone_frame_choice(contacts, i, inward).map_or(0, |step| step as u8)
+        });
+        Some(TripleShape { gram, choices })
+    }
+
+    fn cell(&self) -> Cell {
+        // Finite and below 1e12 (`of`): the cast is exact.
+        (
+            self.gram.map(|v| (v / CONGRUENCE_CELL).floor() as i64),
+            self.choices,
+        )
+    }
+}
+
+impl<T: Copy> Congruent<T> {
+    /// The value of a triple congruent to `shape`, if one was stored.
+    fn get(&self, shape: &TripleShape) -> Option<T> {
+        self.cells
+            .get(&shape.cell())?
+            .iter()
+            .find_map(|(gram, value)| {
+                gram.iter()
+                    .zip(&shape.gram)
+                    .all(|(a, b)| (a - b).abs() <= CONGRUENCE_TOLERANCE)
+                    .then_some(*value)
+            })
+    }
+
+    fn insert(&mut self, shape: &TripleShape, value: T) {
+        self.cells
+            .entry(shape.cell())
+            .or_default()
+            .push((shape.gram, value));
+    }
 }
 
 /// The candidate's contacts.
