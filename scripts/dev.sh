@@ -211,6 +211,8 @@ wasm_pack_test() {
 }
 
 e2e() {
+  # perf.test.mjs compares the page's plans with the release CLI's for the same request.
+  cargo build --release -p flexgrasp-cli
   (cd "$E2E_DIR" && node --test --test-concurrency=1 ./*.test.mjs)
 }
 
