@@ -798,12 +798,24 @@ pub fn plan_sequence(
     options: &TaskOptions,
     budget: &Budget<'_>,
 ) -> Result<Vec<TaskPlan>, Box<SequenceError>> {
+    plan_sequence_each(resolved, requests, &|_| algorithm, options, budget)
+}
+
+/// [`plan_sequence`] with each task's own algorithm, `algorithm_of(index)` (e.g. every object
+/// with its own dataset); task `index` plans with the seed offset by `1000 * index`.
+pub fn plan_sequence_each<'a>(
+    resolved: &ResolvedScene,
+    requests: &[TaskRequest],
+    algorithm_of: &dyn Fn(usize) -> Algorithm<'a>,
+    options: &TaskOptions,
+    budget: &Budget<'_>,
+) -> Result<Vec<TaskPlan>, Box<SequenceError>> {
     let mut current = resolved.clone();
     let mut plans: Vec<TaskPlan> = Vec::with_capacity(requests.len());
     for (index, request) in requests.iter().enumerate() {
         let mut options = options.clone();
         options.pick_place.seed = options.pick_place.seed.wrapping_add(1000 * index as u64);
-        match plan_task(&current, request, algorithm, &options, budget) {
+        match plan_task(&current, request, algorithm_of(index), &options, budget) {
             Ok(plan) => {
                 current.scene.objects[plan.object].pose = placed_pose(&plan);
                 plans.push(plan);

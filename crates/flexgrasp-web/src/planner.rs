@@ -531,19 +531,14 @@ pub fn run_job(
                     ..task.clone()
                 })
                 .collect();
-            // Each task with its own object's dataset: the tasks one at a time, as
-            // `task::plan_sequence` runs them, when datasets differ per object.
-            let result = if task_datasets.is_empty() {
-                flexgrasp_core::task::plan_sequence(
-                    &resolved,
-                    &requests,
-                    Algorithm::Analytical,
-                    &options,
-                    &budget,
-                )
-            } else {
-                sequence_with_datasets(&resolved, &requests, &task_datasets, &options, &budget)
-            };
+            // Each task with its own object's dataset, or all analytical.
+            let result = flexgrasp_core::task::plan_sequence_each(
+                &resolved,
+                &requests,
+                &algorithm_for,
+                &options,
+                &budget,
+            );
             let to_report = |p: &flexgrasp_core::task::TaskPlan| {
                 PlanOutcome::from_plan(p, &resolved, algorithm.name(), seed)
             };
@@ -567,46 +562,6 @@ pub fn run_job(
             }
         }
     }
-}
-
-/// `task::plan_sequence` with a dataset per task (its object's): the same rules — each task
-/// starts where the last left the world, its seed offset by 1000 per task — since the core's
-/// sequence takes one algorithm for all tasks.
-fn sequence_with_datasets(
-    resolved: &ResolvedScene,
-    requests: &[TaskRequest],
-    datasets: &[&Dataset],
-    options: &TaskOptions,
-    budget: &Budget<'_>,
-) -> Result<Vec<flexgrasp_core::task::TaskPlan>, Box<flexgrasp_core::task::SequenceError>> {
-    let mut current = resolved.clone();
-    let mut plans = Vec::with_capacity(requests.len());
-    for (index, (request, dataset)) in requests.iter().zip(datasets).enumerate() {
-        let mut options = options.clone();
-        options.pick_place.seed = options.pick_place.seed.wrapping_add(1000 * index as u64);
-        let one = std::slice::from_ref(request);
-        match flexgrasp_core::task::plan_sequence(
-            &current,
-            one,
-            Algorithm::Dataset(dataset),
-            &options,
-            budget,
-        ) {
-            Ok(mut planned) => {
-                for plan in &planned {
-                    current.scene.objects[plan.object].pose =
-                        flexgrasp_core::task::placed_pose(plan);
-                }
-                plans.append(&mut planned);
-            }
-            Err(mut error) => {
-                error.index = index;
-                error.planned = plans;
-                return Err(error);
-            }
-        }
-    }
-    Ok(plans)
 }
 
 /// Runs a dataset request: the object's grasps for the gripper, as CSV.
