@@ -1,36 +1,69 @@
 //! A flat, cache-friendly bounding volume hierarchy over the mesh's triangles for the grasp
-//! search's rays (inward chords, approach checks): nodes in one array in depth-first order (the
-//! left child follows its parent), leaves of at most [`LEAF`] triangles stored contiguously with
-//! precomputed edges, Möller–Trumbore intersection in f32 (as parry3d's), nearer child first.
-//! Several times faster than parry3d's general-purpose ray cast on these queries. Built in
-//! O(n log n): nodes of at least [`SAH_MIN_FACES`] faces are split by the binned surface area
-//! heuristic (on the built-in objects the search took about a third less time than with median
-//! splits), smaller ones and any below [`SAH_DEPTH`] levels at the median. The same hits
-//! whatever the tree: the nearest, ties to the smaller face index.
+//! search's rays (inward chords, approach checks) and box queries (pads). Built in O(n log n) as
+//! a binary tree — nodes of at least [`SAH_MIN_FACES`] faces split by the binned surface area
+//! heuristic, smaller ones and any below [`SAH_DEPTH`] levels at the median — then collapsed into
+//! a four-wide tree: each node holds its (up to) four children's boxes side by side, so one
+//! SIMD slab test (glam's `Vec4`) tests all four, and each leaf is one block of up to four
+//! triangles tested together by Möller–Trumbore in the same lanes. The arithmetic per lane is
+//! exactly the scalar test's (same operations in the same order, f32 as parry3d's), so the hits
+//! do not depend on the tree or the lane: the nearest, ties to the smaller face index. Nearer
+//! children are visited first. Against the binary tree with scalar tests it replaced, the
+//! two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
+//! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
+//! same machine, same candidates).
 
-use glam::Vec3;
+use glam::{BVec4A, Vec3, Vec3A, Vec4};
 
 use crate::mesh::TriangleMesh;
 
-/// Triangles per leaf at most.
+/// Triangles per leaf of the binary tree at most (one block of the four-wide tree).
 const LEAF: usize = 4;
 
+/// A binary-tree node while building.
 #[derive(Debug, Clone, Copy)]
-struct Node {
+struct BuildNode {
     min: Vec3,
     max: Vec3,
-    /// Leaf: first triangle; inner: index of the right child (the left is the next node).
+    /// Leaf: first triangle in the build order; inner: index of the right child (the left is
+    /// the next node).
     start: u32,
     /// Triangles of a leaf; 0 for inner nodes.
     count: u32,
 }
 
+impl BuildNode {
+    fn is_leaf(&self) -> bool {
+        self.count > 0
+    }
+}
+
+/// Marks a child slot that is a leaf (the rest of the value is its block's index).
+const LEAF_BIT: u32 = 1 << 31;
+/// An unused child slot (its box is empty: +∞ on every side, which no ray or box meets).
+const EMPTY: u32 = u32::MAX;
+
+/// A four-wide node: its children's boxes in SIMD lanes.
 #[derive(Debug, Clone, Copy)]
-struct Triangle {
-    v0: Vec3,
-    e1: Vec3,
-    e2: Vec3,
-    face: u32,
+struct Node {
+    /// Lanes are children: min x, min y, min z, max x, max y, max z.
+    bounds: [Vec4; 6],
+    /// Per child: an inner node's index, or [`LEAF_BIT`] | block index, or [`EMPTY`].
+    child: [u32; 4],
+}
+
+/// Up to four triangles in SIMD lanes (unused lanes are degenerate: zero edges and normal).
+#[derive(Debug, Clone, Copy)]
+struct Block {
+    /// First vertex, x y z.
+    v0: [Vec4; 3],
+    /// Second vertex less the first.
+    e1: [Vec4; 3],
+    /// Third vertex less the first.
+    e2: [Vec4; 3],
+    /// `e1 × e2` (not normalised).
+    normal: [Vec4; 3],
+    /// The mesh's face per lane; [`EMPTY`] for unused lanes.
+    face: [u32; 4],
 }
 
 /// Which faces a ray may hit.
@@ -45,8 +78,24 @@ pub(crate) enum Culling {
 /// The hierarchy.
 #[derive(Debug, Clone)]
 pub(crate) struct FlatBvh {
+    /// Four-wide nodes, the root first (none for no faces).
     nodes: Vec<Node>,
-    triangles: Vec<Triangle>,
+    /// Leaf blocks.
+    blocks: Vec<Block>,
+}
+
+/// Entries of the traversal stacks: each four-wide level pushes at most three more than it pops,
+/// and the binary tree is at most [`SAH_DEPTH`] + log2(faces) deep, so far below this.
+const STACK: usize = 192;
+
+/// The slab tests' relative slack for rounding (a ray grazing a box's edge).
+const SLACK: f32 = 1.0 + 4.0 * f32::EPSILON;
+
+/// How far beyond the nearest hit so far (t) a box may start and still be visited: a triangle's
+/// computed t can fall below its box's computed entry by more than a few ulps, and a triangle
+/// hit at the same t with a smaller face index must still win.
+fn beyond(limit: f32) -> f32 {
+    limit + limit.abs() * 1e-5 + 1e-7
 }
 
 impl FlatBvh {
@@ -60,32 +109,120 @@ impl FlatBvh {
         let faces = mesh.face_count();
         order.retain(|&face| (face as usize) < faces);
         let centroids = mesh.centroids();
-        let mut nodes = Vec::with_capacity(2 * order.len() / LEAF + 1);
-        let all = mesh
-            .triangles()
+        let mut binary = Vec::with_capacity(2 * order.len() / LEAF + 1);
+        // Each face's box, grown by a hair (a millionth of the mesh's size, far below any
+        // face's): a ray the triangle test accepts at its rounding limit (through an edge or a
+        // vertex, with the inward chords' barycentric slack) then always meets the box too.
+        let size = mesh
+            .positions()
             .iter()
-            .enumerate()
-            .map(|(face, _)| {
+            .fold(0.0f32, |m, p| m.max(p.abs().max_element()));
+        let hair = Vec3::splat(2e-6 * size + f32::MIN_POSITIVE);
+        let all = (0..faces)
+            .map(|face| {
                 let [a, b, c] = mesh.face_vertices(face);
-                (a.min(b).min(c), a.max(b).max(c))
+                (
+                    Vec3A::from(a.min(b).min(c) - hair),
+                    Vec3A::from(a.max(b).max(c) + hair),
+                )
             })
             .collect::<Vec<_>>();
-        if !order.is_empty() {
-            build(&mut nodes, &mut order, 0, &all, centroids, 0);
+        let centroids: Vec<Vec3A> = centroids.iter().map(|&c| c.into()).collect();
+        if order.is_empty() {
+            return Self {
+                nodes: Vec::new(),
+                blocks: Vec::new(),
+            };
         }
-        let triangles = order
-            .iter()
-            .map(|&face| {
-                let [a, b, c] = mesh.face_vertices(face as usize);
-                Triangle {
-                    v0: a,
-                    e1: b - a,
-                    e2: c - a,
-                    face,
-                }
-            })
-            .collect();
-        Self { nodes, triangles }
+        build(&mut binary, &mut order, 0, &all, &centroids, 0);
+        let mut bvh = Self {
+            nodes: Vec::with_capacity(binary.len() / 3 + 1),
+            blocks: Vec::with_capacity(binary.len() / 2 + 1),
+        };
+        bvh.collapse(&binary, 0, &order, mesh);
+        bvh
+    }
+
+    /// Adds the four-wide node for the binary subtree at `index` (and its subtrees); returns its
+    /// index. Its children are the binary node's, the largest inner one replaced by its two
+    /// children while there is room.
+    fn collapse(
+        &mut self,
+        binary: &[BuildNode],
+        index: usize,
+        order: &[u32],
+        mesh: &TriangleMesh,
+    ) -> u32 {
+        let node = binary[index];
+        let mut kids: Vec<usize> = if node.is_leaf() {
+            vec![index]
+        } else {
+            vec![index + 1, node.start as usize]
+        };
+        while kids.len() < 4 {
+            let widest = kids
+                .iter()
+                .enumerate()
+                .filter(|&(_, &k)| !binary[k].is_leaf())
+                .fold(None::<(usize, f32)>, |best, (slot, &k)| {
+                    let area = half_area(binary[k].min.into(), binary[k].max.into());
+                    match best {
+                        Some((_, a)) if a >= area => best,
+                        _ => Some((slot, area)),
+                    }
+                });
+            let Some((slot, _)) = widest else { break };
+            let k = kids[slot];
+            kids[slot] = k + 1;
+            kids.insert(slot + 1, binary[k].start as usize);
+        }
+        let me = self.nodes.len();
+        self.nodes.push(Node {
+            bounds: [Vec4::INFINITY; 6],
+            child: [EMPTY; 4],
+        });
+        for (lane, &k) in kids.iter().enumerate() {
+            let kid = binary[k];
+            let child = if kid.is_leaf() {
+                let first = kid.start as usize;
+                let faces = &order[first..first + kid.count as usize];
+                LEAF_BIT | self.push_block(faces, mesh)
+            } else {
+                self.collapse(binary, k, order, mesh)
+            };
+            let bounds = &mut self.nodes[me].bounds;
+            for axis in 0..3 {
+                bounds[axis][lane] = kid.min[axis];
+                bounds[axis + 3][lane] = kid.max[axis];
+            }
+            self.nodes[me].child[lane] = child;
+        }
+        me as u32
+    }
+
+    /// Adds the block of `faces` (at most four); returns its index.
+    fn push_block(&mut self, faces: &[u32], mesh: &TriangleMesh) -> u32 {
+        let mut block = Block {
+            v0: [Vec4::ZERO; 3],
+            e1: [Vec4::ZERO; 3],
+            e2: [Vec4::ZERO; 3],
+            normal: [Vec4::ZERO; 3],
+            face: [EMPTY; 4],
+        };
+        for (lane, &face) in faces.iter().take(4).enumerate() {
+            let [a, b, c] = mesh.face_vertices(face as usize);
+            let (e1, e2) = (b - a, c - a);
+            let normal = e1.cross(e2);
+            for axis in 0..3 {
+                block.v0[axis][lane] = a[axis];
+                block.e1[axis][lane] = e1[axis];
+                block.e2[axis][lane] = e2[axis];
+                block.normal[axis][lane] = normal[axis];
+            }
+            block.face[lane] = face;
+        }
+        self.blocks.push(block);
+        (self.blocks.len() - 1) as u32
     }
 
     /// The nearest face the ray `origin + t direction` (0 ≤ t ≤ `max_t`) hits under `culling`:
@@ -97,136 +234,245 @@ impl FlatBvh {
         max_t: f32,
         culling: Culling,
     ) -> Option<(usize, f32)> {
-        let inverse = direction.recip();
-        let start = origin;
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let ray = Ray::new(origin, direction);
         let mut best: Option<(u32, f32)> = None;
         let mut limit = max_t;
-        // Nodes to visit with the ray's entry t into their boxes (each box is tested once, when
-        // its parent is visited; a node is skipped when a hit nearer than its entry was found).
-        let mut stack = [(0u32, 0f32); 64];
-        let mut top = 0usize;
-        if let Some(root) = self.nodes.first()
-            && let Some(entry) = slab(root, start, inverse, limit)
-        {
-            stack[0] = (0, entry);
-            top = 1;
-        }
+        // Nodes (or leaf blocks) to visit with the ray's entry t into their boxes (each box is
+        // tested with its siblings, when their parent is visited; an entry is skipped when a hit
+        // nearer than it was found meanwhile).
+        let mut stack = [(0u32, 0f32); STACK];
+        let mut top = 1usize;
         while top > 0 {
             top -= 1;
-            let (index, entry) = stack[top];
-            // As the slab test's slack: a hit at exactly `limit` may still win by its index.
-            if entry > limit * (1.0 + 4.0 * f32::EPSILON) {
+            let (child, entry) = stack[top];
+            if entry > beyond(limit) {
                 continue;
             }
-            let Some(node) = self.nodes.get(index as usize) else {
-                continue;
-            };
-            if node.count > 0 {
-                let first = node.start as usize;
-                let leaf = self
-                    .triangles
-                    .get(first..first + node.count as usize)
-                    .unwrap_or_default();
-                for triangle in leaf {
-                    if let Some(t) = intersect(triangle, origin, direction, culling)
-                        && t <= limit
-                        && best.is_none_or(|(face, b)| t < b || (t == b && triangle.face < face))
-                    {
-                        best = Some((triangle.face, t));
+            if child & LEAF_BIT != 0 {
+                if let Some(block) = self.blocks.get((child & !LEAF_BIT) as usize) {
+                    ray.hit_block(block, culling, limit, &mut best);
+                    if let Some((_, t)) = best {
                         limit = t;
                     }
                 }
                 continue;
             }
-            let (left, right) = (index + 1, node.start);
-            let near_left = self
-                .nodes
-                .get(left as usize)
-                .and_then(|n| slab(n, start, inverse, limit));
-            let near_right = self
-                .nodes
-                .get(right as usize)
-                .and_then(|n| slab(n, start, inverse, limit));
-            // Push the farther first so the nearer is visited first.
-            match (near_left, near_right) {
-                (Some(l), Some(r)) => {
-                    let (first, second) = if l <= r {
-                        ((left, l), (right, r))
-                    } else {
-                        ((right, r), (left, l))
-                    };
-                    if top + 2 <= stack.len() {
-                        stack[top] = second;
-                        stack[top + 1] = first;
-                        top += 2;
+            let Some(node) = self.nodes.get(child as usize) else {
+                continue;
+            };
+            let (near, mask) = ray.enter(node, limit);
+            // The children met, farthest first onto the stack so the nearest is visited first.
+            let mut met = [(0u32, 0f32); 4];
+            let mut count = 0;
+            for lane in 0..4 {
+                if mask & (1 << lane) != 0 {
+                    let item = (node.child[lane], near[lane]);
+                    let mut at = count;
+                    while at > 0 && met[at - 1].1 < item.1 {
+                        met[at] = met[at - 1];
+                        at -= 1;
                     }
+                    met[at] = item;
+                    count += 1;
                 }
-                (Some(l), None) if top < stack.len() => {
-                    stack[top] = (left, l);
-                    top += 1;
-                }
-                (None, Some(r)) if top < stack.len() => {
-                    stack[top] = (right, r);
-                    top += 1;
-                }
-                _ => {}
+            }
+            if top + 4 <= STACK {
+                // Four fixed copies (a slice copy of `count` items is a memmove call per node).
+                stack[top] = met[0];
+                stack[top + 1] = met[1];
+                stack[top + 2] = met[2];
+                stack[top + 3] = met[3];
+                top += count;
             }
         }
         best.map(|(face, t)| (face as usize, t))
     }
-}
 
-impl FlatBvh {
     /// Whether `test` holds for a face in a leaf whose box overlaps the box `min`–`max` (every
-    /// face overlapping that box is among them; faces are tested in the hierarchy's order,
-    /// stopping at the first `true`).
+    /// face overlapping that box is among them; stops at the first `true`).
     pub(crate) fn any_overlapping(
         &self,
         min: Vec3,
         max: Vec3,
         mut test: impl FnMut(usize) -> bool,
     ) -> bool {
-        let overlaps = |lo: Vec3, hi: Vec3| lo.cmple(max).all() && hi.cmpge(min).all();
-        let mut stack = [0u32; 64];
+        let (lo, hi) = (
+            min.to_array().map(Vec4::splat),
+            max.to_array().map(Vec4::splat),
+        );
+        let mut stack = [0u32; STACK];
         let mut top = usize::from(!self.nodes.is_empty());
         while top > 0 {
             top -= 1;
-            let index = stack[top];
-            let Some(node) = self.nodes.get(index as usize) else {
+            let Some(node) = self.nodes.get(stack[top] as usize) else {
                 continue;
             };
-            if !overlaps(node.min, node.max) {
-                continue;
-            }
-            if node.count > 0 {
-                let start = node.start as usize;
-                let end = start + node.count as usize;
-                let leaf = self.triangles.get(start..end).unwrap_or_default();
-                if leaf.iter().any(|triangle| test(triangle.face as usize)) {
-                    return true;
+            let b = &node.bounds;
+            let overlap = b[0].cmple(hi[0])
+                & b[1].cmple(hi[1])
+                & b[2].cmple(hi[2])
+                & b[3].cmpge(lo[0])
+                & b[4].cmpge(lo[1])
+                & b[5].cmpge(lo[2]);
+            let mask = overlap.bitmask();
+            for lane in 0..4 {
+                if mask & (1 << lane) == 0 {
+                    continue;
                 }
-                continue;
-            }
-            if top + 2 <= stack.len() {
-                stack[top] = node.start;
-                stack[top + 1] = index + 1;
-                top += 2;
+                let child = node.child[lane];
+                if child & LEAF_BIT != 0 {
+                    let Some(block) = self.blocks.get((child & !LEAF_BIT) as usize) else {
+                        continue;
+                    };
+                    let faces = block.face.iter().filter(|&&face| face != EMPTY);
+                    if faces.into_iter().any(|&face| test(face as usize)) {
+                        return true;
+                    }
+                } else if top < STACK {
+                    stack[top] = child;
+                    top += 1;
+                }
             }
         }
         false
     }
 }
 
+/// A ray prepared for the SIMD tests: its components splatted across the lanes.
+struct Ray {
+    origin: [Vec4; 3],
+    direction: [Vec4; 3],
+    /// Per axis, 1 / direction (0 where the ray runs parallel to the axis' slabs).
+    inverse: [Vec4; 3],
+    /// Per axis, whether the direction's component is (practically) zero: then a box is met on
+    /// that axis when the origin lies within its slab, boundary included, whatever t (no 0 × ∞).
+    parallel: [bool; 3],
+}
+
+/// Direction components smaller than this count as zero for the slab tests (crossing a slab
+/// would take t > 1e21 for any offset a mesh's f32 coordinates can have).
+const PARALLEL: f32 = 1e-30;
+
+impl Ray {
+    fn new(origin: Vec3, direction: Vec3) -> Self {
+        // A NaN component counts as zero here (the triangle tests reject a NaN ray anyway).
+        let parallel = direction
+            .to_array()
+            .map(|d| d.is_nan() || d.abs() < PARALLEL);
+        let inverse = direction.to_array().map(|d| 1.0 / d);
+        let inverse = [0, 1, 2].map(|axis| if parallel[axis] { 0.0 } else { inverse[axis] });
+        Self {
+            origin: origin.to_array().map(Vec4::splat),
+            direction: direction.to_array().map(Vec4::splat),
+            inverse: inverse.map(Vec4::splat),
+            parallel,
+        }
+    }
+
+    /// The entry t into each child's box within `[0, limit]` and the mask of children met.
+    fn enter(&self, node: &Node, limit: f32) -> (Vec4, u32) {
+        let b = &node.bounds;
+        let mut near = Vec4::ZERO;
+        let mut exit = Vec4::splat(beyond(limit));
+        let mut inside = BVec4A::splat(true);
+        for axis in 0..3 {
+            let (lo, hi, o) = (b[axis], b[axis + 3], self.origin[axis]);
+            if self.parallel[axis] {
+                inside &= lo.cmple(o) & hi.cmpge(o);
+                continue;
+            }
+            let inverse = self.inverse[axis];
+            let (t_lo, t_hi) = ((lo - o) * inverse, (hi - o) * inverse);
+            // Enter through the near side, leave through the far one (by the direction's sign).
+            let (enter, leave) = if inverse.x >= 0.0 {
+                (t_lo, t_hi)
+            } else {
+                (t_hi, t_lo)
+            };
+            near = near.max(enter);
+            exit = exit.min(leave);
+        }
+        (near, (near.cmple(exit * SLACK) & inside).bitmask())
+    }
+
+    /// Möller–Trumbore on the block's triangles; updates `best` (face, t) with a hit within
+    /// `limit` that is nearer, or as near with a smaller face index.
+    fn hit_block(
+        &self,
+        block: &Block,
+        culling: Culling,
+        limit: f32,
+        best: &mut Option<(u32, f32)>,
+    ) {
+        let [dx, dy, dz] = self.direction;
+        let [e1x, e1y, e1z] = block.e1;
+        let [e2x, e2y, e2z] = block.e2;
+        // p = d × e2
+        let px = dy * e2z - e2y * dz;
+        let py = dz * e2x - e2z * dx;
+        let pz = dx * e2y - e2x * dy;
+        let det = e1x * px + e1y * py + e1z * pz;
+        let inverse = Vec4::ONE / det;
+        let sx = self.origin[0] - block.v0[0];
+        let sy = self.origin[1] - block.v0[1];
+        let sz = self.origin[2] - block.v0[2];
+        let u = (sx * px + sy * py + sz * pz) * inverse;
+        // q = s × e1
+        let qx = sy * e1z - e1y * sz;
+        let qy = sz * e1x - e1z * sx;
+        let qz = sx * e1y - e1x * sy;
+        let v = (dx * qx + dy * qy + dz * qz) * inverse;
+        let t = (e2x * qx + e2y * qy + e2z * qz) * inverse;
+        // For the inward chords, a sliver of slack on the barycentric bounds so that rays through
+        // a shared edge or vertex are not lost between its triangles to rounding (they start at
+        // face centres, so symmetric meshes aim exactly at edges).
+        let slack = Vec4::splat(if culling == Culling::OnlyBackFaces {
+            1e-6
+        } else {
+            0.0
+        });
+        let mut hit: BVec4A = det.cmpne(Vec4::ZERO)
+            & det.abs().cmplt(Vec4::INFINITY)
+            & u.cmpge(-slack)
+            & u.cmple(Vec4::ONE + slack)
+            & !v.cmplt(-slack)
+            & !(u + v).cmpgt(Vec4::ONE + slack)
+            & t.cmpge(Vec4::ZERO)
+            & t.cmple(Vec4::splat(limit));
+        if culling == Culling::OnlyBackFaces {
+            let [nx, ny, nz] = block.normal;
+            let along = nx * dx + ny * dy + nz * dz;
+            hit &= !along.cmple(Vec4::ZERO);
+        }
+        let mask = hit.bitmask();
+        if mask == 0 {
+            return;
+        }
+        for lane in 0..4 {
+            if mask & (1 << lane) == 0 {
+                continue;
+            }
+            let (face, t) = (block.face[lane], t[lane]);
+            if best.is_none_or(|(f, b)| t < b || (t == b && face < f)) {
+                *best = Some((face, t));
+            }
+        }
+    }
+}
+
 /// Builds the subtree of `order` (faces) into `nodes`, returning its index.
 fn build(
-    nodes: &mut Vec<Node>,
+    nodes: &mut Vec<BuildNode>,
     order: &mut [u32],
     offset: usize,
-    bounds: &[(Vec3, Vec3)],
-    centroids: &[Vec3],
+    bounds: &[(Vec3A, Vec3A)],
+    centroids: &[Vec3A],
     depth: usize,
 ) -> usize {
-    let (mut min, mut max) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    let (mut min, mut max) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     let (mut cmin, mut cmax) = (min, max);
     for &face in order.iter() {
         let (lo, hi) = bounds[face as usize];
@@ -237,9 +483,9 @@ fn build(
         cmax = cmax.max(c);
     }
     let index = nodes.len();
-    nodes.push(Node {
-        min,
-        max,
+    nodes.push(BuildNode {
+        min: min.into(),
+        max: max.into(),
         start: offset as u32,
         count: order.len() as u32,
     });
@@ -261,7 +507,7 @@ fn build(
 }
 
 /// Levels split by the surface area heuristic; deeper ones by the median, so that the depth
-/// stays within the traversal stacks (64) whatever the mesh.
+/// stays well within the traversal stacks ([`STACK`]) whatever the mesh.
 const SAH_DEPTH: usize = 24;
 
 /// Nodes of fewer faces are split by the median (binning every face on three axes at every
@@ -272,8 +518,8 @@ const SAH_MIN_FACES: usize = 48;
 const BINS: usize = 16;
 
 /// Half the surface area of a box (0 when empty).
-fn half_area(min: Vec3, max: Vec3) -> f32 {
-    let e = (max - min).max(Vec3::ZERO);
+fn half_area(min: Vec3A, max: Vec3A) -> f32 {
+    let e = (max - min).max(Vec3A::ZERO);
     e.x * e.y + e.y * e.z + e.z * e.x
 }
 
@@ -282,26 +528,26 @@ fn half_area(min: Vec3, max: Vec3) -> f32 {
 /// Returns the number of faces on the lower side, or `None` when every face falls in one bin.
 fn sah_partition(
     order: &mut [u32],
-    centroids: &[Vec3],
-    bounds: &[(Vec3, Vec3)],
-    cmin: Vec3,
-    cmax: Vec3,
+    centroids: &[Vec3A],
+    bounds: &[(Vec3A, Vec3A)],
+    cmin: Vec3A,
+    cmax: Vec3A,
 ) -> Option<usize> {
     let extent = cmax - cmin;
     if !(extent.max_element() > 0.0 && extent.is_finite()) {
         return None;
     }
     // Per axis (a zero extent puts every face in bin 0, never split).
-    let scale = Vec3::select(
-        extent.cmpgt(Vec3::ZERO),
-        Vec3::splat(BINS as f32) / extent,
-        Vec3::ZERO,
+    let scale = Vec3A::select(
+        extent.cmpgt(Vec3A::ZERO),
+        Vec3A::splat(BINS as f32) / extent,
+        Vec3A::ZERO,
     );
     let bins_of = |face: u32| -> [usize; 3] {
-        let at = ((centroids[face as usize] - cmin) * scale).max(Vec3::ZERO);
+        let at = ((centroids[face as usize] - cmin) * scale).max(Vec3A::ZERO);
         at.to_array().map(|v| (v as usize).min(BINS - 1))
     };
-    let empty = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    let empty = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     let mut counts = [[0usize; BINS]; 3];
     let mut boxes = [[empty; BINS]; 3];
     // One pass over the faces for the three axes.
@@ -347,8 +593,12 @@ fn sah_partition(
     let (_, axis, split) = best?;
     // In-place partition: faces of bins below `split` first.
     let mut middle = 0;
+    let bin_on_axis = |face: u32| {
+        let at = ((centroids[face as usize][axis] - cmin[axis]) * scale[axis]).max(0.0);
+        (at as usize).min(BINS - 1)
+    };
     for i in 0..order.len() {
-        if bins_of(order[i])[axis] < split {
+        if bin_on_axis(order[i]) < split {
             order.swap(i, middle);
             middle += 1;
         }
@@ -357,7 +607,7 @@ fn sah_partition(
 }
 
 /// Splits `order` at its median along the centroids' longest axis; returns the lower half's size.
-fn median_partition(order: &mut [u32], centroids: &[Vec3], cmin: Vec3, cmax: Vec3) -> usize {
+fn median_partition(order: &mut [u32], centroids: &[Vec3A], cmin: Vec3A, cmax: Vec3A) -> usize {
     let extent = cmax - cmin;
     let axis = if extent.x >= extent.y && extent.x >= extent.z {
         0
@@ -373,49 +623,6 @@ fn median_partition(order: &mut [u32], centroids: &[Vec3], cmin: Vec3, cmax: Vec
             .then(a.cmp(&b))
     });
     middle
-}
-
-/// The entry t of the ray into the node's box within `[0, limit]`, if any.
-fn slab(node: &Node, origin: Vec3, inverse: Vec3, limit: f32) -> Option<f32> {
-    let t1 = (node.min - origin) * inverse;
-    let t2 = (node.max - origin) * inverse;
-    // NaN (0 × ∞ on a box face) is dropped by min/max.
-    let near = t1.min(t2).max_element().max(0.0);
-    let far = t1.max(t2).min_element().min(limit);
-    (near <= far * (1.0 + 4.0 * f32::EPSILON)).then_some(near)
-}
-
-/// Möller–Trumbore: the ray's t at the triangle (t ≥ 0), if it hits under `culling`.
-fn intersect(triangle: &Triangle, origin: Vec3, direction: Vec3, culling: Culling) -> Option<f32> {
-    if culling == Culling::OnlyBackFaces && triangle.e1.cross(triangle.e2).dot(direction) <= 0.0 {
-        return None;
-    }
-    let p = direction.cross(triangle.e2);
-    let det = triangle.e1.dot(p);
-    if det == 0.0 || !det.is_finite() {
-        return None;
-    }
-    let inverse = 1.0 / det;
-    let s = origin - triangle.v0;
-    let u = s.dot(p) * inverse;
-    // For the inward chords, a sliver of slack on the barycentric bounds so that rays through a
-    // shared edge or vertex are not lost between its triangles to rounding (they start at face
-    // centres, so symmetric meshes aim exactly at edges).
-    let slack = if culling == Culling::OnlyBackFaces {
-        1e-6
-    } else {
-        0.0
-    };
-    if !(-slack..=1.0 + slack).contains(&u) {
-        return None;
-    }
-    let q = s.cross(triangle.e1);
-    let v = direction.dot(q) * inverse;
-    if v < -slack || u + v > 1.0 + slack {
-        return None;
-    }
-    let t = triangle.e2.dot(q) * inverse;
-    (t >= 0.0).then_some(t)
 }
 
 #[cfg(test)]
@@ -469,5 +676,162 @@ mod tests {
             // smaller index (as the exhaustive scan, which `fast_path_agrees_with_the_exhaustive_search` checks).
             assert!(disagree * 5 <= mesh.face_count(), "{object:?}: {disagree}");
         }
+    }
+
+    /// The thesis's objects (up to 816 faces: the scans below are quadratic).
+    const THESIS_OBJECTS: [BuiltinObject; 6] = [
+        BuiltinObject::Cube,
+        BuiltinObject::Cylinder,
+        BuiltinObject::Sphere,
+        BuiltinObject::Bottle,
+        BuiltinObject::LightBulb,
+        BuiltinObject::Flashlight,
+    ];
+
+    /// The scalar Möller–Trumbore the lanes mirror (the tests' reference).
+    fn intersect(
+        [a, b, c]: [Vec3; 3],
+        origin: Vec3,
+        direction: Vec3,
+        culling: Culling,
+    ) -> Option<f32> {
+        let (e1, e2) = (b - a, c - a);
+        if culling == Culling::OnlyBackFaces && e1.cross(e2).dot(direction) <= 0.0 {
+            return None;
+        }
+        let p = direction.cross(e2);
+        let det = e1.dot(p);
+        if det == 0.0 || !det.is_finite() {
+            return None;
+        }
+        let inverse = 1.0 / det;
+        let s = origin - a;
+        let u = s.dot(p) * inverse;
+        let slack = if culling == Culling::OnlyBackFaces {
+            1e-6
+        } else {
+            0.0
+        };
+        if !(-slack..=1.0 + slack).contains(&u) {
+            return None;
+        }
+        let q = s.cross(e1);
+        let v = direction.dot(q) * inverse;
+        if v < -slack || u + v > 1.0 + slack {
+            return None;
+        }
+        let t = e2.dot(q) * inverse;
+        (t >= 0.0).then_some(t)
+    }
+
+    /// The nearest hit by testing every face of `faces` (ties to the smaller index).
+    fn scan(
+        mesh: &TriangleMesh,
+        faces: &[u32],
+        origin: Vec3,
+        direction: Vec3,
+        max_t: f32,
+        culling: Culling,
+    ) -> Option<(usize, f32)> {
+        let mut best: Option<(usize, f32)> = None;
+        for &face in faces {
+            let face = face as usize;
+            if let Some(t) = intersect(mesh.face_vertices(face), origin, direction, culling)
+                && t <= max_t
+                && best.is_none_or(|(f, b)| t < b || (t == b && face < f))
+            {
+                best = Some((face, t));
+            }
+        }
+        best
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn hits_equal_a_scan_of_every_face_bit_for_bit() {
+        for object in THESIS_OBJECTS {
+            let mesh = object.mesh();
+            let all: Vec<u32> = (0..mesh.face_count() as u32).collect();
+            // Every other face, so that blocks and boxes differ from the whole mesh's.
+            let some: Vec<u32> = all.iter().copied().filter(|f| f % 2 == 0).collect();
+            for faces in [&all, &some] {
+                let bvh = FlatBvh::over_faces(&mesh, faces.clone());
+                let mut rays = Vec::new();
+                for face in (0..mesh.face_count()).step_by(2) {
+                    let (centroid, normal) = (mesh.centroids()[face], mesh.normals()[face]);
+                    rays.push((centroid, -normal, f32::MAX, Culling::OnlyBackFaces));
+                    rays.push((centroid + normal * 1e-5, normal, 0.05, Culling::None));
+                    // Skew rays from the centroid through the object (a fixed spread).
+                    let skew = Vec3::new(0.3, -0.2, 0.1) * (face % 7) as f32;
+                    rays.push(((centroid), (skew - normal).normalize(), 1.0, Culling::None));
+                }
+                // Axis-aligned rays along the mesh's middle planes (zero direction components).
+                for axis in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z] {
+                    rays.push((-axis, axis, f32::MAX, Culling::None));
+                    rays.push((Vec3::ZERO, axis, f32::MAX, Culling::OnlyBackFaces));
+                }
+                for (origin, direction, max_t, culling) in rays {
+                    let ours = bvh.cast(origin, direction, max_t, culling);
+                    let theirs = scan(&mesh, faces, origin, direction, max_t, culling);
+                    assert_eq!(
+                        ours.map(|(f, t)| (f, t.to_bits())),
+                        theirs.map(|(f, t)| (f, t.to_bits())),
+                        "{object:?}: ray from {origin} along {direction} ({culling:?})"
+                    );
+                }
+            }
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn box_queries_offer_every_overlapping_face() {
+        for object in THESIS_OBJECTS {
+            let mesh = object.mesh();
+            let bvh = FlatBvh::new(&mesh);
+            let boxes: Vec<(Vec3, Vec3)> = (0..mesh.face_count())
+                .map(|face| {
+                    let [a, b, c] = mesh.face_vertices(face);
+                    (a.min(b).min(c), a.max(b).max(c))
+                })
+                .collect();
+            for face in (0..mesh.face_count()).step_by(5) {
+                let centre = mesh.centroids()[face];
+                let (min, max) = (centre - Vec3::splat(0.004), centre + Vec3::splat(0.004));
+                let mut offered = std::collections::HashSet::new();
+                let found = bvh.any_overlapping(min, max, |f| {
+                    offered.insert(f);
+                    false
+                });
+                assert!(!found, "{object:?}: the test never holds");
+                for (other, &(lo, hi)) in boxes.iter().enumerate() {
+                    if lo.cmple(max).all() && hi.cmpge(min).all() {
+                        assert!(offered.contains(&other), "{object:?}: face {other} missed");
+                    }
+                }
+                // Stops at the first face the test accepts.
+                let mut calls = 0;
+                assert!(bvh.any_overlapping(min, max, |f| {
+                    calls += 1;
+                    f == face
+                }));
+                assert!(calls <= offered.len());
+            }
+        }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn an_empty_hierarchy_meets_nothing() {
+        let mesh = BuiltinObject::Cube.mesh();
+        let bvh = FlatBvh::over_faces(&mesh, Vec::new());
+        assert_eq!(bvh.cast(Vec3::ZERO, Vec3::X, f32::MAX, Culling::None), None);
+        assert!(!bvh.any_overlapping(Vec3::splat(-1.0), Vec3::ONE, |_| true));
+        // One face: a root with a single leaf.
+        let bvh = FlatBvh::over_faces(&mesh, vec![3]);
+        let centroid = mesh.centroids()[3];
+        let normal = mesh.normals()[3];
+        let hit = bvh.cast(centroid + normal, -normal, f32::MAX, Culling::None);
+        assert_eq!(hit.map(|(f, _)| f), Some(3));
     }
 }
