@@ -84,6 +84,9 @@ pub struct SceneView {
     version: u64,
     /// Different for every view made (the viewer drops the slots of an older view).
     pub serial: u64,
+    /// Where the scene's own object has its bottom (m, z in its frame): the page's object
+    /// stands there ([`crate::scenes::object_bottom_z`]).
+    object_bottom_z: f32,
 }
 
 static NEXT_SERIAL: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
@@ -103,9 +106,14 @@ impl SceneView {
                 robot.gripper = Some(chosen.clone());
             }
         }
+        let object_bottom_z = resolved
+            .object_meshes
+            .first()
+            .map_or(0.0, crate::scenes::object_bottom_z);
         let mut view = SceneView {
             key,
             resolved,
+            object_bottom_z,
             robots,
             slots: Vec::new(),
             obstacles: Vec::new(),
@@ -164,12 +172,14 @@ impl SceneView {
     }
 
     /// Draws the last `copies` scene objects (copies of the page's object, see
-    /// `scenes::with_copies`) with `mesh` (the painted object), when `version` is new.
+    /// `scenes::with_copies`) with `mesh` (the painted object, standing as the planner puts it,
+    /// see [`SceneView::object_offset`]), when `version` is new.
     pub fn show_copies_as(&mut self, copies: usize, mesh: &TriangleMesh, version: u64) {
         if copies == 0 || self.copies_version == Some(version) {
             return;
         }
         self.copies_version = Some(version);
+        let mesh = &crate::scenes::standing_at(mesh.clone(), self.object_bottom_z);
         let first_copy = self.object_slots.len().saturating_sub(copies);
         for slot in self.object_slots[first_copy..].iter().flatten() {
             self.version += 1;
@@ -187,6 +197,15 @@ impl SceneView {
             version: self.version,
         });
         self.slots.len() - 1
+    }
+
+    /// The move (m, in the object's frame) that puts the page's object, with bounds
+    /// `loaded_bounds` as loaded, where the planner puts it: standing where the scene's own
+    /// object stands ([`crate::scenes::with_object`]). The viewer draws the loaded mesh (and the
+    /// candidates found on it) at [`Frame::world_from_object`] times this move; the plan's
+    /// contacts are already in the moved frame.
+    pub fn object_offset(&self, loaded_bounds: (Vec3, Vec3)) -> Vec3 {
+        crate::scenes::standing_offset(loaded_bounds, self.object_bottom_z)
     }
 
     /// The scene's object pose at the start.
@@ -854,6 +873,38 @@ mod tests {
         assert!(mid.stage.is_some());
         assert!(!view.place(&mid).is_empty());
         assert!(playback.tool_path.len() > 100);
+    }
+
+    #[test]
+    fn an_upload_off_its_origin_is_drawn_and_copied_where_the_planner_puts_it() {
+        let cube = flexgrasp_core::shapes::BuiltinObject::Cube.mesh();
+        let shift = Vec3::new(0.03, -0.02, -0.05);
+        let (positions, triangles, colors, forbidden) = cube.into_parts();
+        let moved = positions.into_iter().map(|p| p + shift).collect();
+        let upload = TriangleMesh::from_clean_parts(moved, triangles, colors, forbidden);
+        for key in [SceneKey::Simple, SceneKey::IndustryLine] {
+            let resolved = key.resolve().expect("scene");
+            let planned = with_object(resolved.clone(), upload.clone()).object_meshes[0].clone();
+            let copies = usize::from(key == SceneKey::Simple);
+            let resolved = crate::scenes::with_copies(resolved, copies);
+            let mut view = SceneView::new(key, resolved, GripperKey::TwoFingerAdaptive);
+            let offset = view.object_offset(upload.bounds());
+            assert!(offset.length() > 0.01, "{key:?}: the upload does not stand");
+            for (loaded, planned) in upload.positions().iter().zip(planned.positions()) {
+                let error = (*loaded + offset - *planned).length();
+                assert!(
+                    error < 1e-6,
+                    "{key:?}: drawn {error} m from where it is planned"
+                );
+            }
+            if copies > 0 {
+                view.show_copies_as(copies, &upload, 7);
+                let slot = view.object_slots.last().copied().flatten().expect("a copy");
+                let (drawn, planned) = (view.slots[slot].mesh.bounds(), planned.bounds());
+                assert!((drawn.0 - planned.0).length() < 1e-6, "copy at {drawn:?}");
+                assert!((drawn.1 - planned.1).length() < 1e-6, "copy at {drawn:?}");
+            }
+        }
     }
 
     #[test]

@@ -21,7 +21,7 @@ pub enum SceneKey {
     NearWall,
     /// Thesis 5.2.3: a cylinder in an open box.
     InBox,
-    /// Stacking cubes (the scene file is not in the repository yet: the option is disabled).
+    /// Thesis 5.4: stacking cubes inside walls (several picks in sequence).
     BuildStructure,
     /// Thesis 5.5: two arms and conveyors.
     IndustryLine,
@@ -286,16 +286,27 @@ pub fn standing(mesh: TriangleMesh) -> TriangleMesh {
     standing_at(mesh, 0.0)
 }
 
-/// `mesh` with its footprint centred on the origin and its lowest point at `bottom_z` (m, in
-/// its own frame); returned as it is when it already stands so.
-fn standing_at(mesh: TriangleMesh, bottom_z: f32) -> TriangleMesh {
-    let (min, max) = mesh.bounds();
+/// The move (m, in the object's frame) that puts a mesh with bounds `(min, max)` on its footprint
+/// centred on the origin with its lowest point at `bottom_z`: what [`standing_at`] adds to every
+/// vertex, zero when every component is under 0.1 mm (the mesh is taken as standing already).
+pub fn standing_offset((min, max): (Vec3, Vec3), bottom_z: f32) -> Vec3 {
     let offset = Vec3::new(
         -0.5 * (min.x + max.x),
         -0.5 * (min.y + max.y),
         bottom_z - min.z,
     );
     if offset.abs().max_element() < 1e-4 {
+        Vec3::ZERO
+    } else {
+        offset
+    }
+}
+
+/// `mesh` with its footprint centred on the origin and its lowest point at `bottom_z` (m, in
+/// its own frame); returned as it is when it already stands so.
+pub fn standing_at(mesh: TriangleMesh, bottom_z: f32) -> TriangleMesh {
+    let offset = standing_offset(mesh.bounds(), bottom_z);
+    if offset == Vec3::ZERO {
         return mesh;
     }
     let (positions, triangles, colors, forbidden) = mesh.into_parts();
@@ -308,10 +319,15 @@ fn standing_at(mesh: TriangleMesh, bottom_z: f32) -> TriangleMesh {
 /// has it otherwise (the industry line's bar is a box centred on its pose).
 pub fn with_object(mut resolved: ResolvedScene, mesh: TriangleMesh) -> ResolvedScene {
     if let Some(first) = resolved.object_meshes.first_mut() {
-        let bottom_z = first.bounds().0.z;
-        *first = standing_at(mesh, bottom_z);
+        *first = standing_at(mesh, object_bottom_z(first));
     }
     resolved
+}
+
+/// Where (m, z in its own frame) a scene object's bottom is: objects put in its place stand
+/// with their lowest point there ([`with_object`]).
+pub fn object_bottom_z(scene_object: &TriangleMesh) -> f32 {
+    scene_object.bounds().0.z
 }
 
 /// The most objects the "Objects" count places (one per goal a–d).

@@ -10,7 +10,9 @@
 use flexgrasp_core::mesh::Rgba;
 use flexgrasp_render::{
     AxisGizmo, BackendPreference, FloorGrid, GpuContext, LineSegment, MeshId, MeshInstance, Point,
-    RenderError, Renderer, Scene, glam::Mat4, wgpu,
+    RenderError, Renderer, Scene,
+    glam::{Mat4, Vec3},
+    wgpu,
 };
 use web_sys::HtmlCanvasElement;
 
@@ -45,6 +47,8 @@ pub struct Viewer {
     /// The task scene's meshes on the GPU: the view's serial and, per slot, the id and version.
     scene_slots: (u64, Vec<Option<(MeshId, u64)>>),
     object_grid: Option<FloorGrid>,
+    /// The loaded mesh's bounds (m, its own frame), for where it stands in the scene.
+    object_bounds: Option<(Vec3, Vec3)>,
 }
 
 impl Viewer {
@@ -86,6 +90,7 @@ impl Viewer {
             kind,
             scene_slots: (0, Vec::new()),
             object_grid: None,
+            object_bounds: None,
         })
     }
 
@@ -143,6 +148,7 @@ impl Viewer {
                 self.renderer.remove_mesh(old);
             }
             self.scene.meshes.clear();
+            self.object_bounds = None;
             // Everything is uploaded anew: pending colour changes are in the upload.
             app.take_changed_faces();
             if let Some(mesh) = app.mesh() {
@@ -153,6 +159,7 @@ impl Viewer {
                     .push(MeshInstance::new(id, Mat4::IDENTITY));
                 let (min, max) = mesh.bounds();
                 self.object_grid = Some(FloorGrid::around_bounds(min, max));
+                self.object_bounds = Some((min, max));
             }
             self.geometry_version = Some(version);
             return Ok(());
@@ -237,10 +244,16 @@ impl Viewer {
                 .push(MeshInstance::new(id, placed.world_from_mesh));
         }
         let world_from_object = Mat4::from(frame.world_from_object.as_affine3a());
+        // The loaded mesh stands where the planner puts it (an upload need not stand on its
+        // origin); the plan's contacts are already in that frame.
+        let offset = self
+            .object_bounds
+            .map_or(Vec3::ZERO, |b| view.object_offset(b));
+        let world_from_loaded = world_from_object * Mat4::from_translation(offset);
         if let Some(id) = self.mesh {
             self.scene
                 .meshes
-                .push(MeshInstance::new(id, world_from_object));
+                .push(MeshInstance::new(id, world_from_loaded));
         }
         let task = app.task();
         let (lines, points) = view.goal_marks(&task.goal);
@@ -268,7 +281,7 @@ impl Viewer {
                     size_px: 9.0,
                 }));
         }
-        self.add_candidates(app, world_from_object);
+        self.add_candidates(app, world_from_loaded);
         self.scene.grid = Some(FloorGrid {
             spacing_m: 0.1,
             half_extent_m: 2.0,
