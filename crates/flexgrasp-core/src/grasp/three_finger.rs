@@ -170,6 +170,72 @@ pub fn candidates(
     Ok(Candidates { candidates, stats })
 }
 
+/// What the rays of one face meet: the contacts' centre and, per plane sample that found two
+/// more contacts, the sample's tangent and those contacts (face, point).
+#[derive(Debug, Clone)]
+struct FaceHits {
+    centre: DVec3,
+    found: Vec<(DVec3, [(usize, DVec3); 2])>,
+}
+
+/// The rays of `face` for `layout` (`samples` plane samples); `None` when the radial layout's
+/// inward chord leaves the object nowhere.
+fn face_hits(
+    mesh: &GraspMesh<'_>,
+    layout: &FingerLayout,
+    face: usize,
+    samples: usize,
+    cos_tolerance: f64,
+) -> Option<FaceHits> {
+    let n = mesh.normal(face);
+    let point = mesh.centroid(face);
+    let u0 = anchor(n);
+    let u1 = n.cross(u0);
+    let centre = match layout {
+        FingerLayout::Radial { .. } => {
+            let (_, far) = exit(mesh, point, -n)?;
+            0.5 * (point + far)
+        }
+        FingerLayout::Opposed { .. } => point,
+    };
+    let mut found = Vec::new();
+    for s in 0..samples {
+        let phi = std::f64::consts::PI * s as f64 / samples as f64;
+        let t = phi.cos() * u0 + phi.sin() * u1;
+        let contacts = match *layout {
+            FingerLayout::Radial { .. } => {
+                let half = 0.5 * 3f64.sqrt();
+                let directions = [-0.5 * n + half * t, -0.5 * n - half * t];
+                let hits = directions.map(|d| exit(mesh, centre, d));
+                let [Some(b), Some(c)] = hits else { continue };
+                let ok = [b, c]
+                    .iter()
+                    .zip(directions)
+                    .all(|(&(f, _), d)| mesh.normal(f).dot(d) >= cos_tolerance);
+                if !ok {
+                    continue;
+                }
+                [b, c]
+            }
+            FingerLayout::Opposed { lateral_m, .. } => {
+                let back = 2.0 * mesh.radius_m() + 0.01;
+                let hits =
+                    [1.0, -1.0].map(|sign| entry(mesh, point + sign * lateral_m * t - back * n, n));
+                let [Some(b), Some(c)] = hits else { continue };
+                let ok = [b, c]
+                    .iter()
+                    .all(|&(f, _)| mesh.normal(f).dot(-n) >= MAX_OPPOSED_TILT_RAD.cos());
+                if !ok {
+                    continue;
+                }
+                [b, c]
+            }
+        };
+        found.push((t, contacts));
+    }
+    Some(FaceHits { centre, found })
+}
+
 /// The geometric search for an explicit layout and pad footprint: unscored and unsorted.
 pub fn search(
     mesh: &GraspMesh<'_>,
@@ -188,53 +254,21 @@ pub fn search(
     let cos_tolerance = options.angle_tolerance_rad.cos();
     let mut seen: HashSet<[usize; 3]> = HashSet::new();
     let mut out = Vec::new();
-    for face in 0..faces {
-        if mesh.forbidden(face) {
-            continue;
+    // The rays of every face, cast in the BVH's leaf order (consecutive faces are neighbours, so
+    // their rays find the same nodes in the cache), then taken in face order as before.
+    let mut hits: Vec<Option<FaceHits>> = vec![None; faces];
+    for face in mesh.bvh().faces_in_leaf_order() {
+        if !mesh.forbidden(face) {
+            hits[face] = face_hits(mesh, layout, face, samples, cos_tolerance);
         }
+    }
+    for (face, face_hits) in hits.into_iter().enumerate() {
+        let Some(FaceHits { centre, found }) = face_hits else {
+            continue;
+        };
         let n = mesh.normal(face);
         let point = mesh.centroid(face);
-        let u0 = anchor(n);
-        let u1 = n.cross(u0);
-        let centre = match layout {
-            FingerLayout::Radial { .. } => match exit(mesh, point, -n) {
-                Some((_, far)) => 0.5 * (point + far),
-                None => continue,
-            },
-            FingerLayout::Opposed { .. } => point,
-        };
-        for s in 0..samples {
-            let phi = std::f64::consts::PI * s as f64 / samples as f64;
-            let t = phi.cos() * u0 + phi.sin() * u1;
-            let found = match *layout {
-                FingerLayout::Radial { .. } => {
-                    let half = 0.5 * 3f64.sqrt();
-                    let directions = [-0.5 * n + half * t, -0.5 * n - half * t];
-                    let hits = directions.map(|d| exit(mesh, centre, d));
-                    let [Some(b), Some(c)] = hits else { continue };
-                    let ok = [b, c]
-                        .iter()
-                        .zip(directions)
-                        .all(|(&(f, _), d)| mesh.normal(f).dot(d) >= cos_tolerance);
-                    if !ok {
-                        continue;
-                    }
-                    [b, c]
-                }
-                FingerLayout::Opposed { lateral_m, .. } => {
-                    let back = 2.0 * mesh.radius_m() + 0.01;
-                    let hits = [1.0, -1.0]
-                        .map(|sign| entry(mesh, point + sign * lateral_m * t - back * n, n));
-                    let [Some(b), Some(c)] = hits else { continue };
-                    let ok = [b, c]
-                        .iter()
-                        .all(|&(f, _)| mesh.normal(f).dot(-n) >= MAX_OPPOSED_TILT_RAD.cos());
-                    if !ok {
-                        continue;
-                    }
-                    [b, c]
-                }
-            };
+        for (t, found) in found {
             let [(face_b, point_b), (face_c, point_c)] = found;
             let mut key = [face, face_b, face_c];
             key.sort_unstable();

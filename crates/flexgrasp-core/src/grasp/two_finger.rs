@@ -138,12 +138,22 @@ pub fn search(
     let cos_tolerance = options.angle_tolerance_rad.cos();
     let mut seen = HashSet::new();
     let mut out = Vec::new();
-    for face in 0..faces {
+    // The inward chords, cast in the BVH's leaf order (consecutive rays start, and mostly end,
+    // near each other, so they find the same nodes in the cache), then taken in face order.
+    let mut partners = vec![None; faces];
+    if options.search == PairSearch::RayCast {
+        for face in mesh.bvh().faces_in_leaf_order() {
+            if !mesh.forbidden(face) {
+                partners[face] = partner_by_ray(mesh, face);
+            }
+        }
+    }
+    for (face, by_ray) in partners.into_iter().enumerate() {
         if mesh.forbidden(face) {
             continue;
         }
         let partner = match options.search {
-            PairSearch::RayCast => partner_by_ray(mesh, face),
+            PairSearch::RayCast => by_ray,
             PairSearch::Exhaustive => partner_by_scan(mesh, face),
         };
         let Some((other, distance)) = partner else {
