@@ -304,6 +304,17 @@ impl BuiltinObject {
         BuiltinObject::LightBulbHires,
     ];
 
+    /// The thesis's objects: every built-in one but the high-resolution light bulb (each at most
+    /// 816 faces).
+    pub const THESIS: [BuiltinObject; 6] = [
+        BuiltinObject::Cube,
+        BuiltinObject::Cylinder,
+        BuiltinObject::Sphere,
+        BuiltinObject::Bottle,
+        BuiltinObject::LightBulb,
+        BuiltinObject::Flashlight,
+    ];
+
     /// The name shown to users.
     pub const fn display_name(self) -> &'static str {
         match self {

@@ -694,16 +694,6 @@ mod tests {
         }
     }
 
-    /// The thesis's objects (up to 816 faces: the scans below are quadratic).
-    const THESIS_OBJECTS: [BuiltinObject; 6] = [
-        BuiltinObject::Cube,
-        BuiltinObject::Cylinder,
-        BuiltinObject::Sphere,
-        BuiltinObject::Bottle,
-        BuiltinObject::LightBulb,
-        BuiltinObject::Flashlight,
-    ];
-
     /// The scalar Möller–Trumbore the lanes mirror (the tests' reference).
     fn intersect(
         [a, b, c]: [Vec3; 3],
@@ -765,7 +755,8 @@ mod tests {
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn hits_equal_a_scan_of_every_face_bit_for_bit() {
-        for object in THESIS_OBJECTS {
+        // The thesis's objects (at most 816 faces: the scans here are quadratic).
+        for object in BuiltinObject::THESIS {
             let mesh = object.mesh();
             let all: Vec<u32> = (0..mesh.face_count() as u32).collect();
             // Every other face, so that blocks and boxes differ from the whole mesh's.
@@ -802,7 +793,8 @@ mod tests {
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn box_queries_offer_every_overlapping_face() {
-        for object in THESIS_OBJECTS {
+        // The thesis's objects (at most 816 faces: the scans here are quadratic).
+        for object in BuiltinObject::THESIS {
             let mesh = object.mesh();
             let bvh = FlatBvh::new(&mesh);
             let boxes: Vec<(Vec3, Vec3)> = (0..mesh.face_count())

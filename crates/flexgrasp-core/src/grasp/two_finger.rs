@@ -265,14 +265,7 @@ mod tests {
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn fast_path_agrees_with_the_exhaustive_search() {
         let gripper = two_finger();
-        for object in [
-            BuiltinObject::Cube,
-            BuiltinObject::Cylinder,
-            BuiltinObject::Sphere,
-            BuiltinObject::Bottle,
-            BuiltinObject::LightBulb,
-            BuiltinObject::Flashlight,
-        ] {
+        for object in BuiltinObject::THESIS {
             let triangles = object.mesh();
             let mesh = GraspMesh::new(&triangles).expect("mesh");
             let run = |search| {
