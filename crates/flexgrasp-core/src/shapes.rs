@@ -304,16 +304,17 @@ impl BuiltinObject {
         BuiltinObject::LightBulbHires,
     ];
 
-    /// The thesis's objects: every built-in one but the high-resolution light bulb (each at most
-    /// 816 faces).
-    pub const THESIS: [BuiltinObject; 6] = [
-        BuiltinObject::Cube,
-        BuiltinObject::Cylinder,
-        BuiltinObject::Sphere,
-        BuiltinObject::Bottle,
-        BuiltinObject::LightBulb,
-        BuiltinObject::Flashlight,
-    ];
+    /// The thesis's objects: [`BuiltinObject::ALL`] but its last, the high-resolution light bulb
+    /// (each at most 816 faces).
+    pub const THESIS: [BuiltinObject; 6] = {
+        let mut thesis = [BuiltinObject::Cube; 6];
+        let mut i = 0;
+        while i < thesis.len() {
+            thesis[i] = Self::ALL[i];
+            i += 1;
+        }
+        thesis
+    };
 
     /// The name shown to users.
     pub const fn display_name(self) -> &'static str {
@@ -920,6 +921,11 @@ mod tests {
             assert_eq!(BuiltinObject::from_file_stem(stem), Some(object));
         }
         assert_eq!(BuiltinObject::from_file_stem("teapot"), None);
+        // The thesis's six: every object but the high-resolution bulb, at most 816 faces each.
+        assert!(!BuiltinObject::THESIS.contains(&BuiltinObject::LightBulbHires));
+        for object in BuiltinObject::THESIS {
+            assert!(object.mesh().face_count() <= 816, "{object:?}");
+        }
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

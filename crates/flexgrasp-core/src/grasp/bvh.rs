@@ -770,7 +770,7 @@ mod tests {
                     rays.push((centroid + normal * 1e-5, normal, 0.05, Culling::None));
                     // Skew rays from the centroid through the object (a fixed spread).
                     let skew = Vec3::new(0.3, -0.2, 0.1) * (face % 7) as f32;
-                    rays.push(((centroid), (skew - normal).normalize(), 1.0, Culling::None));
+                    rays.push((centroid, (skew - normal).normalize(), 1.0, Culling::None));
                 }
                 // Axis-aligned rays along the mesh's middle planes (zero direction components).
                 for axis in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z] {
