@@ -8,6 +8,7 @@
 #   scripts/dev.sh bench-ik  the IK benchmark natively and in headless Chromium (same code and
 #                          protocol, the page's wasm profile), with the browser/native ratio
 #   scripts/dev.sh bench-plan  the same for planning (RRT-Connect on the 50 wall queries)
+#   scripts/dev.sh bench-task  the same for the page's pick-and-place plans (three scenes)
 #
 # Runs as root on Debian 12 (or with sudo). Reaches only crates.io, Debian, npm and PyPI: nothing
 # here downloads from GitHub (wasm-pack runs in no-install mode, Trunk with --offline, and
@@ -239,7 +240,7 @@ run_tests() {
 # A browser benchmark test with a native twin (tests/browser_<what>_bench.rs): the native run
 # (release, pinned to one core when taskset exists), then the browser run built with the page's
 # profile (wasm-release), given the native median and mean so that it prints the ratios.
-# $1: ik or plan; $2: the unit of the JSON fields (us or ms). Numbers are noisy while other builds
+# $1: ik, plan or task; $2: the unit of the JSON fields (us or ms). Numbers are noisy while other builds
 # run on the machine.
 bench_twin() {
   local what="$1" unit="$2" native browser median mean pin=() env_name
@@ -267,8 +268,9 @@ case "${1:-}" in
   e2e) e2e ;;
   bench-ik) setup && bench_twin ik us ;;
   bench-plan) setup && bench_twin plan ms ;;
+  bench-task) setup && bench_twin task ms ;;
   *)
-    echo "usage: $0 {setup|serve|test|build|e2e|bench-ik|bench-plan}" >&2
+    echo "usage: $0 {setup|serve|test|build|e2e|bench-ik|bench-plan|bench-task}" >&2
     exit 2
     ;;
 esac

@@ -9,7 +9,10 @@ use clap::Subcommand;
 use flexgrasp_core::ik::{self, Constraint, IkOptions};
 use flexgrasp_core::mesh::load::LoadOptions;
 use flexgrasp_core::mesh::{decimate, hull};
+use flexgrasp_core::paint::{FacePicker, ScreenView};
 use flexgrasp_core::robot::{SplitMix64, iiwa14};
+use glam::camera::rh::{proj::directx, view::look_at_mat4};
+use glam::{Vec2, Vec3};
 use serde::Serialize;
 
 use crate::elapsed_ms;
@@ -40,6 +43,23 @@ pub enum BenchCommand {
         /// Seed of the random targets (and of the solver's restarts).
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Paint brush picks (the page's brush) on meshes of about 1k, 16k and 100k faces: the
+    /// picker's build, then a stroke of brush picks across the object, seen from an 800 × 600 px
+    /// camera, at brush radii of 16 px (the page's default) and 60 px.
+    Paint {
+        /// Folder holding the benchmark meshes (default: the repository's assets/meshes).
+        #[arg(long)]
+        meshes: Option<PathBuf>,
+        /// Brush picks per stroke.
+        #[arg(long, default_value_t = 200)]
+        samples: usize,
+        /// Strokes per radius (and picker builds); every pick of every stroke is a sample.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -96,8 +116,70 @@ struct MeshCase {
     hull_faces: usize,
 }
 
+/// The `bench paint` JSON.
+#[derive(Debug, Serialize)]
+struct PaintBenchReport {
+    benchmark: &'static str,
+    samples: usize,
+    repeats: usize,
+    viewport_px: [f32; 2],
+    cases: Vec<PaintCase>,
+}
+
+#[derive(Debug, Serialize)]
+struct PaintCase {
+    name: &'static str,
+    file: String,
+    faces: usize,
+    picker_build_ms: f64,
+    strokes: Vec<PaintStroke>,
+}
+
+#[derive(Debug, Serialize)]
+struct PaintStroke {
+    brush_radius_px: f32,
+    picks: usize,
+    faces_per_pick_mean: f64,
+    pick_ms_median: f64,
+    pick_ms_p95: f64,
+    pick_ms_mean: f64,
+    pick_ms_max: f64,
+}
+
 pub(crate) fn run(which: &BenchCommand, out: &mut dyn Write) -> anyhow::Result<()> {
     match which {
+        BenchCommand::Paint {
+            meshes,
+            samples,
+            repeats,
+            json,
+        } => {
+            let folder = meshes.clone().unwrap_or_else(default_meshes_folder);
+            let report = bench_paint(&folder, (*samples).max(1), (*repeats).max(1))?;
+            if *json {
+                serde_json::to_writer(&mut *out, &report)?;
+                writeln!(out)?;
+            } else {
+                for c in &report.cases {
+                    for s in &c.strokes {
+                        writeln!(
+                            out,
+                            "{:>5} faces {:>7}: brush {:>3} px, {:6.0} faces per pick | per pick: median {:.3} ms, p95 {:.3} ms, mean {:.3} ms, max {:.3} ms | picker built in {:.1} ms",
+                            c.name,
+                            c.faces,
+                            s.brush_radius_px,
+                            s.faces_per_pick_mean,
+                            s.pick_ms_median,
+                            s.pick_ms_p95,
+                            s.pick_ms_mean,
+                            s.pick_ms_max,
+                            c.picker_build_ms
+                        )?;
+                    }
+                }
+            }
+            Ok(())
+        }
         BenchCommand::Grasps(args) => crate::grasps_command::run_bench(args, out),
         BenchCommand::Plan(args) => crate::plan_command::run_bench(args, out),
         BenchCommand::Mesh {
@@ -230,6 +312,78 @@ fn bench_ik(n: usize, seed: u64) -> anyhow::Result<IkBenchReport> {
         iterations_mean: iterations.iter().sum::<f64>() / iterations.len().max(1) as f64,
         iterations_median: median(iterations),
         restarts_total,
+    })
+}
+
+/// The paint benchmark's viewport (px).
+const PAINT_VIEWPORT_PX: Vec2 = Vec2::new(800.0, 600.0);
+
+/// Brush picks as the page makes them: a camera 1.6 bounding-box diagonals from the mesh's
+/// centre, from the direction (1, 0.4, 0.3), and a straight stroke of `samples` picks through
+/// the centre's pixel, one pixel right and 0.3 down per pick.
+fn bench_paint(folder: &Path, samples: usize, repeats: usize) -> anyhow::Result<PaintBenchReport> {
+    let mut cases = Vec::new();
+    for (name, relative) in MESH_CASES {
+        let path = folder.join(relative);
+        let (loaded, _) = load_file(&path, None, &LoadOptions::default())
+            .with_context(|| format!("benchmark mesh {}", path.display()))?;
+        let mesh = loaded.mesh;
+        let mut build_times = Vec::with_capacity(repeats);
+        let mut picker = None;
+        for _ in 0..repeats {
+            let start = Instant::now();
+            picker = Some(FacePicker::new(&mesh));
+            build_times.push(elapsed_ms(start));
+        }
+        let mut picker = picker.context("no run")?;
+        let (min, max) = mesh.bounds();
+        let center = 0.5 * (min + max);
+        let eye = center + 1.6 * (max - min).length() * Vec3::new(1.0, 0.4, 0.3).normalize();
+        let aspect = PAINT_VIEWPORT_PX.x / PAINT_VIEWPORT_PX.y;
+        let clip_from_world =
+            directx::perspective(0.7, aspect, 0.01, 100.0) * look_at_mat4(eye, center, Vec3::Z);
+        let view = ScreenView::new(clip_from_world, eye, PAINT_VIEWPORT_PX)
+            .context("the benchmark camera")?;
+        let center_px = view.project(center).context("the mesh is in view")?;
+        let mut strokes = Vec::new();
+        for brush_radius_px in [16.0, 60.0] {
+            let mut times = Vec::with_capacity(samples * repeats);
+            let mut faces = 0usize;
+            for _ in 0..repeats {
+                for i in 0..samples {
+                    let offset = Vec2::new(i as f32 - samples as f32 / 2.0, 0.3 * i as f32 - 30.0);
+                    let start = Instant::now();
+                    faces += picker
+                        .brush_faces(&view, center_px + offset, brush_radius_px)
+                        .len();
+                    times.push(elapsed_ms(start));
+                }
+            }
+            let picks = times.len();
+            strokes.push(PaintStroke {
+                brush_radius_px,
+                picks,
+                faces_per_pick_mean: faces as f64 / picks as f64,
+                pick_ms_median: median(times.clone()),
+                pick_ms_p95: percentile(times.clone(), 0.95),
+                pick_ms_mean: times.iter().sum::<f64>() / picks as f64,
+                pick_ms_max: times.iter().copied().fold(0.0, f64::max),
+            });
+        }
+        cases.push(PaintCase {
+            name,
+            file: relative.to_string(),
+            faces: mesh.face_count(),
+            picker_build_ms: median(build_times),
+            strokes,
+        });
+    }
+    Ok(PaintBenchReport {
+        benchmark: "paint",
+        samples,
+        repeats,
+        viewport_px: PAINT_VIEWPORT_PX.to_array(),
+        cases,
     })
 }
 

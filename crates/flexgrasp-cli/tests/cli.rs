@@ -219,3 +219,32 @@ fn bench_mesh_prints_one_json_object() {
         assert!(case["decimated_faces"].as_u64() < case["faces"].as_u64());
     }
 }
+
+#[test]
+fn bench_paint_prints_one_json_object() {
+    let report = json(&flexgrasp(&[
+        "bench",
+        "paint",
+        "--samples",
+        "20",
+        "--repeats",
+        "1",
+        "--json",
+    ]));
+    assert_eq!(report["benchmark"], "paint");
+    let cases = report["cases"].as_array().expect("cases");
+    assert_eq!(cases.len(), 3);
+    for case in cases {
+        let strokes = case["strokes"].as_array().expect("strokes");
+        assert_eq!(strokes.len(), 2, "two brush radii");
+        for stroke in strokes {
+            assert_eq!(stroke["picks"], 20);
+            assert!(stroke["faces_per_pick_mean"].as_f64().expect("faces") > 0.0);
+            assert!(stroke["pick_ms_median"].as_f64() <= stroke["pick_ms_max"].as_f64());
+        }
+        // The larger brush covers more faces.
+        assert!(
+            strokes[1]["faces_per_pick_mean"].as_f64() > strokes[0]["faces_per_pick_mean"].as_f64()
+        );
+    }
+}

@@ -3,6 +3,7 @@
 //! Everything here runs the same natively and in WebAssembly: no file system, no threads, no clocks.
 //! Callers hand in bytes and get typed results back; the web and CLI crates adapt it to their platform.
 
+pub(crate) mod bvh;
 pub mod collision;
 pub mod dataset;
 pub mod grasp;

@@ -3,9 +3,9 @@
 //!
 //! [`FacePicker`] answers geometric questions about a mesh seen through a [`ScreenView`] (a
 //! camera's projection and the viewport in pixels): the face under a pixel, the faces under a
-//! brush circle, the smooth region around a face. It ray casts against a bounding volume
-//! hierarchy (parry3d's [`TriMesh`]) and walks face neighbourhoods, so a brush pick on a
-//! 100k-face mesh takes well under a millisecond natively. [`PaintedMesh`] owns a mesh and
+//! brush circle, the smooth region around a face. It ray casts against the crate's four-wide
+//! bounding volume hierarchy (the grasp search's) and walks face neighbourhoods, so a brush pick
+//! on a 100k-face mesh takes about a tenth of a millisecond natively (`flexgrasp bench paint`). [`PaintedMesh`] owns a mesh and
 //! changes its forbidden flags stroke by stroke, remembering what each stroke changed for undo
 //! and redo, and what changed since the display last looked. Neither draws nor handles input:
 //! the page does. The mesh is taken to be drawn untransformed (mesh frame = world frame).
@@ -13,10 +13,9 @@
 use std::ops::Range;
 
 use glam::{Mat4, Vec2, Vec3, Vec4Swizzles};
-use parry3d::query::{Ray, RayCast};
-use parry3d::shape::TriMesh;
 use serde::{Deserialize, Serialize};
 
+use crate::bvh::{Culling, FlatBvh};
 use crate::mesh::{DEFAULT_MESH_COLOR, PreprocessError, Rgba, TriangleMesh, is_forbidden_color};
 
 /// How a camera sees the mesh: the projection, the eye and the viewport size in pixels (CSS
@@ -94,17 +93,6 @@ pub struct RayHit {
     pub distance_m: f32,
 }
 
-/// Why a [`FacePicker`] could not be built.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PickerError {
-    /// parry3d refused the mesh (it never does for a valid [`TriangleMesh`]).
-    #[error("cannot build the picking structure of this mesh: {reason}")]
-    Bvh {
-        /// parry3d's reason.
-        reason: String,
-    },
-}
-
 /// Rays cast across the brush circle to find its seed faces: the centre, then rings at these
 /// fractions of the radius with these numbers of rays.
 const BRUSH_RINGS: [(f32, usize); 2] = [(0.5, 8), (1.0, 16)];
@@ -119,7 +107,7 @@ const OCCLUSION_MARGIN: f32 = 1e-3;
 /// scratch buffers, so a steady stroke allocates nothing.
 #[derive(Debug, Clone)]
 pub struct FacePicker {
-    bvh: TriMesh,
+    bvh: FlatBvh,
     normals: Vec<Vec3>,
     centroids: Vec<Vec3>,
     /// Faces sharing an edge with face `f`: `neighbours[offsets[f]..offsets[f + 1]]`.
@@ -135,14 +123,10 @@ pub struct FacePicker {
 
 impl FacePicker {
     /// Builds the BVH and the edge adjacency of `mesh` (tens of milliseconds for 100k faces).
-    pub fn new(mesh: &TriangleMesh) -> Result<FacePicker, PickerError> {
-        let bvh = TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec()).map_err(
-            |error| PickerError::Bvh {
-                reason: error.to_string(),
-            },
-        )?;
+    pub fn new(mesh: &TriangleMesh) -> FacePicker {
+        let bvh = FlatBvh::new(mesh);
         let (neighbour_offsets, neighbours) = edge_neighbours(mesh.triangles());
-        Ok(FacePicker {
+        FacePicker {
             bvh,
             normals: mesh.normals().to_vec(),
             centroids: mesh.centroids().to_vec(),
@@ -153,7 +137,7 @@ impl FacePicker {
             stack: Vec::new(),
             found: Vec::new(),
             depth_grid: DepthGrid::default(),
-        })
+        }
     }
 
     /// Number of faces of the mesh this picker was built for.
@@ -170,12 +154,11 @@ impl FacePicker {
 
     /// The first face a ray from `origin` along `direction` meets (either side of the face).
     pub fn cast_ray(&self, origin: Vec3, direction: Vec3) -> Option<RayHit> {
-        let ray = Ray::new(origin, direction);
         self.bvh
-            .cast_local_ray_and_get_normal(&ray, f32::MAX, false)
-            .map(|hit| RayHit {
-                face: hit.subshape as usize,
-                distance_m: hit.time_of_impact * direction.length(),
+            .cast(origin, direction, f32::INFINITY, Culling::None)
+            .map(|(face, t)| RayHit {
+                face,
+                distance_m: t * direction.length(),
             })
     }
 
@@ -196,9 +179,10 @@ impl FacePicker {
         if distance <= f32::EPSILON {
             return false;
         }
-        let ray = Ray::new(view.eye(), to_face / distance);
         let max_distance = distance * (1.0 - OCCLUSION_MARGIN);
-        self.bvh.cast_local_ray(&ray, max_distance, false).is_none()
+        !self
+            .bvh
+            .hits_any(view.eye(), to_face / distance, max_distance, Culling::None)
     }
 
     /// Every face under a brush circle of `radius_px` around `center_px` on the visible surface,
@@ -272,8 +256,13 @@ impl FacePicker {
                     continue;
                 }
                 let judged = if use_depth_grid {
-                    self.depth_grid
-                        .judge(&self.bvh, view, pixel, centroid, to_face.length())
+                    self.depth_grid.judge(
+                        (&self.bvh, &self.normals),
+                        view,
+                        pixel,
+                        centroid,
+                        to_face.length(),
+                    )
                 } else {
                     None
                 };
@@ -391,7 +380,7 @@ impl DepthGrid {
 
     fn sample(
         &mut self,
-        bvh: &TriMesh,
+        (bvh, normals): (&FlatBvh, &[Vec3]),
         view: &ScreenView,
         column: usize,
         row: usize,
@@ -404,18 +393,18 @@ impl DepthGrid {
         let pixel = self.origin_px + self.step_px * Vec2::new(column as f32, row as f32);
         let (origin, direction) = view.ray(pixel);
         let sample = bvh
-            .cast_local_ray_and_get_normal(&Ray::new(origin, direction), f32::MAX, false)
+            .cast(origin, direction, f32::INFINITY, Culling::None)
             .map_or(
                 GridSample {
                     depth: f32::INFINITY,
                     ..GridSample::NOT_CAST
                 },
-                |hit| {
-                    let point = origin + hit.time_of_impact * direction;
+                |(face, t)| {
+                    let point = origin + t * direction;
                     GridSample {
                         depth: (point - view.eye()).length(),
                         point,
-                        normal: hit.normal,
+                        normal: normals[face],
                     }
                 },
             );
@@ -431,7 +420,7 @@ impl DepthGrid {
     /// tangent plane). No point in front: visible; every point in front: hidden.
     fn judge(
         &mut self,
-        bvh: &TriMesh,
+        surface: (&FlatBvh, &[Vec3]),
         view: &ScreenView,
         pixel: Vec2,
         centroid: Vec3,
@@ -448,7 +437,7 @@ impl DepthGrid {
         let mut any_in_front = false;
         let mut all_in_front = true;
         for (dc, dr) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-            let sample = self.sample(bvh, view, column + dc, row + dr);
+            let sample = self.sample(surface, view, column + dc, row + dr);
             let in_front = sample.depth < depth_m - tolerance_m
                 && sample.normal.dot(centroid - sample.point).abs() > 0.5 * tolerance_m;
             any_in_front |= in_front;
@@ -774,7 +763,7 @@ mod tests {
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn the_centre_ray_hits_the_face_nearest_the_eye() {
         let mesh = BuiltinObject::Cube.mesh();
-        let picker = FacePicker::new(&mesh).expect("a picker");
+        let picker = FacePicker::new(&mesh);
         let view = view_of(&mesh, Vec3::new(0.1, 0.05, 1.0));
         let face = picker
             .pick(&view, Vec2::new(400.0, 300.0))
@@ -789,7 +778,7 @@ mod tests {
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn the_brush_takes_only_visible_faces_inside_the_circle() {
         let mesh = BuiltinObject::Sphere.mesh();
-        let mut picker = FacePicker::new(&mesh).expect("a picker");
+        let mut picker = FacePicker::new(&mesh);
         let direction = Vec3::new(1.0, 0.3, 0.2);
         let view = view_of(&mesh, direction);
         let center = view.project(mesh.bounds().0.lerp(mesh.bounds().1, 0.5));
@@ -835,7 +824,7 @@ mod tests {
         let plate = box_mesh(Vec3::new(0.3, 0.3, 0.01), 60);
         let cube = translated(box_mesh(Vec3::splat(0.05), 4), Vec3::new(0.0, 0.0, 0.1));
         let (mesh, _) = TriangleMesh::from_raw(merged([plate, cube])).expect("valid");
-        let mut picker = FacePicker::new(&mesh).expect("a picker");
+        let mut picker = FacePicker::new(&mesh);
         let eye = Vec3::new(0.03, 0.02, 0.6);
         let clip_from_world = directx::perspective(0.7, 1.0, 0.01, 100.0)
             * look_at_mat4(eye, Vec3::new(0.0, 0.0, 0.05), Vec3::Y);
@@ -876,7 +865,7 @@ mod tests {
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn fill_stops_at_sharp_edges() {
         let mesh = BuiltinObject::Cube.mesh();
-        let mut picker = FacePicker::new(&mesh).expect("a picker");
+        let mut picker = FacePicker::new(&mesh);
         let top = (0..mesh.face_count())
             .find(|&f| mesh.normals()[f].z > 0.99)
             .expect("a top face");
@@ -886,7 +875,7 @@ mod tests {
         assert!(picker.fill_region(mesh.face_count(), 1.0).is_empty());
         // A sphere is smooth at 30° between neighbours, not at 5°.
         let sphere = BuiltinObject::Sphere.mesh();
-        let mut picker = FacePicker::new(&sphere).expect("a picker");
+        let mut picker = FacePicker::new(&sphere);
         assert_eq!(picker.fill_region(0, 40f32.to_radians()).len(), 192);
         assert!(picker.fill_region(0, 5f32.to_radians()).len() < 10);
     }
@@ -970,11 +959,11 @@ mod tests {
         assert_eq!(painted, before);
     }
 
-    /// The brush on the 100k-face koala: picks must be fast and agree with a ray test per face
-    /// (timings printed with `--nocapture`).
+    /// The brush on the 100k-face koala: the depth grid's answer agrees with a ray test per face
+    /// (timings are `flexgrasp bench paint`'s, not a test's).
     #[cfg(not(target_arch = "wasm32"))]
     #[test]
-    fn brush_pick_on_a_100k_face_scan_is_fast_and_right() {
+    fn brush_picks_on_a_100k_face_scan_agree_with_a_ray_per_face() {
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../assets/meshes/objects/oded_koala_figurine.obj"
@@ -982,24 +971,19 @@ mod tests {
         let bytes = std::fs::read(path).expect("the koala is in the repository");
         let loaded = crate::mesh::load::load_obj(&bytes, &[], &Default::default()).expect("loads");
         let mesh = loaded.mesh;
-        let build = std::time::Instant::now();
-        let mut picker = FacePicker::new(&mesh).expect("a picker");
-        let build_ms = build.elapsed().as_secs_f64() * 1e3;
+        let mut picker = FacePicker::new(&mesh);
         let view = view_of(&mesh, Vec3::new(1.0, 0.4, 0.3));
         let (min, max) = mesh.bounds();
         let center = view.project(0.5 * (min + max)).expect("in front");
         for radius in [16.0, 60.0] {
             let samples = 200;
             let brush = |i: usize| center + Vec2::new(i as f32 - 100.0, 0.3 * i as f32 - 30.0);
-            let mut timings = [0.0; 2];
             let mut counts = [0usize; 2];
             let mut differing = 0;
             for i in 0..samples {
                 let mut sets = [Vec::new(), Vec::new()];
                 for (k, use_grid) in [true, false].into_iter().enumerate() {
-                    let start = std::time::Instant::now();
                     let faces = picker.brush_faces_with(&view, brush(i), radius, use_grid);
-                    timings[k] += start.elapsed().as_secs_f64() * 1e3 / samples as f64;
                     counts[k] += faces.len();
                     sets[k] = faces.to_vec();
                     sets[k].sort_unstable();
@@ -1013,22 +997,12 @@ mod tests {
                         .filter(|f| sets[0].binary_search(f).is_err())
                         .count();
             }
-            println!(
-                "koala, radius {radius} px: {} faces per pick, {:.3} ms per pick ({:.3} ms with a \
-                 ray per face), {:.2} % differ; picker built in {build_ms:.1} ms",
-                counts[0] / samples,
-                timings[0],
-                timings[1],
-                100.0 * differing as f64 / counts[1].max(1) as f64
-            );
             assert!(counts[0] > 0);
             assert!(
                 differing * 50 <= counts[1],
-                "{differing} of {} differ",
+                "radius {radius} px: {differing} of {} differ",
                 counts[1]
             );
-            // Generous for debug builds; release is far faster.
-            assert!(timings[0] < 20.0, "{} ms per pick", timings[0]);
         }
     }
 }

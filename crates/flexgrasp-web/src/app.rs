@@ -252,15 +252,15 @@ struct LoadedObject {
 }
 
 impl LoadedObject {
-    fn new(loaded: Loaded) -> Result<LoadedObject, String> {
-        let picker = FacePicker::new(&loaded.mesh).map_err(|error| error.to_string())?;
-        Ok(LoadedObject {
+    fn new(loaded: Loaded) -> LoadedObject {
+        let picker = FacePicker::new(&loaded.mesh);
+        LoadedObject {
             painted: PaintedMesh::new(loaded.mesh),
             picker,
             units: loaded.units,
             units_guessed: loaded.units_guessed,
             warnings: loaded.warnings.iter().map(ToString::to_string).collect(),
-        })
+        }
     }
 }
 
@@ -412,7 +412,7 @@ impl App {
         if entry.loaded.is_none()
             && let Origin::Builtin(builtin) = entry.origin
         {
-            match BUILTIN_FILES[builtin].load().and_then(LoadedObject::new) {
+            match BUILTIN_FILES[builtin].load().map(LoadedObject::new) {
                 Ok(loaded) => entry.loaded = Some(loaded),
                 Err(error) => {
                     self.show_error(error);
@@ -458,7 +458,7 @@ impl App {
         }
         let mut shown = None;
         for file in &sorted.meshes {
-            match load_upload(file, &sorted.materials).and_then(LoadedObject::new) {
+            match load_upload(file, &sorted.materials).map(LoadedObject::new) {
                 Ok(loaded) => {
                     let index = match self
                         .objects
@@ -526,13 +526,7 @@ impl App {
         loaded.painted.scale(factor);
         loaded.units = units;
         loaded.units_guessed = false;
-        match FacePicker::new(loaded.painted.mesh()) {
-            Ok(picker) => loaded.picker = picker,
-            Err(error) => {
-                self.show_error(error.to_string());
-                return;
-            }
-        }
+        loaded.picker = FacePicker::new(loaded.painted.mesh());
         self.message = format!("Reading the object in {}.", units.symbol());
         self.geometry_changed(true);
     }
@@ -964,9 +958,7 @@ impl App {
             .painted
             .replace_geometry(operation)
             .map_err(|error| format!("{name} failed: {error}."))
-            .and_then(|()| {
-                FacePicker::new(loaded.painted.mesh()).map_err(|error| error.to_string())
-            });
+            .map(|()| FacePicker::new(loaded.painted.mesh()));
         match result {
             Ok(picker) => {
                 loaded.picker = picker;
@@ -1387,22 +1379,14 @@ impl App {
                     units: Units::Metres,
                     units_guessed: false,
                 });
-                match loaded {
-                    Ok(loaded) => {
-                        self.objects.push(ObjectEntry {
-                            stem: body.name.clone(),
-                            name,
-                            origin: Origin::Generated,
-                            loaded: Some(loaded),
-                        });
-                        self.objects_version += 1;
-                        self.objects.len() - 1
-                    }
-                    Err(error) => {
-                        self.show_error(error);
-                        return;
-                    }
-                }
+                self.objects.push(ObjectEntry {
+                    stem: body.name.clone(),
+                    name,
+                    origin: Origin::Generated,
+                    loaded: Some(loaded),
+                });
+                self.objects_version += 1;
+                self.objects.len() - 1
             }
         };
         self.select_object(index);

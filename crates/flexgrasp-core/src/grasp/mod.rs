@@ -10,7 +10,6 @@
 //! the scene and path planning (the `planning` module and the task planner use these
 //! candidates), nor the dataset planner.
 
-pub(crate) mod bvh;
 pub mod pads;
 pub mod pose;
 pub mod quality;
@@ -23,6 +22,7 @@ use glam::DVec3;
 use parry3d::shape::TriMesh;
 use thiserror::Error;
 
+use crate::bvh::FlatBvh;
 use crate::gripper::Gripper;
 use crate::mesh::TriangleMesh;
 
@@ -281,9 +281,9 @@ pub struct GraspMesh<'a> {
     /// The parry3d mesh, built on first use ([`GraspMesh::trimesh`]): the search itself does not
     /// need it (its BVH build was most of the time of a 100k-face search).
     trimesh: std::sync::OnceLock<TriMesh>,
-    bvh: bvh::FlatBvh,
+    bvh: FlatBvh,
     /// The forbidden faces alone, for the pad check (`None` when there are none).
-    forbidden_bvh: Option<bvh::FlatBvh>,
+    forbidden_bvh: Option<FlatBvh>,
     centre: DVec3,
     radius_m: f64,
     /// Whether any face is forbidden (the pad check is skipped otherwise; counting them per
@@ -319,10 +319,9 @@ impl<'a> GraspMesh<'a> {
         Ok(Self {
             mesh,
             trimesh: std::sync::OnceLock::new(),
-            bvh: bvh::FlatBvh::new(mesh),
+            bvh: FlatBvh::new(mesh),
             any_forbidden: !forbidden.is_empty(),
-            forbidden_bvh: (!forbidden.is_empty())
-                .then(|| bvh::FlatBvh::over_faces(mesh, forbidden)),
+            forbidden_bvh: (!forbidden.is_empty()).then(|| FlatBvh::over_faces(mesh, forbidden)),
             centre,
             radius_m,
         })
@@ -361,12 +360,12 @@ impl<'a> GraspMesh<'a> {
     }
 
     /// The hierarchy of the forbidden faces (`None` when there are none).
-    pub(crate) fn forbidden_bvh(&self) -> Option<&bvh::FlatBvh> {
+    pub(crate) fn forbidden_bvh(&self) -> Option<&FlatBvh> {
         self.forbidden_bvh.as_ref()
     }
 
     /// The flat BVH the search's rays use.
-    pub(crate) fn bvh(&self) -> &bvh::FlatBvh {
+    pub(crate) fn bvh(&self) -> &FlatBvh {
         &self.bvh
     }
 

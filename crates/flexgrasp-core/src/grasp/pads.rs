@@ -177,7 +177,7 @@ pub(crate) fn approach_blocked(
             start.as_vec3(),
             outward.as_vec3(),
             reach_m as f32,
-            super::bvh::Culling::None,
+            crate::bvh::Culling::None,
         )
         .is_some()
 }

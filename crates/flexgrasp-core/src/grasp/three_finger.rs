@@ -20,12 +20,12 @@ use std::collections::HashSet;
 
 use glam::DVec3;
 
-use super::bvh::Culling;
 use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
 use super::{
     CandidateLayout, Candidates, GraspCandidate, GraspError, GraspMesh, GraspOptions, SearchStats,
     empty_error, rank,
 };
+use crate::bvh::Culling;
 use crate::gripper::Gripper;
 
 /// The largest angle between an opposed finger's contact normal and its pushing direction:

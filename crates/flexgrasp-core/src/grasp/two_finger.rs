@@ -16,7 +16,7 @@ use glam::DVec3;
 use parry3d::query::{Ray, RayCast};
 use parry3d::shape::Triangle;
 
-use super::bvh::Culling;
+use crate::bvh::Culling;
 
 use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
 use super::{

@@ -1,5 +1,6 @@
-//! A flat, cache-friendly bounding volume hierarchy over the mesh's triangles for the grasp
-//! search's rays (inward chords, approach checks) and box queries (pads). Built in O(n log n) as
+//! A flat, cache-friendly bounding volume hierarchy over a mesh's triangles for ray casts and box
+//! queries: the grasp search's rays (inward chords, approach checks) and pads, and the paint
+//! brush's picks and visibility rays ([`crate::paint`]). Built in O(n log n) as
 //! a binary tree — nodes of at least [`SAH_MIN_FACES`] faces split by the binned surface area
 //! heuristic, smaller ones and any below [`SAH_DEPTH`] levels at the median — then collapsed into
 //! a four-wide tree: each node holds its (up to) four children's boxes side by side, so one
@@ -244,6 +245,31 @@ impl FlatBvh {
         max_t: f32,
         culling: Culling,
     ) -> Option<(usize, f32)> {
+        self.traverse(origin, direction, max_t, culling, false)
+    }
+
+    /// Whether the ray `origin + t direction` (0 ≤ t ≤ `max_t`) hits any face under `culling`
+    /// (a shadow ray: stops at the first hit found, not the nearest).
+    pub(crate) fn hits_any(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        max_t: f32,
+        culling: Culling,
+    ) -> bool {
+        self.traverse(origin, direction, max_t, culling, true)
+            .is_some()
+    }
+
+    /// [`FlatBvh::cast`], or with `first_hit` any hit (the first found).
+    fn traverse(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        max_t: f32,
+        culling: Culling,
+        first_hit: bool,
+    ) -> Option<(usize, f32)> {
         if self.nodes.is_empty() {
             return None;
         }
@@ -265,6 +291,9 @@ impl FlatBvh {
                 if let Some(block) = self.blocks.get((child & !LEAF_BIT) as usize) {
                     ray.hit_block(block, culling, limit, &mut best);
                     if let Some((_, t)) = best {
+                        if first_hit {
+                            break;
+                        }
                         limit = t;
                     }
                 }
@@ -754,7 +783,7 @@ mod tests {
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
-    fn hits_equal_a_scan_of_every_face_bit_for_bit() {
+    fn hits_equal_a_scan_of_every_face_bit_for_bit_and_shadow_rays_agree() {
         // The thesis's objects (at most 816 faces: the scans here are quadratic).
         for object in BuiltinObject::THESIS {
             let mesh = object.mesh();
@@ -784,6 +813,11 @@ mod tests {
                         ours.map(|(f, t)| (f, t.to_bits())),
                         theirs.map(|(f, t)| (f, t.to_bits())),
                         "{object:?}: ray from {origin} along {direction} ({culling:?})"
+                    );
+                    assert_eq!(
+                        bvh.hits_any(origin, direction, max_t, culling),
+                        theirs.is_some(),
+                        "{object:?}: shadow ray from {origin} along {direction} ({culling:?})"
                     );
                 }
             }
