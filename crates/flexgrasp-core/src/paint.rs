@@ -373,7 +373,11 @@ impl DepthGrid {
         self.origin_px = center_px - Vec2::splat(radius_px);
         let (_, a) = view.ray(center_px);
         let (_, b) = view.ray(center_px + Vec2::X);
-        self.step_per_depth = a.angle_between(b) * self.step_px;
+        // The chord between the two unit directions, not their angle: `acos` of a dot product
+        // this close to 1 keeps a few bits (the angle came out 10-20 % off, by rounding that
+        // differs between scalar and SIMD builds); the chord is exact to rounding and equals
+        // the angle to 1e-7 at a pixel's.
+        self.step_per_depth = (a - b).length() * self.step_px;
         self.samples.clear();
         self.samples.resize(side * side, GridSample::NOT_CAST);
     }
