@@ -496,8 +496,9 @@ pub struct Playback {
     pub tool_path: Vec<Vec3>,
     /// Each robot's TCP path (m, world), sampled (empty for a robot that never moves).
     pub tool_paths: Vec<Vec<Vec3>>,
-    /// The (first) grasp's contacts in the object frame.
-    pub contacts: Vec<Vec3>,
+    /// Every grasp's contacts, each in its object's frame: (scene object index, contacts). A
+    /// sequence has one grasp per task, a handover the giver's and the taker's.
+    pub contacts: Vec<(usize, Vec<Vec3>)>,
 }
 
 impl Playback {
@@ -521,8 +522,21 @@ impl Playback {
         // Per object: the hold in progress (index into `holds[o]`).
         let mut holding: Vec<Option<usize>> = vec![None; object_count];
         let mut start = 0.0;
+        let mut contacts = Vec::new();
         for report in reports {
             let grasp = report.grasp.as_ref()?;
+            // The grasped object: the one the report's stages carry.
+            if let Some(object) = report
+                .stages
+                .iter()
+                .find_map(|stage| stage.holding)
+                .filter(|&o| o < object_count)
+            {
+                for g in std::iter::once(grasp).chain(report.taker_grasp.as_ref()) {
+                    let points = g.contacts.iter().map(|c| DVec3::from_array(*c).as_vec3());
+                    contacts.push((object, points.collect()));
+                }
+            }
             let giver = report.stages.first().map(|s| s.robot.as_str());
             for stage in &report.stages {
                 let robot = view
@@ -603,11 +617,7 @@ impl Playback {
             mode: first.mode,
             tool_path: Vec::new(),
             tool_paths: Vec::new(),
-            contacts: first
-                .contacts
-                .iter()
-                .map(|c| DVec3::from_array(*c).as_vec3())
-                .collect(),
+            contacts,
         };
         let samples = 240;
         let frames: Vec<Frame> = (0..=samples)
@@ -971,6 +981,14 @@ mod tests {
             let held: Vec<Option<usize>> = frame.held_by.clone();
             let expected: Vec<Option<usize>> = (0..3).map(|o| (o == task).then_some(0)).collect();
             assert_eq!(held, expected, "during task {task} to {goal}");
+        }
+        // Every pick's contacts are shown, each on its own cube (not the first grasp's only).
+        let objects: Vec<usize> = playback.contacts.iter().map(|(o, _)| *o).collect();
+        assert_eq!(objects, [0, 1, 2]);
+        for ((_, points), report) in playback.contacts.iter().zip(&reports) {
+            let grasp = report.grasp.as_ref().expect("a grasp");
+            assert_eq!(points.len(), grasp.contacts.len());
+            assert!(points.len() >= 2);
         }
     }
 }

@@ -273,13 +273,18 @@ impl Viewer {
                         width_px: 2.0,
                     }));
             }
-            self.scene
-                .points
-                .extend(playback.contacts.iter().map(|c| Point {
-                    position: world_from_object.transform_point3(*c),
+            // Every grasp's contacts, on its object wherever the object is now.
+            for (object, contacts) in &playback.contacts {
+                let Some(pose) = frame.objects.get(*object) else {
+                    continue;
+                };
+                let world_from_grasped = Mat4::from(pose.as_affine3a());
+                self.scene.points.extend(contacts.iter().map(|c| Point {
+                    position: world_from_grasped.transform_point3(*c),
                     color: Rgba::rgb(0.2, 1.0, 0.3),
                     size_px: 9.0,
                 }));
+            }
         }
         self.add_candidates(app, world_from_loaded);
         self.scene.grid = Some(FloorGrid {
