@@ -16,14 +16,13 @@ pub mod quality;
 pub mod three_finger;
 pub mod two_finger;
 
-use std::collections::HashMap;
-
 use glam::DVec3;
 use parry3d::shape::TriMesh;
 use thiserror::Error;
 
 use crate::bvh::FlatBvh;
 use crate::gripper::Gripper;
+use crate::hash::FastHashMap;
 use crate::mesh::TriangleMesh;
 
 pub use pose::{TcpPose, tcp_poses};
@@ -653,13 +652,13 @@ struct TripleShape {
 /// mesh's centroids and normals, ~1e-7, which breaks a symmetric mesh's exact congruence); two
 /// congruent triples in neighbouring cells merely both get scored.
 struct Congruent<T> {
-    cells: HashMap<Cell, Vec<([f64; 21], T)>>,
+    cells: FastHashMap<Cell, Vec<([f64; 21], T)>>,
 }
 
 impl<T> Default for Congruent<T> {
     fn default() -> Self {
         Self {
-            cells: HashMap::new(),
+            cells: FastHashMap::default(),
         }
     }
 }
@@ -712,11 +711,13 @@ impl TripleShape {
     }
 
     fn cell(&self) -> Cell {
-        // Finite and below 1e12 (`of`): the cast is exact.
-        (
-            self.gram.map(|v| (v / CONGRUENCE_CELL).floor() as i64),
-            self.choices,
-        )
+        // Finite and below 1e12 (`of`), so below 1e16 cells: the truncating cast is exact and
+        // one step up for a negative fraction gives the floor (without a libm call).
+        let floor = |x: f64| {
+            let truncated = x as i64;
+            truncated - i64::from((truncated as f64) > x)
+        };
+        (self.gram.map(|v| floor(v / CONGRUENCE_CELL)), self.choices)
     }
 }
 

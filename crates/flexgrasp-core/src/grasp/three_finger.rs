@@ -16,8 +16,6 @@
 //!
 //! A two-finger mode (the Robotiq pinch) is searched by [`super::two_finger`].
 
-use std::collections::HashSet;
-
 use glam::DVec3;
 
 use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
@@ -27,6 +25,7 @@ use super::{
 };
 use crate::bvh::Culling;
 use crate::gripper::Gripper;
+use crate::hash::FastHashSet;
 
 /// The largest angle between an opposed finger's contact normal and its pushing direction:
 /// beyond it the pad would graze the surface.
@@ -252,7 +251,7 @@ pub fn search(
     };
     let samples = options.plane_samples.max(1);
     let cos_tolerance = options.angle_tolerance_rad.cos();
-    let mut seen: HashSet<[usize; 3]> = HashSet::new();
+    let mut seen: FastHashSet<[usize; 3]> = FastHashSet::default();
     let mut out = Vec::new();
     // The rays of every face, cast in the BVH's leaf order (consecutive faces are neighbours, so
     // their rays find the same nodes in the cache), then taken in face order as before.

@@ -10,8 +10,6 @@
 //! centre and the point where its line meets the other face, so the contact line is the closing
 //! axis. Pairs found from both sides with the same contacts count once.
 
-use std::collections::HashSet;
-
 use glam::DVec3;
 use parry3d::query::{Ray, RayCast};
 use parry3d::shape::Triangle;
@@ -24,6 +22,7 @@ use super::{
     SearchStats, empty_error, rank,
 };
 use crate::gripper::Gripper;
+use crate::hash::FastHashSet;
 
 /// The range of contact separations (m) a two-finger mode can close on: fully closed to fully
 /// open less the clearance.
@@ -136,7 +135,7 @@ pub fn search(
         ..SearchStats::default()
     };
     let cos_tolerance = options.angle_tolerance_rad.cos();
-    let mut seen = HashSet::new();
+    let mut seen = FastHashSet::default();
     let mut out = Vec::new();
     // The inward chords, cast in the BVH's leaf order (consecutive rays start, and mostly end,
     // near each other, so they find the same nodes in the cache), then taken in face order.
