@@ -46,8 +46,10 @@ fn plans_the_wall_queries_as_json() {
             &queries.display().to_string(),
             "--planner",
             planner,
+            // A budget, not a measurement: a debug build's PRM* takes 7-8 s per query here
+            // (0.2 s in release), and a 10 s limit timed out once when the machine was busy.
             "--timeout-secs",
-            "10",
+            "120",
             "--seed",
             "4",
             "--json",

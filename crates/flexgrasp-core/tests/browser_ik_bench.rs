@@ -22,6 +22,9 @@
 //! --nocapture`. If `FLEXGRASP_NATIVE_IK_BENCH` is set at build time to the native line's
 //! `median_us,mean_us`, the browser run also prints `ratio_median` and `ratio_mean`.
 
+#[cfg(target_arch = "wasm32")]
+mod bench_twin;
+
 use flexgrasp_core::ik::{self, Constraint, IkOptions};
 use flexgrasp_core::robot::{SplitMix64, iiwa14};
 
@@ -179,20 +182,12 @@ mod browser {
         let report = super::run(&|| performance.now());
         let mut extra = format!(",\"cross_origin_isolated\":{isolated}");
         // The native twin's `median,mean` (µs), when the build was given it.
-        if let Some(native) = option_env!("FLEXGRASP_NATIVE_IK_BENCH") {
-            let parsed: Vec<f64> = native
-                .split(',')
-                .filter_map(|s| s.trim().parse().ok())
-                .collect();
-            if let [median, mean] = parsed[..] {
-                extra += &format!(
-                    ",\"native_time_us_median\":{median},\"native_time_us_mean\":{mean},\
-                     \"ratio_median\":{:.2},\"ratio_mean\":{:.2}",
-                    report.time_us_median / median,
-                    report.time_us_mean / mean
-                );
-            }
-        }
+        extra += &crate::bench_twin::native_ratio_fields(
+            option_env!("FLEXGRASP_NATIVE_IK_BENCH"),
+            "us",
+            report.time_us_median,
+            report.time_us_mean,
+        );
         console_log!("{}", super::line("browser", &report, &extra));
         assert!(
             report.success_rate >= 0.999,

@@ -21,6 +21,9 @@
 //! --nocapture`. If `FLEXGRASP_NATIVE_TASK_BENCH` is set at build time to the native line's
 //! `median_ms,mean_ms`, the browser run also prints `ratio_median` and `ratio_mean`.
 
+#[cfg(target_arch = "wasm32")]
+mod bench_twin;
+
 use flexgrasp_core::planning::Budget;
 use flexgrasp_core::scene::Scene;
 use flexgrasp_core::task::{Algorithm, Goal, TaskOptions, TaskRequest, plan_task};
@@ -174,21 +177,13 @@ mod browser {
             .and_then(|w| w.performance())
             .expect("performance");
         let report = super::run(&|| performance.now());
-        let mut extra = String::new();
-        if let Some(native) = option_env!("FLEXGRASP_NATIVE_TASK_BENCH") {
-            let parsed: Vec<f64> = native
-                .split(',')
-                .filter_map(|s| s.trim().parse().ok())
-                .collect();
-            if let [median, mean] = parsed[..] {
-                extra += &format!(
-                    ",\"native_time_ms_median\":{median},\"native_time_ms_mean\":{mean},\
-                     \"ratio_median\":{:.2},\"ratio_mean\":{:.2}",
-                    report.time_ms_median / median,
-                    report.time_ms_mean / mean
-                );
-            }
-        }
+        // The native twin's `median,mean` (ms), when the build was given it.
+        let extra = crate::bench_twin::native_ratio_fields(
+            option_env!("FLEXGRASP_NATIVE_TASK_BENCH"),
+            "ms",
+            report.time_ms_median,
+            report.time_ms_mean,
+        );
         console_log!("{}", super::line("browser", &report, &extra));
         assert!(report.plans > 0);
     }
