@@ -70,8 +70,12 @@ function changedPixels(a, b) {
 
 /** Asserts that no shown contact lies on a face of `red`; returns the shown candidates. */
 async function assertOffPaint(red, what) {
-  const { shown } = await candidates();
-  assert.equal((await state(page)).candidates_shown, shown.length);
+  // Both read in one evaluate: no frame (which may update the overlay) can come between them.
+  const { shown, count } = await page.evaluate(() => ({
+    shown: window.flexgrasp.candidates().shown,
+    count: window.flexgrasp.state().candidates_shown,
+  }));
+  assert.equal(count, shown.length);
   for (const candidate of shown) {
     for (const face of candidate.faces) assert.ok(!red.has(face), `${what}: contact on red face ${face}`);
   }
@@ -150,6 +154,8 @@ test('another gripper shows its own candidates (triples for the three-finger par
 test('in the scene view the candidates are drawn at the object on the table', async () => {
   await page.getByLabel('Scene', { exact: true }).selectOption({ label: 'Simple' });
   await waitForState(page, (s) => s.scene === 'simple' && s.object_name === 'Cube', 'the simple scene');
+  // The overlay follows the object at the next frame: until then it may still show the last one's.
+  await settle(page);
   await waitForState(page, (s) => s.candidates_shown > 0, 'the cube\'s candidates');
   await assertOffPaint(await forbidden(), 'the cube');
   const position = (await page.evaluate(() => window.flexgrasp.info())).task.object_position_m;
