@@ -5,10 +5,10 @@
 //! camera's projection and the viewport in pixels): the face under a pixel, the faces under a
 //! brush circle, the smooth region around a face. It ray casts against the crate's four-wide
 //! bounding volume hierarchy (the grasp search's) and walks face neighbourhoods, so a brush pick
-//! on a 100k-face mesh takes about a tenth of a millisecond natively (`flexgrasp bench paint`). [`PaintedMesh`] owns a mesh and
-//! changes its forbidden flags stroke by stroke, remembering what each stroke changed for undo
-//! and redo, and what changed since the display last looked. Neither draws nor handles input:
-//! the page does. The mesh is taken to be drawn untransformed (mesh frame = world frame).
+//! on a 100k-face mesh takes about a tenth of a millisecond natively (`flexgrasp bench paint`).
+//! [`PaintedMesh`] owns a mesh and changes its forbidden flags stroke by stroke, remembering what
+//! each stroke changed for undo and redo, and what changed since the display last looked. Neither
+//! draws nor handles input: the page does. The mesh is taken to be drawn untransformed (mesh frame = world frame).
 
 use std::ops::Range;
 
@@ -373,10 +373,10 @@ impl DepthGrid {
         self.origin_px = center_px - Vec2::splat(radius_px);
         let (_, a) = view.ray(center_px);
         let (_, b) = view.ray(center_px + Vec2::X);
-        // The chord between the two unit directions, not their angle: `acos` of a dot product
-        // this close to 1 keeps a few bits (the angle came out 10-20 % off, by rounding that
-        // differs between scalar and SIMD builds); the chord is exact to rounding and equals
-        // the angle to 1e-7 at a pixel's.
+        // The chord between the two unit directions, not their angle: at a pixel's angle
+        // (~1e-3 rad) the dot product is within ~1e-6 of 1, where f32 steps by 6e-8, so `acos`
+        // of it keeps only a few bits; the chord is exact to rounding and equals the angle to
+        // ~1e-7 relative there.
         self.step_per_depth = (a - b).length() * self.step_px;
         self.samples.clear();
         self.samples.resize(side * side, GridSample::NOT_CAST);
