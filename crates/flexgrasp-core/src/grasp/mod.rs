@@ -496,7 +496,8 @@ const BOUND_MARGIN: f64 = 1e-6;
 /// extent along the 12 coordinate directions and the torques about the contact normals), refined
 /// when it reaches the top (hyperplane hops towards the nearest facet,
 /// [`quality::epsilon_upper_bound`], usually within a few percent), and the candidate is scored
-/// exactly only when its refined bound reaches the top; ordered by the thesis's key, candidates
+/// exactly only when its refined bound reaches the top (pairs skip the refinement: their
+/// closed-form epsilon costs less); ordered by the thesis's key, candidates
 /// are scored in key order. Either way only as many are scored as it takes to fill
 /// `max_candidates`; the rest are counted in [`SearchStats::unscored`].
 pub(crate) fn rank(
@@ -555,9 +556,19 @@ pub(crate) fn rank(
                         continue;
                     }
                 }
-                // Pairs are scored at once: their epsilon has a closed form
-                // ([`quality::grasp_quality`]) cheaper than the bounds.
+                // Pairs wait with a cheap bound ([`quality::pair_epsilon_upper_bound`]) and are
+                // scored by their closed form ([`quality::grasp_quality`]) when it reaches the
+                // top; without the closed form they are scored at once.
                 if c.contacts.len() == 2 {
+                    if let Some(bound) = pair_bound(mesh, c, &options.friction) {
+                        heap.push(Pending {
+                            key: bound + BOUND_MARGIN,
+                            level: Level::Coarse,
+                            index,
+                            faces: c.faces.clone(),
+                        });
+                        continue;
+                    }
                     if score(c, &mut scores) {
                         heap.push(Pending {
                             key: c.quality,
@@ -581,7 +592,10 @@ pub(crate) fn rank(
                 let Some(mut top) = heap.pop() else { break };
                 match top.level {
                     Level::Exact => out.push(top.index),
-                    Level::Coarse if !known(&candidates[top.index], &scores) => {
+                    Level::Coarse
+                        if candidates[top.index].contacts.len() != 2
+                            && !known(&candidates[top.index], &scores) =>
+                    {
                         let candidate = &candidates[top.index];
                         top.key = top
                             .key
@@ -754,6 +768,19 @@ fn contacts_of(candidate: &GraspCandidate) -> Vec<Contact> {
             outward_normal,
         })
         .collect()
+}
+
+/// [`quality::pair_epsilon_upper_bound`] of a pair candidate (`None` for triples, or where the
+/// pair's closed form does not apply).
+fn pair_bound(
+    mesh: &GraspMesh<'_>,
+    candidate: &GraspCandidate,
+    friction: &FrictionModel,
+) -> Option<f64> {
+    let [a, b] = contacts_of(candidate)[..] else {
+        return None;
+    };
+    quality::pair_epsilon_upper_bound(&a, &b, friction, mesh.centre, mesh.radius_m)
 }
 
 /// The closed-form pair test for a pair candidate (`true` for triples).

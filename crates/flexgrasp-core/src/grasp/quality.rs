@@ -214,24 +214,7 @@ fn pair_epsilon(
     centre: DVec3,
     length_m: f64,
 ) -> Option<f64> {
-    let mu = friction.coefficient;
-    let torsion = 2.0 / 3.0 * friction.coefficient * friction.patch_radius_m;
-    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
-    // The rows of M.
-    let mut rows = [[0.0; D]; 8];
-    for (k, contact) in [a, b].into_iter().enumerate() {
-        let inward = -contact.outward_normal.normalize_or_zero();
-        let (t1, t2) = inward.any_orthonormal_pair();
-        let arm = contact.point - centre;
-        let wrench = |force: DVec3, extra_torque: DVec3| -> Wrench {
-            let torque = (arm.cross(force) + extra_torque) * scale;
-            [force.x, force.y, force.z, torque.x, torque.y, torque.z]
-        };
-        rows[4 * k] = wrench(inward, DVec3::ZERO);
-        rows[4 * k + 1] = wrench(mu * t1, DVec3::ZERO);
-        rows[4 * k + 2] = wrench(mu * t2, DVec3::ZERO);
-        rows[4 * k + 3] = wrench(DVec3::ZERO, torsion * inward);
-    }
+    let rows = pair_rows(a, b, friction, centre, length_m);
     // P = (MᵀM)⁻¹ Mᵀ (6 × 8): u = P z for z in the range of M.
     let mut gram = [[0.0; D]; D];
     for (i, gram_row) in gram.iter_mut().enumerate() {
@@ -364,6 +347,90 @@ fn pair_epsilon(
         }
     }
     (found && best_norm2 > 0.0).then(|| 1.0 / best_norm2.sqrt())
+}
+
+/// The rows of [`pair_epsilon`]'s `M`: per contact `a_i` (the unit normal force's wrench) and
+/// `c_i1`, `c_i2`, `c_i3` (μ times the tangents, the torsion limit about the normal); contact `i`'s
+/// primitive wrenches are `a_i ± c_ij`.
+fn pair_rows(
+    a: &Contact,
+    b: &Contact,
+    friction: &FrictionModel,
+    centre: DVec3,
+    length_m: f64,
+) -> [Wrench; 8] {
+    let mu = friction.coefficient;
+    let torsion = 2.0 / 3.0 * friction.coefficient * friction.patch_radius_m;
+    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
+    let mut rows = [[0.0; D]; 8];
+    for (k, contact) in [a, b].into_iter().enumerate() {
+        let inward = -contact.outward_normal.normalize_or_zero();
+        let (t1, t2) = inward.any_orthonormal_pair();
+        let arm = contact.point - centre;
+        let wrench = |force: DVec3, extra_torque: DVec3| -> Wrench {
+            let torque = (arm.cross(force) + extra_torque) * scale;
+            [force.x, force.y, force.z, torque.x, torque.y, torque.z]
+        };
+        rows[4 * k] = wrench(inward, DVec3::ZERO);
+        rows[4 * k + 1] = wrench(mu * t1, DVec3::ZERO);
+        rows[4 * k + 2] = wrench(mu * t2, DVec3::ZERO);
+        rows[4 * k + 3] = wrench(DVec3::ZERO, torsion * inward);
+    }
+    rows
+}
+
+/// An upper bound of the epsilon [`grasp_quality`] gives two contacts, about a tenth of its cost:
+/// the wrench space's support in the ± coordinate directions and for turning either way about the
+/// contact line (usually the weakest direction: only the pads' torsion resists it). Every support bounds epsilon, as the ball of radius
+/// epsilon lies inside the hull. `None` where [`grasp_quality`] does not use the pair's closed
+/// form (then the exact score is as cheap as any bound).
+pub fn pair_epsilon_upper_bound(
+    a: &Contact,
+    b: &Contact,
+    friction: &FrictionModel,
+    centre: DVec3,
+    length_m: f64,
+) -> Option<f64> {
+    if !pair_structure_applies(friction) {
+        return None;
+    }
+    let rows = pair_rows(a, b, friction, centre, length_m);
+    // Contact k's six wrenches a ± c_j: support a·u + max_j |c_j·u|.
+    let support = |u: &Wrench| -> f64 {
+        (0..2)
+            .map(|k| {
+                let spread = (1..4)
+                    .map(|j| dot(&rows[4 * k + j], u).abs())
+                    .fold(0.0, f64::max);
+                dot(&rows[4 * k], u) + spread
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let line = (b.point - a.point).normalize_or_zero();
+    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
+    // Turning about the contact line itself (not about the parallel axis through the centre):
+    // the twist (v, ω) = (scale ω × (centre − midpoint), ω) with ω along the line, against which
+    // only the pads' torsion works.
+    let midpoint = 0.5 * (a.point + b.point);
+    let v = scale * line.cross(centre - midpoint);
+    let length = (v.length_squared() + line.length_squared()).sqrt();
+    let screw = if length > 0.0 {
+        [v.x, v.y, v.z, line.x, line.y, line.z].map(|x| x / length)
+    } else {
+        [0.0; D]
+    };
+    let mut bound = f64::INFINITY;
+    for sign in [1.0, -1.0] {
+        for axis in 0..D {
+            let mut u = [0.0; D];
+            u[axis] = sign;
+            bound = bound.min(support(&u));
+        }
+        if length > 0.0 {
+            bound = bound.min(support(&screw.map(|x| sign * x)));
+        }
+    }
+    bound.is_finite().then_some(bound.max(0.0))
 }
 
 /// The inverse of a 6 × 6 matrix (Gauss–Jordan with partial pivoting), `None` when (nearly)
@@ -1250,6 +1317,67 @@ mod tests {
             compared += 1;
         }
         assert!(compared > 300, "{compared}");
+    }
+
+    /// The cheap pair bound never falls below the exact epsilon, whatever the offset and tilt,
+    /// and for a grasp across the centre it is nearly exact (turning about the contact line).
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_pair_bound_is_above_the_exact_epsilon_and_close_across_the_centre() {
+        let mut state = 29u64;
+        let mut compared = 0;
+        for round in 0..600 {
+            let friction = FrictionModel {
+                coefficient: [0.5, 0.3, 0.9][round % 3],
+                patch_radius_m: [0.005, 0.002, 0.01][round / 3 % 3],
+                ..FrictionModel::default()
+            };
+            let width = 0.01 + 0.08 * (mix(&mut state) + 0.5);
+            let offset = DVec3::new(0.0, 0.06 * mix(&mut state), 0.06 * mix(&mut state));
+            let tilt = |state: &mut u64, n: DVec3| (n + 0.3 * mix(state) * unit(state)).normalize();
+            let contacts = [
+                Contact {
+                    point: DVec3::new(0.5 * width, 0.0, 0.0) + offset,
+                    outward_normal: tilt(&mut state, DVec3::X),
+                },
+                Contact {
+                    point: DVec3::new(-0.5 * width, 0.0, 0.0) + offset,
+                    outward_normal: tilt(&mut state, -DVec3::X),
+                },
+            ];
+            let length = 0.03 + 0.1 * (mix(&mut state) + 0.5);
+            let quality = grasp_quality(&contacts, &friction, DVec3::ZERO, length);
+            let bound = pair_epsilon_upper_bound(
+                &contacts[0],
+                &contacts[1],
+                &friction,
+                DVec3::ZERO,
+                length,
+            )
+            .expect("the closed form applies");
+            assert!(
+                bound >= quality.epsilon,
+                "{contacts:?}: bound {bound} below epsilon {}",
+                quality.epsilon
+            );
+            compared += usize::from(quality.force_closure);
+        }
+        assert!(compared > 300, "{compared}");
+        let [a, b] = antipodal();
+        let friction = FrictionModel::default();
+        let exact = grasp_quality(&[a, b], &friction, DVec3::ZERO, RADIUS).epsilon;
+        let bound =
+            pair_epsilon_upper_bound(&a, &b, &friction, DVec3::ZERO, RADIUS).expect("bound");
+        assert!(
+            bound >= exact && bound <= 1.05 * exact,
+            "{bound} vs {exact}"
+        );
+        // Without the closed form (8-edged cones) there is no bound: the exact score is as cheap.
+        let octagonal = FrictionModel {
+            cone_edges: 8,
+            ..friction
+        };
+        assert!(pair_epsilon_upper_bound(&a, &b, &octagonal, DVec3::ZERO, RADIUS).is_none());
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

@@ -293,6 +293,43 @@ mod tests {
         }
     }
 
+    /// Pairs wait in the heap with an upper bound of their epsilon and are scored only when it
+    /// reaches the top: the best few must be exactly the best few of scoring every pair, and
+    /// some pairs must be left unscored.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn lazily_scored_pairs_are_the_best_of_scoring_them_all() {
+        let gripper = two_finger();
+        let mut unscored = 0;
+        for object in [
+            BuiltinObject::Bottle,
+            BuiltinObject::LightBulb,
+            BuiltinObject::Flashlight,
+        ] {
+            let triangles = object.mesh();
+            let mesh = GraspMesh::new(&triangles).expect("mesh");
+            let run = |max_candidates| {
+                let options = GraspOptions {
+                    max_candidates,
+                    ..GraspOptions::two_finger()
+                };
+                candidates(&mesh, &gripper, 0, &options).expect("found")
+            };
+            let all = run(None);
+            assert_eq!(all.stats.unscored, 0, "{object:?}");
+            for keep in [1, 5, 12] {
+                let few = run(Some(keep));
+                assert_eq!(
+                    few.candidates[..],
+                    all.candidates[..keep.min(all.candidates.len())],
+                    "{object:?}: best {keep}"
+                );
+                unscored += few.stats.unscored;
+            }
+        }
+        assert!(unscored > 0, "every pair was scored");
+    }
+
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn a_mesh_too_big_reports_no_candidates_with_the_numbers() {
