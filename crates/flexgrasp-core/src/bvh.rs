@@ -8,13 +8,15 @@
 //! triangles tested together by Möller–Trumbore in the same lanes. The arithmetic per lane is
 //! exactly the scalar test's (same operations in the same order, f32 as parry3d's), so the hits
 //! do not depend on the tree or the lane: the nearest, ties to the smaller face index. Nearer
-//! children are visited first. Against the binary tree with scalar tests it replaced, the
+//! children are visited first; rays that hit only back faces (the inward chords) also skip the
+//! children whose cone of face normals is turned away from them ([`NormalCone`]), as the faces
+//! around an inward ray's start are. Against the binary tree with scalar tests it replaced, the
 //! two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
 //! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
 //! same machine, same candidates); casting in [`FlatBvh::faces_in_leaf_order`] then took the
 //! koala to 153 ms.
 
-use glam::{BVec4A, Vec3, Vec3A, Vec4};
+use glam::{BVec4A, DVec3, Vec3, Vec3A, Vec4};
 
 use crate::mesh::TriangleMesh;
 
@@ -84,11 +86,18 @@ pub(crate) struct FlatBvh {
     nodes: Vec<Node>,
     /// Leaf blocks.
     blocks: Vec<Block>,
+    /// Per node, its children's normal cones in lanes ([`NormalCone::lanes`]): axis x, y, z and
+    /// the cull limit. Apart from the nodes, as only back-face rays read them.
+    cones: Vec<[Vec4; 4]>,
+    /// Entries a traversal stack needs: each four-wide level pushes at most three more than it
+    /// pops, so three per level of the tree, and four to spare for the fixed four-entry pushes.
+    stack_entries: usize,
 }
 
-/// Entries of the traversal stacks: each four-wide level pushes at most three more than it pops,
-/// and the binary tree is at most [`SAH_DEPTH`] + log2(faces) deep, so far below this.
-const STACK: usize = 192;
+/// Entries of a traversal stack on the call stack; a tree needing more (more than 20 four-wide
+/// levels: the binary tree is at most [`SAH_DEPTH`] + log2(faces) deep) gets one on the heap.
+/// Small, because the whole array is zeroed for every ray.
+const STACK: usize = 64;
 
 /// The slab tests' relative slack for rounding (a ray grazing a box's edge).
 const SLACK: f32 = 1.0 + 4.0 * f32::EPSILON;
@@ -134,35 +143,56 @@ impl FlatBvh {
             return Self {
                 nodes: Vec::new(),
                 blocks: Vec::new(),
+                cones: Vec::new(),
+                stack_entries: 0,
             };
         }
-        build(&mut binary, &mut order, 0, &all, &centroids, 0);
+        let mut keys = Vec::new();
+        build(&mut binary, &mut order, 0, &all, &centroids, 0, &mut keys);
         let mut bvh = Self {
             nodes: Vec::with_capacity(binary.len() / 3 + 1),
             blocks: Vec::with_capacity(binary.len() / 2 + 1),
+            cones: Vec::with_capacity(binary.len() / 3 + 1),
+            stack_entries: 0,
         };
         bvh.collapse(&binary, 0, &order, mesh);
+        // Nodes are numbered in depth-first preorder: a parent before its children.
+        let mut levels = vec![1usize; bvh.nodes.len()];
+        for (index, node) in bvh.nodes.iter().enumerate() {
+            let next = levels[index] + 1;
+            for &child in &node.child {
+                if child & LEAF_BIT == 0
+                    && let Some(level) = levels.get_mut(child as usize)
+                {
+                    *level = next;
+                }
+            }
+        }
+        bvh.stack_entries = 3 * levels.iter().copied().max().unwrap_or(0) + 4;
         bvh
     }
 
     /// Adds the four-wide node for the binary subtree at `index` (and its subtrees); returns its
-    /// index. Its children are the binary node's, the largest inner one replaced by its two
-    /// children while there is room.
+    /// index and the normal cone of its faces. Its children are the binary node's, the largest
+    /// inner one replaced by its two children while there is room.
     fn collapse(
         &mut self,
         binary: &[BuildNode],
         index: usize,
         order: &[u32],
         mesh: &TriangleMesh,
-    ) -> u32 {
+    ) -> (u32, NormalCone) {
         let node = binary[index];
-        let mut kids: Vec<usize> = if node.is_leaf() {
-            vec![index]
+        // The children (binary node indices), at most four, in a fixed array (no allocation).
+        let mut kids = [index, node.start as usize, 0, 0];
+        let mut count = if node.is_leaf() {
+            1
         } else {
-            vec![index + 1, node.start as usize]
+            kids[0] = index + 1;
+            2
         };
-        while kids.len() < 4 {
-            let widest = kids
+        while count < 4 {
+            let widest = kids[..count]
                 .iter()
                 .enumerate()
                 .filter(|&(_, &k)| !binary[k].is_leaf())
@@ -175,20 +205,29 @@ impl FlatBvh {
                 });
             let Some((slot, _)) = widest else { break };
             let k = kids[slot];
+            kids.copy_within(slot + 1..count, slot + 2);
             kids[slot] = k + 1;
-            kids.insert(slot + 1, binary[k].start as usize);
+            kids[slot + 1] = binary[k].start as usize;
+            count += 1;
         }
+        let kids = &kids[..count];
         let me = self.nodes.len();
         self.nodes.push(Node {
             bounds: [Vec4::INFINITY; 6],
             child: [EMPTY; 4],
         });
+        self.cones.push(NormalCone::lanes(&[]));
+        let mut cones = [NormalCone::Empty; 4];
         for (lane, &k) in kids.iter().enumerate() {
             let kid = binary[k];
-            let child = if kid.is_leaf() {
+            let (child, cone) = if kid.is_leaf() {
                 let first = kid.start as usize;
                 let faces = &order[first..first + kid.count as usize];
-                LEAF_BIT | self.push_block(faces, mesh)
+                let block = self.push_block(faces, mesh);
+                (
+                    LEAF_BIT | block,
+                    NormalCone::of_block(&self.blocks[block as usize]),
+                )
             } else {
                 self.collapse(binary, k, order, mesh)
             };
@@ -198,8 +237,10 @@ impl FlatBvh {
                 bounds[axis + 3][lane] = kid.max[axis];
             }
             self.nodes[me].child[lane] = child;
+            cones[lane] = cone;
         }
-        me as u32
+        self.cones[me] = NormalCone::lanes(&cones[..kids.len()]);
+        (me as u32, NormalCone::merge(&cones[..kids.len()]))
     }
 
     /// Adds the block of `faces` (at most four); returns its index.
@@ -274,13 +315,32 @@ impl FlatBvh {
             return None;
         }
         let ray = Ray::new(origin, direction);
+        if self.stack_entries <= STACK {
+            let mut stack = [(0u32, 0f32); STACK];
+            self.walk(&ray, max_t, culling, first_hit, &mut stack)
+        } else {
+            let mut stack = vec![(0u32, 0f32); self.stack_entries];
+            self.walk(&ray, max_t, culling, first_hit, &mut stack)
+        }
+    }
+
+    /// The traversal of [`FlatBvh::traverse`] with a stack of at least
+    /// [`FlatBvh::stack_entries`] entries.
+    fn walk(
+        &self,
+        ray: &Ray,
+        max_t: f32,
+        culling: Culling,
+        first_hit: bool,
+        stack: &mut [(u32, f32)],
+    ) -> Option<(usize, f32)> {
         let mut best: Option<(u32, f32)> = None;
         let mut limit = max_t;
         // Nodes (or leaf blocks) to visit with the ray's entry t into their boxes (each box is
         // tested with its siblings, when their parent is visited; an entry is skipped when a hit
         // nearer than it was found meanwhile).
-        let mut stack = [(0u32, 0f32); STACK];
         let mut top = 1usize;
+        stack[0] = (0, 0.0);
         while top > 0 {
             top -= 1;
             let (child, entry) = stack[top];
@@ -302,28 +362,31 @@ impl FlatBvh {
             let Some(node) = self.nodes.get(child as usize) else {
                 continue;
             };
-            let (near, mask) = ray.enter(node, limit);
+            let (near, mut mask) = ray.enter(node, limit);
+            if culling == Culling::OnlyBackFaces
+                && let Some(cones) = self.cones.get(child as usize)
+            {
+                mask &= ray.may_face_along(cones);
+            }
+            let near = near.to_array();
             // The children met, farthest first onto the stack so the nearest is visited first.
             let mut met = [(0u32, 0f32); 4];
             let mut count = 0;
-            for lane in 0..4 {
-                if mask & (1 << lane) != 0 {
-                    let item = (node.child[lane], near[lane]);
-                    let mut at = count;
-                    while at > 0 && met[at - 1].1 < item.1 {
-                        met[at] = met[at - 1];
-                        at -= 1;
-                    }
-                    met[at] = item;
-                    count += 1;
+            while mask != 0 {
+                let lane = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let item = (node.child[lane & 3], near[lane & 3]);
+                let mut at = count;
+                while at > 0 && met[at - 1].1 < item.1 {
+                    met[at] = met[at - 1];
+                    at -= 1;
                 }
+                met[at & 3] = item;
+                count += 1;
             }
-            if top + 4 <= STACK {
-                // Four fixed copies (a slice copy of `count` items is a memmove call per node).
-                stack[top] = met[0];
-                stack[top + 1] = met[1];
-                stack[top + 2] = met[2];
-                stack[top + 3] = met[3];
+            // Four fixed copies (a slice copy of `count` items is a memmove call per node).
+            if let Some(slots) = stack.get_mut(top..top + 4) {
+                slots.copy_from_slice(&met);
                 top += count;
             }
         }
@@ -342,7 +405,14 @@ impl FlatBvh {
             min.to_array().map(Vec4::splat),
             max.to_array().map(Vec4::splat),
         );
-        let mut stack = [0u32; STACK];
+        let mut small = [0u32; STACK];
+        let mut large = Vec::new();
+        let stack: &mut [u32] = if self.stack_entries <= STACK {
+            &mut small
+        } else {
+            large.resize(self.stack_entries, 0);
+            &mut large
+        };
         let mut top = usize::from(!self.nodes.is_empty());
         while top > 0 {
             top -= 1;
@@ -370,13 +440,137 @@ impl FlatBvh {
                     if faces.into_iter().any(|&face| test(face as usize)) {
                         return true;
                     }
-                } else if top < STACK {
+                } else if top < stack.len() {
                     stack[top] = child;
                     top += 1;
                 }
             }
         }
         false
+    }
+}
+
+/// A cone of directions holding the unit normals of a subtree's faces, so that a back-face ray
+/// can skip subtrees whose faces all face it (an inward ray's start is surrounded by them).
+/// Angles are kept as cosine and sine (no inverse trigonometry while building).
+#[derive(Debug, Clone, Copy)]
+enum NormalCone {
+    /// No face that a back-face ray can hit (none, or only degenerate ones).
+    Empty,
+    /// Every normal within the half angle (cosine `cos`, sine `sin`; below 90° less
+    /// [`CONE_MARGIN_RAD`]) of the unit `axis`.
+    Within { axis: DVec3, cos: f64, sin: f64 },
+    /// Normals too spread for a cone that culls anything (or not finite).
+    All,
+}
+
+/// Slack on the cones' angles, far above the rounding of the f32 normals and of the lanes' dot
+/// products (~1e-6 rad): a cone never culls a face the triangle test would accept.
+const CONE_MARGIN_RAD: f64 = 1e-3;
+
+/// The sine of an angle in [0°, 180°] from its cosine.
+fn sine_of(cos: f64) -> f64 {
+    (1.0 - cos * cos).max(0.0).sqrt()
+}
+
+impl NormalCone {
+    /// The cone of the block's faces' normals (`e1 × e2`, the normals its culling tests).
+    fn of_block(block: &Block) -> Self {
+        let mut cones = [NormalCone::Empty; 4];
+        for (lane, &face) in block.face.iter().enumerate() {
+            if face == EMPTY {
+                continue;
+            }
+            let n = DVec3::new(
+                f64::from(block.normal[0][lane]),
+                f64::from(block.normal[1][lane]),
+                f64::from(block.normal[2][lane]),
+            );
+            if !n.is_finite() {
+                return NormalCone::All;
+            }
+            // A zero normal is never along a ray (the culled test rejects it).
+            if n.length_squared() > 0.0 {
+                cones[lane] = NormalCone::Within {
+                    axis: n.normalize(),
+                    cos: 1.0,
+                    sin: 0.0,
+                };
+            }
+        }
+        NormalCone::merge(&cones)
+    }
+
+    /// A cone holding every one of `cones`: about their axes' mean, as wide as the widest of
+    /// them (its angle from that mean plus its own half angle).
+    fn merge(cones: &[NormalCone]) -> Self {
+        let mut sum = DVec3::ZERO;
+        let mut any = false;
+        for cone in cones {
+            match *cone {
+                NormalCone::Empty => {}
+                NormalCone::All => return NormalCone::All,
+                NormalCone::Within { axis, .. } => {
+                    sum += axis;
+                    any = true;
+                }
+            }
+        }
+        if !any {
+            return NormalCone::Empty;
+        }
+        let axis = sum.normalize_or_zero();
+        if axis == DVec3::ZERO {
+            return NormalCone::All;
+        }
+        // The widest: the least cosine of (angle to the axis + half angle); both are below 90°
+        // when the sum is within 180°, so cos(a + b) = cos a cos b − sin a sin b.
+        let mut widest: f64 = 1.0;
+        for cone in cones {
+            if let NormalCone::Within {
+                axis: inner,
+                cos,
+                sin,
+            } = *cone
+            {
+                let to_axis = axis.dot(inner).clamp(-1.0, 1.0);
+                if to_axis <= 0.0 {
+                    return NormalCone::All;
+                }
+                widest = widest.min(to_axis * cos - sine_of(to_axis) * sin);
+            }
+        }
+        let (cos, sin) = (widest, sine_of(widest));
+        let (margin_cos, margin_sin) = (CONE_MARGIN_RAD.cos(), CONE_MARGIN_RAD.sin());
+        // Within only while the half angle plus the margin stays below 90°.
+        if widest > 0.0 && cos * margin_cos - sin * margin_sin > 0.0 {
+            NormalCone::Within { axis, cos, sin }
+        } else {
+            NormalCone::All
+        }
+    }
+
+    /// `cones` in lanes (the rest empty): axis x, y, z and the limit at or below which the dot
+    /// of the axis with a ray's direction means every normal is turned away from the ray (the
+    /// angle to the axis is at least 90° plus the half angle plus the margin: the dot is at most
+    /// −sin(half angle + margin)).
+    fn lanes(cones: &[NormalCone]) -> [Vec4; 4] {
+        let mut lanes = [Vec4::ZERO, Vec4::ZERO, Vec4::ZERO, Vec4::INFINITY];
+        let (margin_cos, margin_sin) = (CONE_MARGIN_RAD.cos(), CONE_MARGIN_RAD.sin());
+        for (lane, cone) in cones.iter().enumerate().take(4) {
+            let (axis, limit) = match *cone {
+                NormalCone::Empty => (DVec3::ZERO, f32::INFINITY),
+                NormalCone::All => (DVec3::ZERO, f32::NEG_INFINITY),
+                NormalCone::Within { axis, cos, sin } => {
+                    (axis, -(sin * margin_cos + cos * margin_sin) as f32)
+                }
+            };
+            lanes[0][lane] = axis.x as f32;
+            lanes[1][lane] = axis.y as f32;
+            lanes[2][lane] = axis.z as f32;
+            lanes[3][lane] = limit;
+        }
+        lanes
     }
 }
 
@@ -437,6 +631,14 @@ impl Ray {
         (near, (near.cmple(exit * SLACK) & inside).bitmask())
     }
 
+    /// The mask of children (lanes of a node's [`FlatBvh::cones`]) that may hold a face whose
+    /// normal is along the ray: those whose cone of normals is not entirely turned away from it.
+    fn may_face_along(&self, cones: &[Vec4; 4]) -> u32 {
+        let [dx, dy, dz] = self.direction;
+        let along = cones[0] * dx + cones[1] * dy + cones[2] * dz;
+        (!along.cmple(cones[3])).bitmask()
+    }
+
     /// Möller–Trumbore on the block's triangles; updates `best` (face, t) with a hit within
     /// `limit` that is nearer, or as near with a smaller face index.
     fn hit_block(
@@ -447,6 +649,19 @@ impl Ray {
         best: &mut Option<(u32, f32)>,
     ) {
         let [dx, dy, dz] = self.direction;
+        // Back faces only: the lanes whose normal is along the ray, and none of the rest of the
+        // test when there are none (near an inward ray's origin most faces face it).
+        let facing = if culling == Culling::OnlyBackFaces {
+            let [nx, ny, nz] = block.normal;
+            let along = nx * dx + ny * dy + nz * dz;
+            let facing = !along.cmple(Vec4::ZERO);
+            if facing.bitmask() == 0 {
+                return;
+            }
+            facing
+        } else {
+            BVec4A::splat(true)
+        };
         let [e1x, e1y, e1z] = block.e1;
         let [e2x, e2y, e2z] = block.e2;
         // p = d × e2
@@ -473,19 +688,15 @@ impl Ray {
         } else {
             0.0
         });
-        let mut hit: BVec4A = det.cmpne(Vec4::ZERO)
+        let hit: BVec4A = det.cmpne(Vec4::ZERO)
             & det.abs().cmplt(Vec4::INFINITY)
             & u.cmpge(-slack)
             & u.cmple(Vec4::ONE + slack)
             & !v.cmplt(-slack)
             & !(u + v).cmpgt(Vec4::ONE + slack)
             & t.cmpge(Vec4::ZERO)
-            & t.cmple(Vec4::splat(limit));
-        if culling == Culling::OnlyBackFaces {
-            let [nx, ny, nz] = block.normal;
-            let along = nx * dx + ny * dy + nz * dz;
-            hit &= !along.cmple(Vec4::ZERO);
-        }
+            & t.cmple(Vec4::splat(limit))
+            & facing;
         let mask = hit.bitmask();
         if mask == 0 {
             return;
@@ -510,6 +721,7 @@ fn build(
     bounds: &[(Vec3A, Vec3A)],
     centroids: &[Vec3A],
     depth: usize,
+    keys: &mut Vec<u64>,
 ) -> usize {
     let (mut min, mut max) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     let (mut cmin, mut cmax) = (min, max);
@@ -536,10 +748,18 @@ fn build(
     } else {
         None
     };
-    let middle = middle.unwrap_or_else(|| median_partition(order, centroids, cmin, cmax));
+    let middle = middle.unwrap_or_else(|| median_partition(order, centroids, cmin, cmax, keys));
     let (left, right) = order.split_at_mut(middle);
-    build(nodes, left, offset, bounds, centroids, depth + 1);
-    let right_index = build(nodes, right, offset + middle, bounds, centroids, depth + 1);
+    build(nodes, left, offset, bounds, centroids, depth + 1, keys);
+    let right_index = build(
+        nodes,
+        right,
+        offset + middle,
+        bounds,
+        centroids,
+        depth + 1,
+        keys,
+    );
     nodes[index].start = right_index as u32;
     nodes[index].count = 0;
     index
@@ -585,9 +805,13 @@ fn sah_partition(
         Vec3A::splat(BINS as f32) / extent,
         Vec3A::ZERO,
     );
+    // Saturating conversions: below 0 (rounding) gives bin 0.
+    let last = glam::UVec3::splat(BINS as u32 - 1);
     let bins_of = |face: u32| -> [usize; 3] {
-        let at = ((centroids[face as usize] - cmin) * scale).max(Vec3A::ZERO);
-        at.to_array().map(|v| (v as usize).min(BINS - 1))
+        let at = ((centroids[face as usize] - cmin) * scale)
+            .as_uvec3()
+            .min(last);
+        [at.x as usize, at.y as usize, at.z as usize]
     };
     let empty = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     let mut counts = [[0usize; BINS]; 3];
@@ -638,12 +862,12 @@ fn sah_partition(
     let (_, axis, split) = best?;
     // In-place partition: faces of bins below `split` first.
     let mut middle = 0;
-    let bin_on_axis = |face: u32| {
-        let at = ((centroids[face as usize][axis] - cmin[axis]) * scale[axis]).max(0.0);
-        (at as usize).min(BINS - 1)
-    };
+    // A face's bin on `axis` is below `split` exactly when its scaled offset is below `split`
+    // (truncation; a NaN offset is bin 0, as in `bins_of`): a float comparison per face.
+    let (low, factor, below) = (cmin[axis], scale[axis], split as f32);
     for i in 0..order.len() {
-        if bin_on_axis(order[i]) < split {
+        let at = (centroids[order[i] as usize][axis] - low) * factor;
+        if at < below || at.is_nan() {
             order.swap(i, middle);
             middle += 1;
         }
@@ -652,7 +876,16 @@ fn sah_partition(
 }
 
 /// Splits `order` at its median along the centroids' longest axis; returns the lower half's size.
-fn median_partition(order: &mut [u32], centroids: &[Vec3A], cmin: Vec3A, cmax: Vec3A) -> usize {
+/// Faces are ordered by their centroid on that axis, ties by face index, as one integer key (the
+/// f32's bits mapped to an order-preserving u32, above the face): the selection then compares
+/// plain integers in a buffer instead of looking centroids up.
+fn median_partition(
+    order: &mut [u32],
+    centroids: &[Vec3A],
+    cmin: Vec3A,
+    cmax: Vec3A,
+    keys: &mut Vec<u64>,
+) -> usize {
     let extent = cmax - cmin;
     let axis = if extent.x >= extent.y && extent.x >= extent.z {
         0
@@ -661,12 +894,22 @@ fn median_partition(order: &mut [u32], centroids: &[Vec3A], cmin: Vec3A, cmax: V
     } else {
         2
     };
+    keys.clear();
+    keys.extend(order.iter().map(|&face| {
+        let bits = centroids[face as usize][axis].to_bits();
+        // total_cmp's order: negative values reversed below the positive ones.
+        let ordered = if bits >> 31 == 1 {
+            !bits
+        } else {
+            bits | 1 << 31
+        };
+        u64::from(ordered) << 32 | u64::from(face)
+    }));
     let middle = order.len() / 2;
-    order.select_nth_unstable_by(middle, |&a, &b| {
-        centroids[a as usize][axis]
-            .total_cmp(&centroids[b as usize][axis])
-            .then(a.cmp(&b))
-    });
+    keys.select_nth_unstable(middle);
+    for (slot, key) in order.iter_mut().zip(keys.iter()) {
+        *slot = *key as u32;
+    }
     middle
 }
 
@@ -860,6 +1103,68 @@ mod tests {
                 assert!(calls <= offered.len());
             }
         }
+    }
+
+    /// A merged cone holds every normal it was built from, nested merges too, and a cone whose
+    /// normals span more than a hemisphere culls nothing.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn normal_cones_hold_their_normals() {
+        let mut state = 7u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let holds = |cone: &NormalCone, n: DVec3| match *cone {
+            NormalCone::Within { axis, cos, .. } => axis.dot(n) >= cos - 1e-12,
+            NormalCone::All => true,
+            NormalCone::Empty => false,
+        };
+        let mut within = 0;
+        for round in 0..200 {
+            // Normals scattered about a random direction, more widely each round.
+            let centre = DVec3::new(next(), next(), next()).normalize();
+            let spread = 0.01 * round as f64;
+            let mut normals = Vec::new();
+            let mut groups = Vec::new();
+            for _ in 0..4 {
+                let group: Vec<DVec3> = (0..4)
+                    .map(|_| (centre + spread * DVec3::new(next(), next(), next())).normalize())
+                    .collect();
+                let singles: Vec<NormalCone> = group
+                    .iter()
+                    .map(|&axis| NormalCone::Within {
+                        axis,
+                        cos: 1.0,
+                        sin: 0.0,
+                    })
+                    .collect();
+                let cone = NormalCone::merge(&singles);
+                for &n in &group {
+                    assert!(holds(&cone, n), "round {round}: {cone:?} misses {n}");
+                }
+                normals.extend(group);
+                groups.push(cone);
+            }
+            let cone = NormalCone::merge(&groups);
+            for &n in &normals {
+                assert!(holds(&cone, n), "round {round}: {cone:?} misses {n}");
+            }
+            within += usize::from(matches!(cone, NormalCone::Within { .. }));
+        }
+        assert!(within > 20 && within < 200, "{within}");
+        let opposite = [DVec3::X, -DVec3::X].map(|axis| NormalCone::Within {
+            axis,
+            cos: 1.0,
+            sin: 0.0,
+        });
+        assert!(matches!(NormalCone::merge(&opposite), NormalCone::All));
+        assert!(matches!(
+            NormalCone::merge(&[NormalCone::Empty, NormalCone::Empty]),
+            NormalCone::Empty
+        ));
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

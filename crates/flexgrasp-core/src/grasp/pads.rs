@@ -172,14 +172,12 @@ pub(crate) fn approach_blocked(
     reach_m: f64,
 ) -> bool {
     let start = point + outward * 1e-5;
-    mesh.bvh()
-        .cast(
-            start.as_vec3(),
-            outward.as_vec3(),
-            reach_m as f32,
-            crate::bvh::Culling::None,
-        )
-        .is_some()
+    mesh.bvh().hits_any(
+        start.as_vec3(),
+        outward.as_vec3(),
+        reach_m as f32,
+        crate::bvh::Culling::None,
+    )
 }
 
 #[cfg(test)]
