@@ -507,38 +507,48 @@ pub(crate) fn rank(
     stats: &mut SearchStats,
 ) -> Vec<GraspCandidate> {
     let limit = options.max_candidates.unwrap_or(usize::MAX);
-    // Congruent triples (a symmetric object's) share one exact score, see [`Congruent`].
+    // Congruent triples (a symmetric object's) share one exact score, see [`Congruent`]. Each
+    // candidate's shape is computed once (the heap asks for it up to four times).
+    let shapes: Vec<Option<TripleShape>> = candidates
+        .iter()
+        .map(|c| (c.contacts.len() == 3).then(|| TripleShape::of(mesh, &contacts_of(c)))?)
+        .collect();
     let mut scores: Congruent<Quality> = Congruent::default();
-    let score = |candidate: &mut GraspCandidate, scores: &mut Congruent<Quality>| {
-        let contacts = contacts_of(candidate);
-        let shape = TripleShape::of(mesh, &contacts);
-        let cached = shape.as_ref().and_then(|s| scores.get(s));
-        let quality = cached.unwrap_or_else(|| mesh.quality(&contacts, &options.friction));
-        if let (Some(shape), None) = (&shape, cached) {
-            scores.insert(shape, quality);
-        }
-        candidate.quality = quality.epsilon;
-        candidate.force_closure = quality.force_closure;
-        quality.force_closure || !options.require_force_closure
-    };
+    let score =
+        |index: usize, candidates: &mut [GraspCandidate], scores: &mut Congruent<Quality>| {
+            let candidate = &mut candidates[index];
+            let shape = shapes[index].as_ref();
+            let cached = shape.and_then(|s| scores.get(s));
+            let quality =
+                cached.unwrap_or_else(|| mesh.quality(&contacts_of(candidate), &options.friction));
+            if let (Some(shape), None) = (shape, cached) {
+                scores.insert(shape, quality);
+            }
+            candidate.quality = quality.epsilon;
+            candidate.force_closure = quality.force_closure;
+            quality.force_closure || !options.require_force_closure
+        };
     // Whether a congruent candidate has been scored already (then scoring costs nothing).
-    let known = |candidate: &GraspCandidate, scores: &Congruent<Quality>| {
-        TripleShape::of(mesh, &contacts_of(candidate)).is_some_and(|s| scores.get(&s).is_some())
+    let known = |index: usize, scores: &Congruent<Quality>| {
+        shapes[index]
+            .as_ref()
+            .is_some_and(|s| scores.get(s).is_some())
     };
     // So do their bounds: a congruent triple's bound, with one more margin for the difference
     // the tolerance allows, bounds this one's epsilon too.
     let mut coarse_bounds: Congruent<f64> = Congruent::default();
     let mut refined_bounds: Congruent<f64> = Congruent::default();
     let bound =
-        |candidate: &GraspCandidate,
+        |index: usize,
+         candidate: &GraspCandidate,
          cache: &mut Congruent<f64>,
          compute: fn(&GraspMesh<'_>, &GraspCandidate, &FrictionModel) -> f64| {
-            let shape = TripleShape::of(mesh, &contacts_of(candidate));
-            if let Some(known) = shape.as_ref().and_then(|s| cache.get(s)) {
+            let shape = shapes[index].as_ref();
+            if let Some(known) = shape.and_then(|s| cache.get(s)) {
                 return known + BOUND_MARGIN;
             }
             let value = compute(mesh, candidate, &options.friction) + BOUND_MARGIN;
-            if let Some(shape) = &shape {
+            if let Some(shape) = shape {
                 cache.insert(shape, value);
             }
             value
@@ -547,7 +557,8 @@ pub(crate) fn rank(
     match options.order {
         CandidateOrder::Quality => {
             let mut heap = std::collections::BinaryHeap::with_capacity(candidates.len());
-            for (index, c) in candidates.iter_mut().enumerate() {
+            for index in 0..candidates.len() {
+                let c = &mut candidates[index];
                 if !pair_may_be_force_closure(c, &options.friction) {
                     c.quality = 0.0;
                     c.force_closure = false;
@@ -569,7 +580,8 @@ pub(crate) fn rank(
                         });
                         continue;
                     }
-                    if score(c, &mut scores) {
+                    if score(index, &mut candidates, &mut scores) {
+                        let c = &candidates[index];
                         heap.push(Pending {
                             key: c.quality,
                             level: Level::Exact,
@@ -582,7 +594,7 @@ pub(crate) fn rank(
                     continue;
                 }
                 heap.push(Pending {
-                    key: bound(c, &mut coarse_bounds, coarse_bound),
+                    key: bound(index, c, &mut coarse_bounds, coarse_bound),
                     level: Level::Coarse,
                     index,
                     faces: c.faces.clone(),
@@ -594,19 +606,21 @@ pub(crate) fn rank(
                     Level::Exact => out.push(top.index),
                     Level::Coarse
                         if candidates[top.index].contacts.len() != 2
-                            && !known(&candidates[top.index], &scores) =>
+                            && !known(top.index, &scores) =>
                     {
                         let candidate = &candidates[top.index];
-                        top.key = top
-                            .key
-                            .min(bound(candidate, &mut refined_bounds, refined_bound));
+                        top.key = top.key.min(bound(
+                            top.index,
+                            candidate,
+                            &mut refined_bounds,
+                            refined_bound,
+                        ));
                         top.level = Level::Refined;
                         heap.push(top);
                     }
                     Level::Coarse | Level::Refined => {
-                        let candidate = &mut candidates[top.index];
-                        if score(candidate, &mut scores) {
-                            top.key = candidate.quality;
+                        if score(top.index, &mut candidates, &mut scores) {
+                            top.key = candidates[top.index].quality;
                             top.level = Level::Exact;
                             heap.push(top);
                         } else {
@@ -634,7 +648,7 @@ pub(crate) fn rank(
                     break;
                 }
                 scored += 1;
-                if score(&mut candidates[index], &mut scores) {
+                if score(index, &mut candidates, &mut scores) {
                     out.push(index);
                 } else {
                     stats.not_force_closure += 1;
