@@ -805,8 +805,11 @@ fn pair_may_be_force_closure(candidate: &GraspCandidate, friction: &FrictionMode
 
 /// Directions tried for the bounds: the ± coordinate axes and the ± torques about each contact
 /// normal (for a pair, about the contact line, resisted only by the pads' torsion: usually the
-/// weakest).
-fn bound_axes(candidate: &GraspCandidate) -> Vec<[f64; 6]> {
+/// weakest); for a radial triple also the twists about lines through the contacts' centre (the
+/// grasp's axis and three lines in the contacts' plane: turning about them is resisted by
+/// friction at the contacts' radius, not at their distance from the object's centre) and the
+/// forces along the axis.
+fn bound_axes(mesh: &GraspMesh<'_>, candidate: &GraspCandidate) -> Vec<[f64; 6]> {
     let axes = (0..12).map(|k| {
         let mut d = [0.0; 6];
         d[k / 2] = if k % 2 == 0 { 1.0 } else { -1.0 };
@@ -816,7 +819,49 @@ fn bound_axes(candidate: &GraspCandidate) -> Vec<[f64; 6]> {
         let n = n.normalize_or_zero();
         [1.0, -1.0].map(|sign| [0.0, 0.0, 0.0, sign * n.x, sign * n.y, sign * n.z])
     });
-    axes.chain(about_normals).collect()
+    let mut directions: Vec<[f64; 6]> = axes.chain(about_normals).collect();
+    if let CandidateLayout::Radial { centre, axis } = candidate.layout {
+        let scale = if mesh.radius_m > 0.0 {
+            1.0 / mesh.radius_m
+        } else {
+            1.0
+        };
+        // Turning about the line along unit `w` through `centre`: (scale w × (c − centre), w).
+        let twist = |w: DVec3| {
+            let v = scale * w.cross(mesh.centre - centre);
+            let length = (v.length_squared() + w.length_squared()).sqrt();
+            [v.x, v.y, v.z, w.x, w.y, w.z].map(|x| x / length)
+        };
+        let first = anchor_perpendicular(axis);
+        let second = axis.cross(first);
+        let lines = [
+            axis,
+            first,
+            0.5 * first + 0.75f64.sqrt() * second,
+            -0.5 * first + 0.75f64.sqrt() * second,
+        ];
+        for w in lines {
+            if w.is_finite() && w.length_squared() > 0.5 {
+                directions.push(twist(w));
+                directions.push(twist(-w));
+            }
+        }
+        if axis.is_finite() {
+            directions.push([axis.x, axis.y, axis.z, 0.0, 0.0, 0.0]);
+            directions.push([-axis.x, -axis.y, -axis.z, 0.0, 0.0, 0.0]);
+        }
+    }
+    directions
+}
+
+/// A unit vector perpendicular to the unit `n`.
+fn anchor_perpendicular(n: DVec3) -> DVec3 {
+    let z = DVec3::Z.cross(n);
+    if z.length() > 0.1 {
+        z.normalize()
+    } else {
+        DVec3::X.cross(n).normalize()
+    }
 }
 
 /// A coarse upper bound of a candidate's epsilon: the smallest support of its primitive wrenches
@@ -829,7 +874,7 @@ fn coarse_bound(mesh: &GraspMesh<'_>, candidate: &GraspCandidate, friction: &Fri
         mesh.centre,
         mesh.radius_m,
     );
-    bound_axes(candidate)
+    bound_axes(mesh, candidate)
         .iter()
         .map(|d| quality::support(&wrenches, d))
         .fold(f64::INFINITY, f64::min)
@@ -850,7 +895,7 @@ fn refined_bound(
         mesh.centre,
         mesh.radius_m,
     );
-    let mut directions = bound_axes(candidate);
+    let mut directions = bound_axes(mesh, candidate);
     directions.extend(bound_directions().iter().take(16).copied());
     let mut supports: Vec<(f64, usize)> = directions
         .iter()
@@ -873,7 +918,7 @@ fn refined_bound(
 }
 
 /// Directions the refined bound starts from, and hyperplane hops from each.
-const BOUND_STARTS: usize = 2;
+const BOUND_STARTS: usize = 4;
 const BOUND_HOPS: usize = 6;
 
 /// 64 unit directions in 6-D from a fixed quasi-random sequence (Gaussian by Box–Muller).
@@ -950,6 +995,50 @@ pub(crate) fn empty_error(
 mod tests {
     use super::*;
     use crate::shapes::BuiltinObject;
+
+    /// The heap's bounds of a triple (coarse, then refined) are never below its exact epsilon,
+    /// for both three-finger layouts, and refining never loosens a bound.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn triple_bounds_are_above_the_exact_epsilon() {
+        use BuiltinObject::*;
+        let cases = [
+            (Cylinder, "three_finger_parallel"),
+            (Sphere, "three_finger_parallel"),
+            (Bottle, "robotiq_three_finger"),
+        ];
+        let mut checked = 0;
+        for (object, gripper_name) in cases {
+            let gripper = Gripper::builtin(gripper_name).expect("built-in");
+            let triangles = object.mesh();
+            let mesh = GraspMesh::new(&triangles).expect("mesh");
+            let options = GraspOptions::three_finger();
+            let layout = three_finger::FingerLayout::for_mode(&gripper, 0, options.clearance_m)
+                .expect("mode");
+            let pad = pads::PadFootprint::for_mode(&gripper, 0).expect("mode");
+            let (found, _) = three_finger::search(&mesh, &layout, &pad, &options);
+            assert!(found.len() > 20, "{object:?}: {}", found.len());
+            for c in &found {
+                let exact = mesh.quality(&contacts_of(c), &options.friction).epsilon;
+                let coarse = coarse_bound(&mesh, c, &options.friction);
+                let refined = refined_bound(&mesh, c, &options.friction);
+                assert!(
+                    coarse + BOUND_MARGIN >= exact,
+                    "{object:?}: {coarse} < {exact}"
+                );
+                assert!(
+                    refined + BOUND_MARGIN >= exact,
+                    "{object:?}: {refined} < {exact}"
+                );
+                assert!(
+                    refined <= coarse + 1e-12,
+                    "{object:?}: {refined} > {coarse}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 100, "{checked}");
+    }
 
     /// Every built-in object with the grippers (and modes) it fits.
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
