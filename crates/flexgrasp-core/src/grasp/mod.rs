@@ -499,7 +499,8 @@ const BOUND_MARGIN: f64 = 1e-6;
 /// exactly only when its refined bound reaches the top (pairs skip the refinement: their
 /// closed-form epsilon costs less); ordered by the thesis's key, candidates
 /// are scored in key order. Either way only as many are scored as it takes to fill
-/// `max_candidates`; the rest are counted in [`SearchStats::unscored`].
+/// `max_candidates`; the rest are counted in [`SearchStats::unscored`]. With no limit every
+/// candidate is scored exactly at once (all will be; bounds would only add to the cost).
 pub(crate) fn rank(
     mesh: &GraspMesh<'_>,
     mut candidates: Vec<GraspCandidate>,
@@ -569,9 +570,13 @@ pub(crate) fn rank(
                 }
                 // Pairs wait with a cheap bound ([`quality::pair_epsilon_upper_bound`]) and are
                 // scored by their closed form ([`quality::grasp_quality`]) when it reaches the
-                // top; without the closed form they are scored at once.
-                if c.contacts.len() == 2 {
-                    if let Some(bound) = pair_bound(mesh, c, &options.friction) {
+                // top; without the closed form they are scored at once. With no limit every
+                // candidate is scored at once: all of them will be, and bounds would only add.
+                if c.contacts.len() == 2 || options.max_candidates.is_none() {
+                    let bound = options
+                        .max_candidates
+                        .and_then(|_| pair_bound(mesh, c, &options.friction));
+                    if let Some(bound) = bound {
                         heap.push(Pending {
                             key: bound + BOUND_MARGIN,
                             level: Level::Coarse,
