@@ -77,6 +77,21 @@ pub(crate) enum Culling {
     None,
     /// Only faces the ray leaves the object through (normal along the ray).
     OnlyBackFaces,
+    /// The same hits as [`Culling::OnlyBackFaces`], for a ray starting on the surface (an inward
+    /// chord): the traversal also skips children whose faces all turn away from the ray
+    /// ([`NormalCone`]), as those around its start do. For rays from deep inside the cones
+    /// rarely cull and only cost.
+    OnlyBackFacesFromSurface,
+}
+
+impl Culling {
+    /// Whether only back faces count.
+    fn back_faces_only(self) -> bool {
+        matches!(
+            self,
+            Culling::OnlyBackFaces | Culling::OnlyBackFacesFromSurface
+        )
+    }
 }
 
 /// The hierarchy.
@@ -363,30 +378,31 @@ impl FlatBvh {
                 continue;
             };
             let (near, mut mask) = ray.enter(node, limit);
-            if culling == Culling::OnlyBackFaces
+            if culling == Culling::OnlyBackFacesFromSurface
                 && let Some(cones) = self.cones.get(child as usize)
             {
                 mask &= ray.may_face_along(cones);
             }
-            let near = near.to_array();
             // The children met, farthest first onto the stack so the nearest is visited first.
             let mut met = [(0u32, 0f32); 4];
             let mut count = 0;
-            while mask != 0 {
-                let lane = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                let item = (node.child[lane & 3], near[lane & 3]);
-                let mut at = count;
-                while at > 0 && met[at - 1].1 < item.1 {
-                    met[at] = met[at - 1];
-                    at -= 1;
+            for lane in 0..4 {
+                if mask & (1 << lane) != 0 {
+                    let item = (node.child[lane], near[lane]);
+                    let mut at = count;
+                    while at > 0 && met[at - 1].1 < item.1 {
+                        met[at] = met[at - 1];
+                        at -= 1;
+                    }
+                    met[at] = item;
+                    count += 1;
                 }
-                met[at & 3] = item;
-                count += 1;
             }
-            // Four fixed copies (a slice copy of `count` items is a memmove call per node).
-            if let Some(slots) = stack.get_mut(top..top + 4) {
-                slots.copy_from_slice(&met);
+            if top + 4 <= stack.len() {
+                stack[top] = met[0];
+                stack[top + 1] = met[1];
+                stack[top + 2] = met[2];
+                stack[top + 3] = met[3];
                 top += count;
             }
         }
@@ -651,7 +667,7 @@ impl Ray {
         let [dx, dy, dz] = self.direction;
         // Back faces only: the lanes whose normal is along the ray, and none of the rest of the
         // test when there are none (near an inward ray's origin most faces face it).
-        let facing = if culling == Culling::OnlyBackFaces {
+        let facing = if culling.back_faces_only() {
             let [nx, ny, nz] = block.normal;
             let along = nx * dx + ny * dy + nz * dz;
             let facing = !along.cmple(Vec4::ZERO);
@@ -683,11 +699,7 @@ impl Ray {
         // For the inward chords, a sliver of slack on the barycentric bounds so that rays through
         // a shared edge or vertex are not lost between its triangles to rounding (they start at
         // face centres, so symmetric meshes aim exactly at edges).
-        let slack = Vec4::splat(if culling == Culling::OnlyBackFaces {
-            1e-6
-        } else {
-            0.0
-        });
+        let slack = Vec4::splat(if culling.back_faces_only() { 1e-6 } else { 0.0 });
         let hit: BVec4A = det.cmpne(Vec4::ZERO)
             & det.abs().cmplt(Vec4::INFINITY)
             & u.cmpge(-slack)
@@ -942,7 +954,12 @@ mod tests {
                 let theirs = trimesh
                     .cast_local_ray_with_culling(&ray, f32::MAX, RayCullingMode::IgnoreFrontfaces)
                     .map(|hit| (hit.subshape as usize, hit.time_of_impact));
-                let ours = bvh.cast(origin, direction, f32::MAX, Culling::OnlyBackFaces);
+                let ours = bvh.cast(
+                    origin,
+                    direction,
+                    f32::MAX,
+                    Culling::OnlyBackFacesFromSurface,
+                );
                 match (theirs, ours) {
                     (Some((f, t)), Some((g, u))) => {
                         assert!((t - u).abs() < 1e-5, "{object:?} {face}: {t} vs {u}");
@@ -974,7 +991,7 @@ mod tests {
         culling: Culling,
     ) -> Option<f32> {
         let (e1, e2) = (b - a, c - a);
-        if culling == Culling::OnlyBackFaces && e1.cross(e2).dot(direction) <= 0.0 {
+        if culling.back_faces_only() && e1.cross(e2).dot(direction) <= 0.0 {
             return None;
         }
         let p = direction.cross(e2);
@@ -985,11 +1002,7 @@ mod tests {
         let inverse = 1.0 / det;
         let s = origin - a;
         let u = s.dot(p) * inverse;
-        let slack = if culling == Culling::OnlyBackFaces {
-            1e-6
-        } else {
-            0.0
-        };
+        let slack = if culling.back_faces_only() { 1e-6 } else { 0.0 };
         if !(-slack..=1.0 + slack).contains(&u) {
             return None;
         }
@@ -1039,6 +1052,12 @@ mod tests {
                 for face in (0..mesh.face_count()).step_by(2) {
                     let (centroid, normal) = (mesh.centroids()[face], mesh.normals()[face]);
                     rays.push((centroid, -normal, f32::MAX, Culling::OnlyBackFaces));
+                    rays.push((
+                        centroid,
+                        -normal,
+                        f32::MAX,
+                        Culling::OnlyBackFacesFromSurface,
+                    ));
                     rays.push((centroid + normal * 1e-5, normal, 0.05, Culling::None));
                     // Skew rays from the centroid through the object (a fixed spread).
                     let skew = Vec3::new(0.3, -0.2, 0.1) * (face % 7) as f32;
@@ -1048,6 +1067,12 @@ mod tests {
                 for axis in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z] {
                     rays.push((-axis, axis, f32::MAX, Culling::None));
                     rays.push((Vec3::ZERO, axis, f32::MAX, Culling::OnlyBackFaces));
+                    rays.push((
+                        Vec3::ZERO,
+                        axis,
+                        f32::MAX,
+                        Culling::OnlyBackFacesFromSurface,
+                    ));
                 }
                 for (origin, direction, max_t, culling) in rays {
                     let ours = bvh.cast(origin, direction, max_t, culling);

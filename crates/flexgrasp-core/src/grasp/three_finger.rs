@@ -115,14 +115,17 @@ fn anchor(n: DVec3) -> DVec3 {
     }
 }
 
-/// The first face a ray leaves the object through: (face, point).
-fn exit(mesh: &GraspMesh<'_>, origin: DVec3, direction: DVec3) -> Option<(usize, DVec3)> {
-    let (face, t) = mesh.bvh().cast(
-        origin.as_vec3(),
-        direction.as_vec3(),
-        f32::MAX,
-        Culling::OnlyBackFaces,
-    )?;
+/// The first face a ray leaves the object through: (face, point). `culling` is one of the
+/// back-face cullings (from the surface, or from inside).
+fn exit(
+    mesh: &GraspMesh<'_>,
+    origin: DVec3,
+    direction: DVec3,
+    culling: Culling,
+) -> Option<(usize, DVec3)> {
+    let (face, t) = mesh
+        .bvh()
+        .cast(origin.as_vec3(), direction.as_vec3(), f32::MAX, culling)?;
     Some((face, origin + direction * f64::from(t)))
 }
 
@@ -192,7 +195,7 @@ fn face_hits(
     let u1 = n.cross(u0);
     let centre = match layout {
         FingerLayout::Radial { .. } => {
-            let (_, far) = exit(mesh, point, -n)?;
+            let (_, far) = exit(mesh, point, -n, Culling::OnlyBackFacesFromSurface)?;
             0.5 * (point + far)
         }
         FingerLayout::Opposed { .. } => point,
@@ -205,7 +208,7 @@ fn face_hits(
             FingerLayout::Radial { .. } => {
                 let half = 0.5 * 3f64.sqrt();
                 let directions = [-0.5 * n + half * t, -0.5 * n - half * t];
-                let hits = directions.map(|d| exit(mesh, centre, d));
+                let hits = directions.map(|d| exit(mesh, centre, d, Culling::OnlyBackFaces));
                 let [Some(b), Some(c)] = hits else { continue };
                 let ok = [b, c]
                     .iter()

@@ -54,9 +54,12 @@ impl WidthRange {
 fn partner_by_ray(mesh: &GraspMesh<'_>, face: usize) -> Option<(usize, f64)> {
     let origin = mesh.mesh().centroids()[face];
     let direction = -mesh.mesh().normals()[face];
-    let (other, t) = mesh
-        .bvh()
-        .cast(origin, direction, f32::MAX, Culling::OnlyBackFaces)?;
+    let (other, t) = mesh.bvh().cast(
+        origin,
+        direction,
+        f32::MAX,
+        Culling::OnlyBackFacesFromSurface,
+    )?;
     Some((other, f64::from(t)))
 }
 
