@@ -837,7 +837,7 @@ fn bound_axes(mesh: &GraspMesh<'_>, candidate: &GraspCandidate) -> Vec<[f64; 6]>
             let length = (v.length_squared() + w.length_squared()).sqrt();
             [v.x, v.y, v.z, w.x, w.y, w.z].map(|x| x / length)
         };
-        let first = anchor_perpendicular(axis);
+        let first = three_finger::anchor(axis);
         let second = axis.cross(first);
         let lines = [
             axis,
@@ -857,16 +857,6 @@ fn bound_axes(mesh: &GraspMesh<'_>, candidate: &GraspCandidate) -> Vec<[f64; 6]>
         }
     }
     directions
-}
-
-/// A unit vector perpendicular to the unit `n`.
-fn anchor_perpendicular(n: DVec3) -> DVec3 {
-    let z = DVec3::Z.cross(n);
-    if z.length() > 0.1 {
-        z.normalize()
-    } else {
-        DVec3::X.cross(n).normalize()
-    }
 }
 
 /// A coarse upper bound of a candidate's epsilon: the smallest support of its primitive wrenches

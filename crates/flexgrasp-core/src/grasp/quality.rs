@@ -1265,44 +1265,55 @@ mod tests {
         (best > 0.0 && best.is_finite()).then_some(best)
     }
 
+    /// Round `round`'s random pair: a friction model (three coefficients × three patches), nearly
+    /// antipodal contacts across a box of random width up to `offset_m` off the centre, tilted at
+    /// random (every tenth exactly antipodal on the centre line: degenerate hulls), and the
+    /// torque length.
+    fn random_pair(
+        state: &mut u64,
+        round: usize,
+        offset_m: f64,
+    ) -> (FrictionModel, [Contact; 2], f64) {
+        let friction = FrictionModel {
+            coefficient: [0.5, 0.3, 0.9][round % 3],
+            patch_radius_m: [0.005, 0.002, 0.01][round / 3 % 3],
+            ..FrictionModel::default()
+        };
+        let width = 0.01 + 0.08 * (mix(state) + 0.5);
+        let offset = DVec3::new(0.0, offset_m * mix(state), offset_m * mix(state));
+        let a = DVec3::new(0.5 * width, 0.01 * mix(state), 0.01 * mix(state));
+        let b = DVec3::new(-0.5 * width, 0.01 * mix(state), 0.01 * mix(state));
+        let tilt = |state: &mut u64, n: DVec3| (n + 0.4 * mix(state) * unit(state)).normalize();
+        let mut contacts = [
+            Contact {
+                point: a + offset,
+                outward_normal: tilt(state, DVec3::X),
+            },
+            Contact {
+                point: b + offset,
+                outward_normal: tilt(state, -DVec3::X),
+            },
+        ];
+        if round % 10 == 0 {
+            contacts[0].point = DVec3::new(0.5 * width, 0.0, 0.0);
+            contacts[1].point = DVec3::new(-0.5 * width, 0.0, 0.0);
+            contacts[0].outward_normal = DVec3::X;
+            contacts[1].outward_normal = -DVec3::X;
+        }
+        let length = 0.03 + 0.1 * (mix(state) + 0.5);
+        (friction, contacts, length)
+    }
+
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn the_pair_formula_equals_the_hull_on_random_pairs() {
         let mut state = 17u64;
         let mut compared = 0;
         for round in 0..600 {
-            let friction = FrictionModel {
-                coefficient: [0.5, 0.3, 0.9][round % 3],
-                patch_radius_m: [0.005, 0.002, 0.01][round / 3 % 3],
-                ..FrictionModel::default()
-            };
-            // Nearly antipodal contacts across a box of random width, off the centre at random.
-            let width = 0.01 + 0.08 * (mix(&mut state) + 0.5);
-            let offset = DVec3::new(0.0, 0.03 * mix(&mut state), 0.03 * mix(&mut state));
-            let a = DVec3::new(0.5 * width, 0.01 * mix(&mut state), 0.01 * mix(&mut state));
-            let b = DVec3::new(-0.5 * width, 0.01 * mix(&mut state), 0.01 * mix(&mut state));
-            let tilt = |state: &mut u64, n: DVec3| (n + 0.4 * mix(state) * unit(state)).normalize();
-            let mut contacts = [
-                Contact {
-                    point: a + offset,
-                    outward_normal: tilt(&mut state, DVec3::X),
-                },
-                Contact {
-                    point: b + offset,
-                    outward_normal: tilt(&mut state, -DVec3::X),
-                },
-            ];
-            // Some exactly antipodal, on the centre line (degenerate hulls).
-            if round % 10 == 0 {
-                contacts[0].point = DVec3::new(0.5 * width, 0.0, 0.0);
-                contacts[1].point = DVec3::new(-0.5 * width, 0.0, 0.0);
-                contacts[0].outward_normal = DVec3::X;
-                contacts[1].outward_normal = -DVec3::X;
-            }
+            let (friction, contacts, length) = random_pair(&mut state, round, 0.03);
             if !pair_may_be_force_closure(&contacts, &friction) {
                 continue;
             }
-            let length = 0.03 + 0.1 * (mix(&mut state) + 0.5);
             let wrenches = primitive_wrenches(&contacts, &friction, DVec3::ZERO, length);
             let exact = brute_force_epsilon(&wrenches).expect("force closure");
             let fast = pair_epsilon(&contacts[0], &contacts[1], &friction, DVec3::ZERO, length)
@@ -1327,25 +1338,7 @@ mod tests {
         let mut state = 29u64;
         let mut compared = 0;
         for round in 0..600 {
-            let friction = FrictionModel {
-                coefficient: [0.5, 0.3, 0.9][round % 3],
-                patch_radius_m: [0.005, 0.002, 0.01][round / 3 % 3],
-                ..FrictionModel::default()
-            };
-            let width = 0.01 + 0.08 * (mix(&mut state) + 0.5);
-            let offset = DVec3::new(0.0, 0.06 * mix(&mut state), 0.06 * mix(&mut state));
-            let tilt = |state: &mut u64, n: DVec3| (n + 0.3 * mix(state) * unit(state)).normalize();
-            let contacts = [
-                Contact {
-                    point: DVec3::new(0.5 * width, 0.0, 0.0) + offset,
-                    outward_normal: tilt(&mut state, DVec3::X),
-                },
-                Contact {
-                    point: DVec3::new(-0.5 * width, 0.0, 0.0) + offset,
-                    outward_normal: tilt(&mut state, -DVec3::X),
-                },
-            ];
-            let length = 0.03 + 0.1 * (mix(&mut state) + 0.5);
+            let (friction, contacts, length) = random_pair(&mut state, round, 0.06);
             let quality = grasp_quality(&contacts, &friction, DVec3::ZERO, length);
             let bound = pair_epsilon_upper_bound(
                 &contacts[0],
@@ -1363,6 +1356,7 @@ mod tests {
             compared += usize::from(quality.force_closure);
         }
         assert!(compared > 300, "{compared}");
+
         let [a, b] = antipodal();
         let friction = FrictionModel::default();
         let exact = grasp_quality(&[a, b], &friction, DVec3::ZERO, RADIUS).epsilon;

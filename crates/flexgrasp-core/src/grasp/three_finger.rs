@@ -106,7 +106,7 @@ impl FingerLayout {
 
 /// A unit vector perpendicular to `n`, anchored to the object's z (so that for upright objects
 /// the first plane sample is horizontal).
-fn anchor(n: DVec3) -> DVec3 {
+pub(crate) fn anchor(n: DVec3) -> DVec3 {
     let z = DVec3::Z.cross(n);
     if z.length() > 0.1 {
         z.normalize()
