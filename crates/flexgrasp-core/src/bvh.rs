@@ -599,6 +599,8 @@ struct Ray {
     /// Per axis, whether the direction's component is (practically) zero: then a box is met on
     /// that axis when the origin lies within its slab, boundary included, whatever t (no 0 × ∞).
     parallel: [bool; 3],
+    /// The direction's length in every lane (the cones' limits are for unit directions).
+    length: Vec4,
 }
 
 /// Direction components smaller than this count as zero for the slab tests (crossing a slab
@@ -618,6 +620,7 @@ impl Ray {
             direction: direction.to_array().map(Vec4::splat),
             inverse: inverse.map(Vec4::splat),
             parallel,
+            length: Vec4::splat(direction.length()),
         }
     }
 
@@ -652,7 +655,9 @@ impl Ray {
     fn may_face_along(&self, cones: &[Vec4; 4]) -> u32 {
         let [dx, dy, dz] = self.direction;
         let along = cones[0] * dx + cones[1] * dy + cones[2] * dz;
-        (!along.cmple(cones[3])).bitmask()
+        // The limit is for a unit direction: scaled by the ray's length (an infinite or NaN
+        // length culls nothing).
+        (!along.cmple(cones[3] * self.length)).bitmask()
     }
 
     /// Möller–Trumbore on the block's triangles; updates `best` (face, t) with a hit within
@@ -1058,6 +1063,9 @@ mod tests {
                         f32::MAX,
                         Culling::OnlyBackFacesFromSurface,
                     ));
+                    // Not of unit length: the cones' limits scale with the direction.
+                    let long = -normal * (0.25 + (face % 5) as f32);
+                    rays.push((centroid, long, f32::MAX, Culling::OnlyBackFacesFromSurface));
                     rays.push((centroid + normal * 1e-5, normal, 0.05, Culling::None));
                     // Skew rays from the centroid through the object (a fixed spread).
                     let skew = Vec3::new(0.3, -0.2, 0.1) * (face % 7) as f32;
