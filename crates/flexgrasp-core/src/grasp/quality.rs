@@ -1294,7 +1294,7 @@ mod tests {
                 outward_normal: tilt(state, -DVec3::X),
             },
         ];
-        if round % 10 == 0 {
+        if round.is_multiple_of(10) {
             contacts[0].point = DVec3::new(0.5 * width, 0.0, 0.0);
             contacts[1].point = DVec3::new(-0.5 * width, 0.0, 0.0);
             contacts[0].outward_normal = DVec3::X;
