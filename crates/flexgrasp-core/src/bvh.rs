@@ -10,8 +10,9 @@
 //! do not depend on the tree or the lane: the nearest, ties to the smaller face index. Nearer
 //! children are visited first; rays that hit only back faces (the inward chords) also skip the
 //! children whose cone of face normals is turned away from them ([`NormalCone`]), as the faces
-//! around an inward ray's start are. Against the binary tree with scalar tests it replaced, the
-//! two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
+//! around an inward ray's start are; a chord that looks for an opposite face
+//! ([`FlatBvh::cast_opposite`]) first skips every child without a normal near its direction.
+//! Against the binary tree with scalar tests it replaced, the two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
 //! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
 //! same machine, same candidates); casting in [`FlatBvh::faces_in_leaf_order`] then took the
 //! koala to 153 ms.
@@ -82,6 +83,10 @@ pub(crate) enum Culling {
     /// ([`NormalCone`]), as those around its start do. For rays from deep inside the cones
     /// rarely cull and only cost.
     OnlyBackFacesFromSurface,
+    /// Of those, only faces whose normal is within the ray's angle ([`Ray::within_angle`]) of
+    /// its direction, the cones skipping every child with none (the opposite faces an inward
+    /// chord looks for: [`FlatBvh::cast_opposite`]).
+    OnlyBackFacesNearlyAlong,
 }
 
 impl Culling {
@@ -89,7 +94,17 @@ impl Culling {
     fn back_faces_only(self) -> bool {
         matches!(
             self,
-            Culling::OnlyBackFaces | Culling::OnlyBackFacesFromSurface
+            Culling::OnlyBackFaces
+                | Culling::OnlyBackFacesFromSurface
+                | Culling::OnlyBackFacesNearlyAlong
+        )
+    }
+
+    /// Whether the traversal reads the normal cones.
+    fn uses_cones(self) -> bool {
+        matches!(
+            self,
+            Culling::OnlyBackFacesFromSurface | Culling::OnlyBackFacesNearlyAlong
         )
     }
 }
@@ -102,8 +117,9 @@ pub(crate) struct FlatBvh {
     /// Leaf blocks.
     blocks: Vec<Block>,
     /// Per node, its children's normal cones in lanes ([`NormalCone::lanes`]): axis x, y, z and
-    /// the cull limit. Apart from the nodes, as only back-face rays read them.
-    cones: Vec<[Vec4; 4]>,
+    /// the cosine and sine of the half angle. Apart from the nodes, as only back-face rays read
+    /// them.
+    cones: Vec<[Vec4; 5]>,
     /// Entries a traversal stack needs: each four-wide level pushes at most three more than it
     /// pops, so three per level of the tree, and four to spare for the fixed four-entry pushes.
     stack_entries: usize,
@@ -301,7 +317,29 @@ impl FlatBvh {
         max_t: f32,
         culling: Culling,
     ) -> Option<(usize, f32)> {
-        self.traverse(origin, direction, max_t, culling, false)
+        self.traverse(&Ray::new(origin, direction), max_t, culling, false)
+    }
+
+    /// For an inward chord from the surface: the hit of [`FlatBvh::cast`] under
+    /// [`Culling::OnlyBackFacesFromSurface`] whenever its face's normal is within `angle_rad`
+    /// (at most 90°) of `direction`. Otherwise that hit or `None`: the chord first looks only
+    /// for faces within the angle, whose normal cones cull far more of the tree, and only when it
+    /// finds one, for the nearest back face up to it.
+    pub(crate) fn cast_opposite(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        angle_rad: f32,
+    ) -> Option<(usize, f32)> {
+        let narrow = Ray::new(origin, direction).within_angle(angle_rad);
+        let (_, reach) =
+            self.traverse(&narrow, f32::MAX, Culling::OnlyBackFacesNearlyAlong, false)?;
+        self.traverse(
+            &Ray::new(origin, direction),
+            reach,
+            Culling::OnlyBackFacesFromSurface,
+            false,
+        )
     }
 
     /// Whether the ray `origin + t direction` (0 ≤ t ≤ `max_t`) hits any face under `culling`
@@ -313,15 +351,14 @@ impl FlatBvh {
         max_t: f32,
         culling: Culling,
     ) -> bool {
-        self.traverse(origin, direction, max_t, culling, true)
+        self.traverse(&Ray::new(origin, direction), max_t, culling, true)
             .is_some()
     }
 
     /// [`FlatBvh::cast`], or with `first_hit` any hit (the first found).
     fn traverse(
         &self,
-        origin: Vec3,
-        direction: Vec3,
+        ray: &Ray,
         max_t: f32,
         culling: Culling,
         first_hit: bool,
@@ -329,13 +366,12 @@ impl FlatBvh {
         if self.nodes.is_empty() {
             return None;
         }
-        let ray = Ray::new(origin, direction);
         if self.stack_entries <= STACK {
             let mut stack = [(0u32, 0f32); STACK];
-            self.walk(&ray, max_t, culling, first_hit, &mut stack)
+            self.walk(ray, max_t, culling, first_hit, &mut stack)
         } else {
             let mut stack = vec![(0u32, 0f32); self.stack_entries];
-            self.walk(&ray, max_t, culling, first_hit, &mut stack)
+            self.walk(ray, max_t, culling, first_hit, &mut stack)
         }
     }
 
@@ -378,7 +414,7 @@ impl FlatBvh {
                 continue;
             };
             let (near, mut mask) = ray.enter(node, limit);
-            if culling == Culling::OnlyBackFacesFromSurface
+            if culling.uses_cones()
                 && let Some(cones) = self.cones.get(child as usize)
             {
                 mask &= ray.may_face_along(cones);
@@ -566,25 +602,36 @@ impl NormalCone {
         }
     }
 
-    /// `cones` in lanes (the rest empty): axis x, y, z and the limit at or below which the dot
-    /// of the axis with a ray's direction means every normal is turned away from the ray (the
-    /// angle to the axis is at least 90° plus the half angle plus the margin: the dot is at most
-    /// −sin(half angle + margin)).
-    fn lanes(cones: &[NormalCone]) -> [Vec4; 4] {
-        let mut lanes = [Vec4::ZERO, Vec4::ZERO, Vec4::ZERO, Vec4::INFINITY];
+    /// `cones` in lanes (the rest empty): axis x, y, z and the cosine and sine of the half
+    /// angle plus the margin. A ray whose faces must be within the angle α of its direction
+    /// can skip the cone when the axis is more than that angle plus α from the direction: when
+    /// their dot is at most cos · cos α − sin · sin α ([`Ray::may_face_along`]; α = 90° for
+    /// every back face). An empty cone has sine −∞ (never met) and one of every direction +∞
+    /// (always met), each with cosine 0.
+    fn lanes(cones: &[NormalCone]) -> [Vec4; 5] {
+        let mut lanes = [
+            Vec4::ZERO,
+            Vec4::ZERO,
+            Vec4::ZERO,
+            Vec4::ZERO,
+            Vec4::NEG_INFINITY,
+        ];
         let (margin_cos, margin_sin) = (CONE_MARGIN_RAD.cos(), CONE_MARGIN_RAD.sin());
         for (lane, cone) in cones.iter().enumerate().take(4) {
-            let (axis, limit) = match *cone {
-                NormalCone::Empty => (DVec3::ZERO, f32::INFINITY),
-                NormalCone::All => (DVec3::ZERO, f32::NEG_INFINITY),
-                NormalCone::Within { axis, cos, sin } => {
-                    (axis, -(sin * margin_cos + cos * margin_sin) as f32)
-                }
+            let (axis, cos, sin) = match *cone {
+                NormalCone::Empty => (DVec3::ZERO, 0.0, f32::NEG_INFINITY),
+                NormalCone::All => (DVec3::ZERO, 0.0, f32::INFINITY),
+                NormalCone::Within { axis, cos, sin } => (
+                    axis,
+                    (cos * margin_cos - sin * margin_sin) as f32,
+                    (sin * margin_cos + cos * margin_sin) as f32,
+                ),
             };
             lanes[0][lane] = axis.x as f32;
             lanes[1][lane] = axis.y as f32;
             lanes[2][lane] = axis.z as f32;
-            lanes[3][lane] = limit;
+            lanes[3][lane] = cos;
+            lanes[4][lane] = sin;
         }
         lanes
     }
@@ -601,6 +648,13 @@ struct Ray {
     parallel: [bool; 3],
     /// The direction's length in every lane (the cones' limits are for unit directions).
     length: Vec4,
+    /// The cosine and sine of the angle from the direction within which a face's normal must
+    /// lie, for [`Culling::OnlyBackFacesNearlyAlong`]: 90° (every back face) unless
+    /// [`Ray::within_angle`] narrows it.
+    angle_cos: Vec4,
+    angle_sin: Vec4,
+    /// For the same culling at the leaves: (cos(angle) · length)², with `angle_cos > 0`.
+    leaf_cos_squared: Vec4,
 }
 
 /// Direction components smaller than this count as zero for the slab tests (crossing a slab
@@ -621,7 +675,24 @@ impl Ray {
             inverse: inverse.map(Vec4::splat),
             parallel,
             length: Vec4::splat(direction.length()),
+            angle_cos: Vec4::ZERO,
+            angle_sin: Vec4::ONE,
+            leaf_cos_squared: Vec4::ZERO,
         }
+    }
+
+    /// The ray for [`Culling::OnlyBackFacesNearlyAlong`] with faces within `angle_rad` (at most
+    /// 90°) of its direction, widened by [`CONE_MARGIN_RAD`] so that rounding never drops a face
+    /// within the angle.
+    fn within_angle(mut self, angle_rad: f32) -> Self {
+        let angle =
+            (f64::from(angle_rad).max(0.0) + CONE_MARGIN_RAD).min(std::f64::consts::FRAC_PI_2);
+        let (sin, cos) = angle.sin_cos();
+        self.angle_cos = Vec4::splat(cos as f32);
+        self.angle_sin = Vec4::splat(sin as f32);
+        let leaf = cos as f32 * self.length.x;
+        self.leaf_cos_squared = Vec4::splat(leaf * leaf);
+        self
     }
 
     /// The entry t into each child's box within `[0, limit]` and the mask of children met.
@@ -652,12 +723,13 @@ impl Ray {
 
     /// The mask of children (lanes of a node's [`FlatBvh::cones`]) that may hold a face whose
     /// normal is along the ray: those whose cone of normals is not entirely turned away from it.
-    fn may_face_along(&self, cones: &[Vec4; 4]) -> u32 {
+    fn may_face_along(&self, cones: &[Vec4; 5]) -> u32 {
         let [dx, dy, dz] = self.direction;
         let along = cones[0] * dx + cones[1] * dy + cones[2] * dz;
-        // The limit is for a unit direction: scaled by the ray's length (an infinite or NaN
-        // length culls nothing).
-        (!along.cmple(cones[3] * self.length)).bitmask()
+        // cos(half angle + ray's angle), for a unit direction: scaled by the ray's length (an
+        // infinite or NaN length, or a NaN limit, culls nothing).
+        let limit = cones[3] * self.angle_cos - cones[4] * self.angle_sin;
+        (!along.cmple(limit * self.length)).bitmask()
     }
 
     /// Möller–Trumbore on the block's triangles; updates `best` (face, t) with a hit within
@@ -675,7 +747,12 @@ impl Ray {
         let facing = if culling.back_faces_only() {
             let [nx, ny, nz] = block.normal;
             let along = nx * dx + ny * dy + nz * dz;
-            let facing = !along.cmple(Vec4::ZERO);
+            let mut facing = !along.cmple(Vec4::ZERO);
+            if culling == Culling::OnlyBackFacesNearlyAlong {
+                // along ≥ cos(angle) |n| |d|, squared (along is positive).
+                let squared = nx * nx + ny * ny + nz * nz;
+                facing &= (along * along).cmpge(squared * self.leaf_cos_squared);
+            }
             if facing.bitmask() == 0 {
                 return;
             }
@@ -1098,6 +1175,50 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// An opposite cast gives the nearest back face whenever that face is within its angle, and
+    /// otherwise that face or nothing; it does narrow (some chords whose nearest back face is
+    /// not within the angle find nothing).
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn opposite_casts_find_the_nearest_back_face_when_it_is_opposite() {
+        let mut narrowed = 0;
+        for object in BuiltinObject::THESIS {
+            let mesh = object.mesh();
+            let bvh = FlatBvh::new(&mesh);
+            for face in 0..mesh.face_count() {
+                let (origin, normal) = (mesh.centroids()[face], mesh.normals()[face]);
+                // Straight in, and tilted (then fewer faces are within the angle).
+                let tilt = Vec3::new(0.05, -0.1, 0.15) * (face % 4) as f32;
+                let scale = 0.5 + (face % 3) as f32;
+                let direction = (tilt - normal) * scale;
+                for angle_deg in [1.0f32, 8.0, 16.0, 45.0, 90.0] {
+                    let angle = angle_deg.to_radians();
+                    let nearest = bvh.cast(
+                        origin,
+                        direction,
+                        f32::MAX,
+                        Culling::OnlyBackFacesFromSurface,
+                    );
+                    let opposite = bvh.cast_opposite(origin, direction, angle);
+                    let bits = |hit: Option<(usize, f32)>| hit.map(|(f, t)| (f, t.to_bits()));
+                    let within = nearest.is_some_and(|(other, _)| {
+                        let n = mesh.normals()[other].as_dvec3().normalize();
+                        let d = direction.as_dvec3().normalize();
+                        n.dot(d) >= f64::from(angle).cos()
+                    });
+                    let context = format!("{object:?} face {face} at {angle_deg}°");
+                    // Within the angle it must find the nearest; otherwise it may find nothing.
+                    if within || opposite.is_some() {
+                        assert_eq!(bits(opposite), bits(nearest), "{context}");
+                    } else if nearest.is_some() {
+                        narrowed += 1;
+                    }
+                }
+            }
+        }
+        assert!(narrowed > 100, "only {narrowed} chords narrowed");
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

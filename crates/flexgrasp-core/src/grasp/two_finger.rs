@@ -4,7 +4,8 @@
 //! The fast path casts one ray per allowed face, from its centre along its inward normal, against
 //! the mesh's BVH, keeping only faces the ray leaves the object through (back-face culling):
 //! the first such face is the one across the object, and the pair is kept when its normal is
-//! opposite within the angle tolerance. That is O(n log n) instead of the thesis's O(n²) loop
+//! opposite within the angle tolerance (the ray first looks only for faces within the
+//! tolerance, and for the nearest back face only when it finds one). That is O(n log n) instead of the thesis's O(n²) loop
 //! over all pairs, which is kept as [`PairSearch::Exhaustive`] with exactly the same acceptance
 //! rules (the first face the centre's inward line leaves through). The contacts are the face
 //! centre and the point where its line meets the other face, so the contact line is the closing
@@ -13,8 +14,6 @@
 use glam::DVec3;
 use parry3d::query::{Ray, RayCast};
 use parry3d::shape::Triangle;
-
-use crate::bvh::Culling;
 
 use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
 use super::{
@@ -50,16 +49,15 @@ impl WidthRange {
     }
 }
 
-/// The first face the inward line of `face` leaves the object through: (face, distance).
-fn partner_by_ray(mesh: &GraspMesh<'_>, face: usize) -> Option<(usize, f64)> {
+/// The first face the inward line of `face` leaves the object through, (face, distance),
+/// whenever that face is opposite within `angle_rad`; otherwise that or `None`
+/// ([`crate::bvh::FlatBvh::cast_opposite`]).
+fn partner_by_ray(mesh: &GraspMesh<'_>, face: usize, angle_rad: f64) -> Option<(usize, f64)> {
     let origin = mesh.mesh().centroids()[face];
     let direction = -mesh.mesh().normals()[face];
-    let (other, t) = mesh.bvh().cast(
-        origin,
-        direction,
-        f32::MAX,
-        Culling::OnlyBackFacesFromSurface,
-    )?;
+    let (other, t) = mesh
+        .bvh()
+        .cast_opposite(origin, direction, angle_rad as f32)?;
     Some((other, f64::from(t)))
 }
 
@@ -146,7 +144,7 @@ pub fn search(
     if options.search == PairSearch::RayCast {
         for face in mesh.bvh().faces_in_leaf_order() {
             if !mesh.forbidden(face) {
-                partners[face] = partner_by_ray(mesh, face);
+                partners[face] = partner_by_ray(mesh, face, options.angle_tolerance_rad);
             }
         }
     }
