@@ -118,7 +118,7 @@ pub(crate) struct FlatBvh {
     blocks: Vec<Block>,
     /// Per node, its children's normal cones in lanes ([`NormalCone::lanes`]): axis x, y, z and
     /// the cosine and sine of the half angle. Apart from the nodes, as only back-face rays read
-    /// them.
+    /// them; empty unless built [`FlatBvh::with_normal_cones`].
     cones: Vec<[Vec4; 5]>,
     /// Entries a traversal stack needs: each four-wide level pushes at most three more than it
     /// pops, so three per level of the tree, and four to spare for the fixed four-entry pushes.
@@ -141,13 +141,27 @@ fn beyond(limit: f32) -> f32 {
 }
 
 impl FlatBvh {
-    /// Builds the hierarchy of `mesh`'s faces.
+    /// Builds the hierarchy of `mesh`'s faces, without normal cones (the culled casts then
+    /// give the same hits, only without skipping subtrees by their normals).
     pub(crate) fn new(mesh: &TriangleMesh) -> Self {
-        Self::over_faces(mesh, (0..mesh.face_count() as u32).collect())
+        Self::build_over(mesh, (0..mesh.face_count() as u32).collect(), false)
     }
 
-    /// Builds the hierarchy of some of `mesh`'s faces (face indices stay `mesh`'s).
-    pub(crate) fn over_faces(mesh: &TriangleMesh, mut order: Vec<u32>) -> Self {
+    /// Builds the hierarchy of `mesh`'s faces with the normal cones that
+    /// [`Culling::OnlyBackFacesFromSurface`] and [`FlatBvh::cast_opposite`] skip subtrees by
+    /// (the grasp search's; they cost about a tenth of the build).
+    pub(crate) fn with_normal_cones(mesh: &TriangleMesh) -> Self {
+        Self::build_over(mesh, (0..mesh.face_count() as u32).collect(), true)
+    }
+
+    /// Builds the hierarchy of some of `mesh`'s faces (face indices stay `mesh`'s), without
+    /// normal cones.
+    pub(crate) fn over_faces(mesh: &TriangleMesh, order: Vec<u32>) -> Self {
+        Self::build_over(mesh, order, false)
+    }
+
+    /// The hierarchy of `order` (faces of `mesh`), with normal cones or not.
+    fn build_over(mesh: &TriangleMesh, mut order: Vec<u32>, with_cones: bool) -> Self {
         let faces = mesh.face_count();
         order.retain(|&face| (face as usize) < faces);
         let centroids = mesh.centroids();
@@ -183,10 +197,10 @@ impl FlatBvh {
         let mut bvh = Self {
             nodes: Vec::with_capacity(binary.len() / 3 + 1),
             blocks: Vec::with_capacity(binary.len() / 2 + 1),
-            cones: Vec::with_capacity(binary.len() / 3 + 1),
+            cones: Vec::with_capacity(if with_cones { binary.len() / 3 + 1 } else { 0 }),
             stack_entries: 0,
         };
-        bvh.collapse(&binary, 0, &order, mesh);
+        bvh.collapse(&binary, 0, &order, mesh, with_cones);
         // Nodes are numbered in depth-first preorder: a parent before its children.
         let mut levels = vec![1usize; bvh.nodes.len()];
         for (index, node) in bvh.nodes.iter().enumerate() {
@@ -204,14 +218,16 @@ impl FlatBvh {
     }
 
     /// Adds the four-wide node for the binary subtree at `index` (and its subtrees); returns its
-    /// index and the normal cone of its faces. Its children are the binary node's, the largest
-    /// inner one replaced by its two children while there is room.
+    /// index and the normal cone of its faces (with `with_cones`, else [`NormalCone::All`]). Its
+    /// children are the binary node's, the largest inner one replaced by its two children while
+    /// there is room.
     fn collapse(
         &mut self,
         binary: &[BuildNode],
         index: usize,
         order: &[u32],
         mesh: &TriangleMesh,
+        with_cones: bool,
     ) -> (u32, NormalCone) {
         let node = binary[index];
         // The children (binary node indices), at most four, in a fixed array (no allocation).
@@ -247,20 +263,24 @@ impl FlatBvh {
             bounds: [Vec4::INFINITY; 6],
             child: [EMPTY; 4],
         });
-        self.cones.push(NormalCone::lanes(&[]));
-        let mut cones = [NormalCone::Empty; 4];
+        if with_cones {
+            self.cones.push(NormalCone::lanes(&[]));
+        }
+        let mut cones = [NormalCone::All; 4];
         for (lane, &k) in kids.iter().enumerate() {
             let kid = binary[k];
             let (child, cone) = if kid.is_leaf() {
                 let first = kid.start as usize;
                 let faces = &order[first..first + kid.count as usize];
                 let block = self.push_block(faces, mesh);
-                (
-                    LEAF_BIT | block,
-                    NormalCone::of_block(&self.blocks[block as usize]),
-                )
+                let cone = if with_cones {
+                    NormalCone::of_block(&self.blocks[block as usize])
+                } else {
+                    NormalCone::All
+                };
+                (LEAF_BIT | block, cone)
             } else {
-                self.collapse(binary, k, order, mesh)
+                self.collapse(binary, k, order, mesh, with_cones)
             };
             let bounds = &mut self.nodes[me].bounds;
             for axis in 0..3 {
@@ -269,6 +289,9 @@ impl FlatBvh {
             }
             self.nodes[me].child[lane] = child;
             cones[lane] = cone;
+        }
+        if !with_cones {
+            return (me as u32, NormalCone::All);
         }
         self.cones[me] = NormalCone::lanes(&cones[..kids.len()]);
         (me as u32, NormalCone::merge(&cones[..kids.len()]))
@@ -1025,7 +1048,7 @@ mod tests {
             BuiltinObject::Sphere,
         ] {
             let mesh = object.mesh();
-            let bvh = FlatBvh::new(&mesh);
+            let bvh = FlatBvh::with_normal_cones(&mesh);
             let trimesh = TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec())
                 .expect("trimesh");
             let mut disagree = 0;
@@ -1128,8 +1151,9 @@ mod tests {
             let all: Vec<u32> = (0..mesh.face_count() as u32).collect();
             // Every other face, so that blocks and boxes differ from the whole mesh's.
             let some: Vec<u32> = all.iter().copied().filter(|f| f % 2 == 0).collect();
-            for faces in [&all, &some] {
-                let bvh = FlatBvh::over_faces(&mesh, faces.clone());
+            // With and without the normal cones (the same hits).
+            for (faces, cones) in [(&all, true), (&all, false), (&some, true), (&some, false)] {
+                let bvh = FlatBvh::build_over(&mesh, faces.clone(), cones);
                 let mut rays = Vec::new();
                 for face in (0..mesh.face_count()).step_by(2) {
                     let (centroid, normal) = (mesh.centroids()[face], mesh.normals()[face]);
@@ -1165,12 +1189,12 @@ mod tests {
                     assert_eq!(
                         ours.map(|(f, t)| (f, t.to_bits())),
                         theirs.map(|(f, t)| (f, t.to_bits())),
-                        "{object:?}: ray from {origin} along {direction} ({culling:?})"
+                        "{object:?}: ray from {origin} along {direction} ({culling:?}, cones {cones})"
                     );
                     assert_eq!(
                         bvh.hits_any(origin, direction, max_t, culling),
                         theirs.is_some(),
-                        "{object:?}: shadow ray from {origin} along {direction} ({culling:?})"
+                        "{object:?}: shadow ray from {origin} along {direction} ({culling:?}, cones {cones})"
                     );
                 }
             }
@@ -1186,7 +1210,7 @@ mod tests {
         let mut narrowed = 0;
         for object in BuiltinObject::THESIS {
             let mesh = object.mesh();
-            let bvh = FlatBvh::new(&mesh);
+            let bvh = FlatBvh::with_normal_cones(&mesh);
             for face in 0..mesh.face_count() {
                 let (origin, normal) = (mesh.centroids()[face], mesh.normals()[face]);
                 // Straight in, and tilted (then fewer faces are within the angle).

@@ -318,7 +318,7 @@ impl<'a> GraspMesh<'a> {
         Ok(Self {
             mesh,
             trimesh: std::sync::OnceLock::new(),
-            bvh: FlatBvh::new(mesh),
+            bvh: FlatBvh::with_normal_cones(mesh),
             any_forbidden: !forbidden.is_empty(),
             forbidden_bvh: (!forbidden.is_empty()).then(|| FlatBvh::over_faces(mesh, forbidden)),
             centre,
@@ -509,16 +509,23 @@ pub(crate) fn rank(
 ) -> Vec<GraspCandidate> {
     let limit = options.max_candidates.unwrap_or(usize::MAX);
     // Congruent triples (a symmetric object's) share one exact score, see [`Congruent`]. Each
-    // candidate's shape is computed once (the heap asks for it up to four times).
-    let shapes: Vec<Option<TripleShape>> = candidates
-        .iter()
-        .map(|c| (c.contacts.len() == 3).then(|| TripleShape::of(mesh, &contacts_of(c)))?)
-        .collect();
+    // candidate's shape is computed once, when first asked for (the heap asks up to four times;
+    // in the thesis's order most candidates are never scored, so never asked).
+    let shapes: Vec<std::cell::OnceCell<Option<TripleShape>>> =
+        (0..candidates.len()).map(|_| Default::default()).collect();
+    let shape_of = |index: usize, candidate: &GraspCandidate| -> Option<&TripleShape> {
+        shapes[index]
+            .get_or_init(|| {
+                (candidate.contacts.len() == 3)
+                    .then(|| TripleShape::of(mesh, &contacts_of(candidate)))?
+            })
+            .as_ref()
+    };
     let mut scores: Congruent<Quality> = Congruent::default();
     let score =
         |index: usize, candidates: &mut [GraspCandidate], scores: &mut Congruent<Quality>| {
             let candidate = &mut candidates[index];
-            let shape = shapes[index].as_ref();
+            let shape = shape_of(index, candidate);
             let cached = shape.and_then(|s| scores.get(s));
             let quality =
                 cached.unwrap_or_else(|| mesh.quality(&contacts_of(candidate), &options.friction));
@@ -530,10 +537,8 @@ pub(crate) fn rank(
             quality.force_closure || !options.require_force_closure
         };
     // Whether a congruent candidate has been scored already (then scoring costs nothing).
-    let known = |index: usize, scores: &Congruent<Quality>| {
-        shapes[index]
-            .as_ref()
-            .is_some_and(|s| scores.get(s).is_some())
+    let known = |index: usize, candidate: &GraspCandidate, scores: &Congruent<Quality>| {
+        shape_of(index, candidate).is_some_and(|s| scores.get(s).is_some())
     };
     // So do their bounds: a congruent triple's bound, with one more margin for the difference
     // the tolerance allows, bounds this one's epsilon too.
@@ -544,7 +549,7 @@ pub(crate) fn rank(
          candidate: &GraspCandidate,
          cache: &mut Congruent<f64>,
          compute: fn(&GraspMesh<'_>, &GraspCandidate, &FrictionModel) -> f64| {
-            let shape = shapes[index].as_ref();
+            let shape = shape_of(index, candidate);
             if let Some(known) = shape.and_then(|s| cache.get(s)) {
                 return known + BOUND_MARGIN;
             }
@@ -611,7 +616,7 @@ pub(crate) fn rank(
                     Level::Exact => out.push(top.index),
                     Level::Coarse
                         if candidates[top.index].contacts.len() != 2
-                            && !known(top.index, &scores) =>
+                            && !known(top.index, &candidates[top.index], &scores) =>
                     {
                         let candidate = &candidates[top.index];
                         top.key = top.key.min(bound(
