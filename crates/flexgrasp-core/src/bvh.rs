@@ -10,8 +10,9 @@
 //! do not depend on the tree or the lane: the nearest, ties to the smaller face index. Nearer
 //! children are visited first; rays that hit only back faces (the inward chords) also skip the
 //! children whose cone of face normals is turned away from them ([`NormalCone`]), as the faces
-//! around an inward ray's start are; a chord that looks for an opposite face
-//! ([`FlatBvh::cast_opposite`]) first skips every child without a normal near its direction.
+//! around an inward ray's start are; a ray that looks for a face turned along it (an opposite
+//! face, [`FlatBvh::cast_opposite`] and [`FlatBvh::cast_exit_within`]) first skips every child
+//! without a normal near its direction.
 //! Against the binary tree with scalar tests it replaced, the two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
 //! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
 //! same machine, same candidates); casting in [`FlatBvh::faces_in_leaf_order`] then took the
@@ -354,15 +355,39 @@ impl FlatBvh {
         direction: Vec3,
         angle_rad: f32,
     ) -> Option<(usize, f32)> {
+        self.cast_within(
+            origin,
+            direction,
+            angle_rad,
+            Culling::OnlyBackFacesFromSurface,
+        )
+    }
+
+    /// The same for a ray from inside the object (the three-finger search's rays from the
+    /// contacts' centre): the hit of [`FlatBvh::cast`] under [`Culling::OnlyBackFaces`] whenever
+    /// its face's normal is within `angle_rad` of `direction`; otherwise that hit or `None`.
+    pub(crate) fn cast_exit_within(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        angle_rad: f32,
+    ) -> Option<(usize, f32)> {
+        self.cast_within(origin, direction, angle_rad, Culling::OnlyBackFaces)
+    }
+
+    /// The nearest hit under `nearest` (a back-face culling) up to the nearest back face within
+    /// `angle_rad` of `direction`, `None` without one.
+    fn cast_within(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        angle_rad: f32,
+        nearest: Culling,
+    ) -> Option<(usize, f32)> {
         let narrow = Ray::new(origin, direction).within_angle(angle_rad);
         let (_, reach) =
             self.traverse(&narrow, f32::MAX, Culling::OnlyBackFacesNearlyAlong, false)?;
-        self.traverse(
-            &Ray::new(origin, direction),
-            reach,
-            Culling::OnlyBackFacesFromSurface,
-            false,
-        )
+        self.traverse(&Ray::new(origin, direction), reach, nearest, false)
     }
 
     /// Whether the ray `origin + t direction` (0 ≤ t ≤ `max_t`) hits any face under `culling`
@@ -1201,13 +1226,13 @@ mod tests {
         }
     }
 
-    /// An opposite cast gives the nearest back face whenever that face is within its angle, and
-    /// otherwise that face or nothing; it does narrow (some chords whose nearest back face is
-    /// not within the angle find nothing).
+    /// An opposite cast (from the surface, and from inside) gives the nearest back face whenever
+    /// that face is within its angle, and otherwise that face or nothing; it does narrow (some
+    /// rays whose nearest back face is not within the angle find nothing).
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn opposite_casts_find_the_nearest_back_face_when_it_is_opposite() {
-        let mut narrowed = 0;
+        let (mut narrowed, mut narrowed_inside) = (0, 0);
         for object in BuiltinObject::THESIS {
             let mesh = object.mesh();
             let bvh = FlatBvh::with_normal_cones(&mesh);
@@ -1239,10 +1264,30 @@ mod tests {
                     } else if nearest.is_some() {
                         narrowed += 1;
                     }
+                    // From inside (halfway along the chord), across the object, as the
+                    // three-finger search's rays from the contacts' centre.
+                    let Some((_, t)) = nearest else { continue };
+                    let inside = origin + direction * (0.5 * t);
+                    let across = Vec3::new(normal.y - normal.z, 0.3, normal.x) + direction;
+                    let nearest = bvh.cast(inside, across, f32::MAX, Culling::OnlyBackFaces);
+                    let exit = bvh.cast_exit_within(inside, across, angle);
+                    let within = nearest.is_some_and(|(other, _)| {
+                        let n = mesh.normals()[other].as_dvec3().normalize();
+                        n.dot(across.as_dvec3().normalize()) >= f64::from(angle).cos()
+                    });
+                    if within || exit.is_some() {
+                        assert_eq!(bits(exit), bits(nearest), "{context}, from inside");
+                    } else if nearest.is_some() {
+                        narrowed_inside += 1;
+                    }
                 }
             }
         }
         assert!(narrowed > 100, "only {narrowed} chords narrowed");
+        assert!(
+            narrowed_inside > 100,
+            "only {narrowed_inside} rays narrowed"
+        );
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

@@ -8,7 +8,9 @@
 //!   plane about the face's normal two rays leave the centre at ±120°; the faces they exit
 //!   through must have normals within the tolerance of the ray directions. So contacts are
 //!   coplanar by construction and each normal line passes within `distance × sin(tolerance)` of
-//!   the centre. O(n · samples · log n) instead of the thesis's pairs-then-third loop.
+//!   the centre. Those rays look first only for faces within the tolerance
+//!   ([`crate::bvh::FlatBvh::cast_exit_within`]), which skips most of the BVH, and the second
+//!   only when the first found one. O(n · samples · log n) instead of the thesis's pairs-then-third loop.
 //! - **Opposed** (the Robotiq grip: one finger against two side by side): for each allowed face
 //!   (the lone finger's contact) and each orientation of the pair's offset about its normal, the
 //!   two other contacts are where lines at the gripper's lateral offsets, parallel to the face's
@@ -129,6 +131,21 @@ fn exit(
     Some((face, origin + direction * f64::from(t)))
 }
 
+/// The first face a ray from inside leaves the object through, (face, point), whenever that
+/// face's normal is within `angle_rad` of `direction`; otherwise that or `None`
+/// ([`crate::bvh::FlatBvh::cast_exit_within`]).
+fn exit_within(
+    mesh: &GraspMesh<'_>,
+    origin: DVec3,
+    direction: DVec3,
+    angle_rad: f32,
+) -> Option<(usize, DVec3)> {
+    let (face, t) =
+        mesh.bvh()
+            .cast_exit_within(origin.as_vec3(), direction.as_vec3(), angle_rad)?;
+    Some((face, origin + direction * f64::from(t)))
+}
+
 /// The first face a ray enters the object through: (face, point).
 fn entry(mesh: &GraspMesh<'_>, origin: DVec3, direction: DVec3) -> Option<(usize, DVec3)> {
     let (face, t) = mesh.bvh().cast(
@@ -187,8 +204,9 @@ fn face_hits(
     layout: &FingerLayout,
     face: usize,
     samples: usize,
-    cos_tolerance: f64,
+    tolerance_rad: f64,
 ) -> Option<FaceHits> {
+    let cos_tolerance = tolerance_rad.cos();
     let n = mesh.normal(face);
     let point = mesh.centroid(face);
     let u0 = anchor(n);
@@ -208,8 +226,15 @@ fn face_hits(
             FingerLayout::Radial { .. } => {
                 let half = 0.5 * 3f64.sqrt();
                 let directions = [-0.5 * n + half * t, -0.5 * n - half * t];
-                let hits = directions.map(|d| exit(mesh, centre, d, Culling::OnlyBackFaces));
-                let [Some(b), Some(c)] = hits else { continue };
+                // The faces the rays leave through, looked for only when within the tolerance
+                // (the check below), and the second only when the first is.
+                let angle = tolerance_rad as f32;
+                let Some(b) = exit_within(mesh, centre, directions[0], angle) else {
+                    continue;
+                };
+                let Some(c) = exit_within(mesh, centre, directions[1], angle) else {
+                    continue;
+                };
                 let ok = [b, c]
                     .iter()
                     .zip(directions)
@@ -253,7 +278,6 @@ pub fn search(
         ..SearchStats::default()
     };
     let samples = options.plane_samples.max(1);
-    let cos_tolerance = options.angle_tolerance_rad.cos();
     let mut seen: FastHashSet<[usize; 3]> = FastHashSet::default();
     let mut out = Vec::new();
     // The rays of every face, cast in the BVH's leaf order (consecutive faces are neighbours, so
@@ -261,7 +285,7 @@ pub fn search(
     let mut hits: Vec<Option<FaceHits>> = vec![None; faces];
     for face in mesh.bvh().faces_in_leaf_order() {
         if !mesh.forbidden(face) {
-            hits[face] = face_hits(mesh, layout, face, samples, cos_tolerance);
+            hits[face] = face_hits(mesh, layout, face, samples, options.angle_tolerance_rad);
         }
     }
     for (face, face_hits) in hits.into_iter().enumerate() {
