@@ -1,10 +1,11 @@
 // End-to-end tests of "Show candidates": ticking it draws the current object's best grasp
 // candidates for the chosen gripper (contacts, pad discs), none on a painted face; they follow
 // paint, gripper and object changes, are drawn at the object's pose in the scene view, and a mesh
-// above the page's face limit says so instead of freezing the page. Screenshots are kept in
-// artifacts/ (candidates-*.png).
+// above the main thread's face limit is searched by the worker instead of freezing the page.
+// Screenshots are kept in artifacts/ (candidates-*.png).
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
+import { execFileSync } from 'node:child_process';
 import { writeFile } from 'node:fs/promises';
 import { join } from 'node:path';
 import {
@@ -21,6 +22,10 @@ import {
 } from './helpers.mjs';
 
 const SHOWN_MAX = 30;
+// The release CLI (built by the e2e stage before the tests), as perf.test.mjs finds it.
+const CLI =
+  process.env.FLEXGRASP_CLI ??
+  join(process.env.CARGO_TARGET_DIR ?? join(ROOT, 'target'), 'release', 'flexgrasp');
 
 let session;
 let page;
@@ -189,20 +194,66 @@ test('an uploaded scan below the face limit shows candidates off its paint (sear
   await page.getByLabel('Gripper', { exact: true }).selectOption({ label: 'Two-finger adaptive' });
 });
 
-test('a mesh above the face limit says so and the page stays usable', async () => {
+test('a mesh above the face limit is searched by the worker, off its paint, and the page stays usable', async () => {
   await page
     .getByLabel('Upload mesh', { exact: true })
     .setInputFiles(join(ROOT, 'assets/meshes/objects/ycb_005_tomato_soup_can.obj'));
   const started = Date.now();
   await waitForState(page, (s) => s.object_name === 'ycb_005_tomato_soup_can.obj', 'the soup can', 60_000);
+  const loadedMs = Date.now() - started;
+  // The overlay follows the object at the next frame (until then it shows the pepper's); then
+  // it shows nothing but a note that the worker is searching (never "decimate") until the reply.
   await settle(page);
+  const { note: waiting } = await candidates();
+  assert.doesNotMatch(waiting, /decimate/i);
+  const s = await waitForState(
+    page,
+    (s) => s.object_name === 'ycb_005_tomato_soup_can.obj' && s.faces > 2000 && s.candidates_shown > 0,
+    "the can's candidates from the worker",
+    60_000,
+  );
   const shownMs = Date.now() - started;
-  const { shown, note } = await candidates();
-  assert.equal(shown.length, 0);
-  assert.match(note, /decimate/i);
-  assert.match(await page.locator('#candidates-note').textContent(), /decimate/i);
-  assert.ok(shownMs < 10_000, `loading and drawing took ${shownMs} ms`);
-  // Decimated below the limit, its candidates are shown.
+  assert.ok(s.candidates_shown <= SHOWN_MAX, `${s.candidates_shown} shown`);
+  const shown = await assertOffPaint(await forbidden(), 'the soup can');
+  for (const c of shown) assert.equal(c.contacts.length, 2, 'two-finger pairs');
+  // The worker's candidates are the native CLI's for the same file, best first.
+  const cli = JSON.parse(
+    execFileSync(CLI, ['grasps', join(ROOT, 'assets/meshes/objects/ycb_005_tomato_soup_can.obj'), '--json'], {
+      encoding: 'utf8',
+    }),
+  );
+  assert.deepEqual(
+    shown.map((c) => c.faces),
+    cli.candidates.slice(0, shown.length).map((c) => c.faces),
+    "the page's candidates are the CLI's",
+  );
+  assert.equal((await candidates()).note, '');
+  assert.equal(await page.locator('#candidates-note').textContent(), '');
+  await recordSearch('tomato soup can (16k faces), two-finger, in the worker');
+  searchMs['tomato soup can: upload to loaded (ms, wall)'] = loadedMs;
+  searchMs['tomato soup can: upload to candidates shown (ms, wall)'] = shownMs;
+  assert.ok(shownMs < 30_000, `loading and the worker's search took ${shownMs} ms`);
+  await viewImage('candidates-soup-can-worker.png');
+  // The page stayed usable: another gripper is searched by the worker too.
+  await page.getByLabel('Gripper', { exact: true }).selectOption({ label: 'Three-finger parallel' });
+  await waitForState(page, (s) => s.gripper === 'three_finger_parallel', 'the gripper');
+  await settle(page);
+  await page.waitForFunction(
+    () => {
+      const c = window.flexgrasp.candidates();
+      return c.shown.length > 0 || (c.note !== '' && !/background/i.test(c.note));
+    },
+    null,
+    { timeout: 60_000 },
+  );
+  const three = await candidates();
+  for (const c of three.shown) assert.equal(c.contacts.length, 3, 'three-jaw triples');
+  await recordSearch('tomato soup can (16k faces), three-finger parallel, in the worker');
+  await page.getByLabel('Gripper', { exact: true }).selectOption({ label: 'Two-finger adaptive' });
+  await waitForState(page, (s) => s.gripper === 'two_finger_adaptive', 'two fingers again');
+  await settle(page);
+  await waitForState(page, (s) => s.candidates_shown > 0, 'two-finger candidates again', 60_000);
+  // Decimated below the limit, its candidates are found on the main thread.
   await page.getByLabel('Decimate ratio', { exact: true }).fill('0.1');
   await page.getByRole('button', { name: 'Decimate', exact: true }).click();
   await waitForState(page, (s) => s.faces <= 2000 && s.candidates_shown > 0, 'the decimated can\'s candidates', 60_000);

@@ -1582,6 +1582,19 @@ impl App {
                 self.task.dataset = Some(outcome);
                 self.ui_changed = true;
             }
+            WorkerReply::Candidates {
+                id,
+                result,
+                compute_ms,
+            } => {
+                // The object, paint or gripper may have changed since the last frame: the
+                // overlay asks again first, and a reply for what was shown before is dropped.
+                self.update_candidates();
+                if self.candidates.accept(id, result, compute_ms) {
+                    self.redraw = true;
+                    self.ui_changed = true;
+                }
+            }
             // A late reply of a cancelled job.
             WorkerReply::Planned { .. } | WorkerReply::Dataset { .. } => {}
         }
@@ -1633,6 +1646,7 @@ impl App {
 
     /// The worker crashed or could not start.
     pub fn worker_failed(&mut self, message: &str) {
+        self.candidates_lost();
         let was = self.task.running.take();
         self.task.progress = None;
         if was.is_some_and(|(_, job)| job == Job::Plan) {
@@ -1648,6 +1662,8 @@ impl App {
         let Some((_, job)) = self.task.running.take() else {
             return false;
         };
+        // The page terminates the worker, and with it a candidate search it had queued.
+        self.candidates_lost();
         self.task.progress = None;
         if job == Job::Plan {
             self.task.status = Status::Idle;
@@ -1918,6 +1934,27 @@ impl App {
             self.update_candidates();
             self.redraw = true;
             self.ui_changed = true;
+        }
+    }
+
+    /// Lets "Show candidates" search objects above the main thread's face limit in the worker
+    /// (the page has one; [`App::take_candidates_command`]).
+    pub fn set_background_candidates(&mut self, background: bool) {
+        self.candidates.set_background(background);
+    }
+
+    /// The candidate search to send to the worker, if the overlay queued one.
+    pub fn take_candidates_command(&mut self) -> Option<WorkerCommand> {
+        self.candidates
+            .take_request()
+            .map(WorkerCommand::Candidates)
+    }
+
+    /// The worker went away with a candidate search: it is asked again with the next frame.
+    fn candidates_lost(&mut self) {
+        if self.candidates.pending() {
+            self.candidates.background_lost();
+            self.redraw = true;
         }
     }
 

@@ -6,10 +6,13 @@
 //! (`flexgrasp_core::grasp::find_candidates`, every mode of the gripper, the best
 //! [`SHOWN_CANDIDATES`] by quality) and keeps them until the object, its paint or the gripper
 //! changes; [`CandidateOverlay::draw`] turns them into the renderer's lines and points at the
-//! object's pose. The search runs on the page's main thread: it takes about a millisecond for
-//! the built-in objects (about 50 ms for the sphere with three fingers), and objects above
-//! [`MAX_CANDIDATE_FACES`] faces are not searched (the overlay says so) so that a big upload
-//! never freezes the page. Not here: planning (the worker's job) or choosing a grasp.
+//! object's pose. Objects of up to [`MAX_CANDIDATE_FACES`] faces are searched on the page's
+//! main thread, at once: about a millisecond for the built-in objects (a few for the sphere with
+//! three fingers). Bigger ones are searched by the planning worker when the page has one
+//! ([`CandidateOverlay::set_background`]): the overlay queues a [`CandidatesRequest`]
+//! ([`CandidateOverlay::take_request`]) and shows the reply ([`CandidateOverlay::accept`]), so a
+//! big upload never freezes the page; without a worker (the native tests) it says to decimate.
+//! Not here: planning (the worker's job) or choosing a grasp.
 
 use flexgrasp_core::grasp::pads::PadFootprint;
 use flexgrasp_core::grasp::{GraspMesh, GraspOptions, find_candidates};
@@ -17,17 +20,18 @@ use flexgrasp_core::gripper::Gripper;
 use flexgrasp_core::mesh::{Rgba, TriangleMesh};
 use flexgrasp_render::{LineSegment, Point};
 use glam::{DVec3, Mat4, Vec3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::scenes::GripperKey;
+use crate::planner::CandidatesRequest;
+use crate::scenes::{GripperKey, MeshData};
 
 /// How many candidates are shown (the best by quality, over all modes of the gripper).
 pub const SHOWN_CANDIDATES: usize = 30;
 
-/// Objects with more faces than this are not searched on the page's main thread: the search
-/// grows about linearly with the face count, and a 16k-face scan (the YCB soup can) took 0.4 s
-/// with two fingers and 2.1 s with three in headless Chromium, too long a freeze. Decimate the
-/// mesh to see its candidates.
+/// Objects with more faces than this are not searched on the page's main thread but by the
+/// worker: the search grows about linearly with the face count, and a 16k-face scan (the YCB
+/// soup can) took 0.4 s with two fingers and 2.1 s with three in headless Chromium when this was
+/// chosen, too long a freeze.
 pub const MAX_CANDIDATE_FACES: usize = 2_000;
 
 /// Segments of a pad's disc outline.
@@ -37,7 +41,7 @@ const DISC_SEGMENTS: usize = 12;
 const DISC_LIFT_M: f32 = 0.0015;
 
 /// One shown candidate, in the object's own frame (what the test API reports).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShownCandidate {
     /// The gripper mode it is for.
     pub mode: usize,
@@ -98,6 +102,14 @@ pub struct CandidateOverlay {
     shown: Vec<ShownCandidate>,
     note: String,
     compute_ms: f64,
+    /// Whether objects above [`MAX_CANDIDATE_FACES`] go to the worker.
+    background: bool,
+    /// The id of the request the worker is working on (its reply is the one shown).
+    pending: Option<u32>,
+    /// The request to send, taken by the page ([`CandidateOverlay::take_request`]).
+    outbox: Option<CandidatesRequest>,
+    /// The last request's id.
+    last_id: u32,
 }
 
 impl CandidateOverlay {
@@ -134,14 +146,83 @@ impl CandidateOverlay {
         self.enabled && self.key.as_ref() != Some(key)
     }
 
+    /// Lets objects above [`MAX_CANDIDATE_FACES`] be searched by the worker (the page has one).
+    pub fn set_background(&mut self, background: bool) {
+        self.background = background;
+    }
+
+    /// Whether the worker is searching for the shown object's candidates.
+    pub fn pending(&self) -> bool {
+        self.pending.is_some()
+    }
+
     /// Computes the candidates of `mesh` for `key` when ticked and `key` changed; `clock` (ms)
-    /// times the search. Returns whether the shown candidates changed.
+    /// times the search. An object above [`MAX_CANDIDATE_FACES`] faces is left to the worker
+    /// when there is one: a request is queued and the overlay says so until the reply. Returns
+    /// whether the shown candidates changed.
     pub fn update(&mut self, key: CandidateKey, mesh: &TriangleMesh, clock: fn() -> f64) -> bool {
         if !self.stale(&key) {
             return false;
         }
+        self.pending = None;
+        self.outbox = None;
+        if self.background && mesh.face_count() > MAX_CANDIDATE_FACES {
+            self.last_id = self.last_id.wrapping_add(1);
+            self.pending = Some(self.last_id);
+            self.outbox = Some(CandidatesRequest {
+                id: self.last_id,
+                mesh: MeshData::from_mesh(mesh),
+                gripper: key.gripper,
+            });
+            self.shown.clear();
+            self.note = format!(
+                "Finding candidates for this object ({} faces) in the background…",
+                crate::objects::thousands(mesh.face_count())
+            );
+            self.key = Some(key);
+            return true;
+        }
         let started = clock();
-        match best_candidates(mesh, key.gripper) {
+        let result = best_candidates(mesh, key.gripper);
+        self.show(result);
+        self.compute_ms = clock() - started;
+        self.key = Some(key);
+        true
+    }
+
+    /// The queued request for the worker, if any (taken once).
+    pub fn take_request(&mut self) -> Option<CandidatesRequest> {
+        self.outbox.take()
+    }
+
+    /// The worker's reply to request `id`: shown if it is the pending one (a reply to an older
+    /// request is dropped). Returns whether the shown candidates changed.
+    pub fn accept(
+        &mut self,
+        id: u32,
+        result: Result<Vec<ShownCandidate>, String>,
+        compute_ms: f64,
+    ) -> bool {
+        if self.pending != Some(id) {
+            return false;
+        }
+        self.pending = None;
+        self.show(result);
+        self.compute_ms = compute_ms;
+        true
+    }
+
+    /// The worker stopped (cancelled or crashed) with a request pending: it is asked again at
+    /// the next update (a new worker gets it).
+    pub fn background_lost(&mut self) {
+        if self.pending.take().is_some() {
+            self.key = None;
+        }
+    }
+
+    /// Shows a search's result.
+    fn show(&mut self, result: Result<Vec<ShownCandidate>, String>) {
+        match result {
             Ok(shown) => {
                 self.note = if shown.is_empty() {
                     "No grasp candidates for this gripper.".to_owned()
@@ -155,9 +236,6 @@ impl CandidateOverlay {
                 self.note = note;
             }
         }
-        self.compute_ms = clock() - started;
-        self.key = Some(key);
-        true
     }
 
     /// Appends the lines (pad discs, lines between a candidate's contacts) and points
@@ -244,7 +322,8 @@ pub fn quality_color(t: f32) -> Rgba {
 }
 
 /// The best [`SHOWN_CANDIDATES`] candidates of `mesh` for `gripper` over all its modes, best
-/// first; `Err` with a note for the user when the mesh is not searched.
+/// first, as the main thread finds them; `Err` with a note for the user when the mesh is not
+/// searched (above [`MAX_CANDIDATE_FACES`] faces: the worker's job).
 pub fn best_candidates(
     mesh: &TriangleMesh,
     gripper: GripperKey,
@@ -257,6 +336,14 @@ pub fn best_candidates(
             crate::objects::thousands(mesh.face_count())
         ));
     }
+    search_candidates(mesh, gripper)
+}
+
+/// [`best_candidates`] whatever the mesh's size (the worker's search).
+pub fn search_candidates(
+    mesh: &TriangleMesh,
+    gripper: GripperKey,
+) -> Result<Vec<ShownCandidate>, String> {
     let Some(gripper) = Gripper::builtin(gripper.name()) else {
         return Err("Unknown gripper.".to_owned());
     };
@@ -354,6 +441,60 @@ mod tests {
         lines.clear();
         overlay.draw(Mat4::IDENTITY, &mut lines, &mut points);
         assert!(lines.is_empty());
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn a_big_object_is_left_to_the_worker_when_there_is_one() {
+        let raw = flexgrasp_core::shapes::box_mesh(Vec3::splat(0.05), 14);
+        let (mut mesh, _) = TriangleMesh::from_raw(raw).expect("box");
+        assert!(mesh.face_count() > MAX_CANDIDATE_FACES);
+        let key = CandidateKey::new((0, 1), &mesh, GripperKey::TwoFingerAdaptive);
+
+        // Without a worker: a note to decimate, nothing to send.
+        let mut alone = CandidateOverlay::default();
+        alone.set_enabled(true);
+        assert!(alone.update(key, &mesh, no_clock));
+        assert!(alone.shown().is_empty() && alone.note().contains("decimate"));
+        assert!(alone.take_request().is_none() && !alone.pending());
+
+        // With one: a request (the mesh with its paint), a note meanwhile, the reply shown.
+        let mut overlay = CandidateOverlay::default();
+        overlay.set_enabled(true);
+        overlay.set_background(true);
+        assert!(overlay.update(key, &mesh, no_clock));
+        assert!(overlay.pending() && overlay.note().contains("background"));
+        let request = overlay.take_request().expect("a request");
+        assert!(overlay.take_request().is_none(), "taken once");
+        assert_eq!(request.mesh, MeshData::from_mesh(&mesh));
+        assert_eq!(request.gripper, GripperKey::TwoFingerAdaptive);
+        assert!(!overlay.update(key, &mesh, no_clock), "asked already");
+        let found = search_candidates(&request.mesh.to_mesh().expect("mesh"), request.gripper);
+        let expected = found.clone().expect("the box fits the gripper");
+        assert!(!expected.is_empty());
+        assert!(
+            !overlay.accept(request.id.wrapping_add(1), found.clone(), 5.0),
+            "another request's reply is dropped"
+        );
+        assert!(overlay.accept(request.id, found, 5.0));
+        assert_eq!(overlay.shown(), &expected[..]);
+        assert!(overlay.note().is_empty() && !overlay.pending());
+        assert_eq!(overlay.compute_ms(), 5.0);
+
+        // Painting asks again; a reply to the old request is dropped.
+        mesh.set_forbidden(expected[0].faces[0], true, Rgba::rgb(1.0, 1.0, 1.0));
+        let painted = CandidateKey::new((0, 1), &mesh, GripperKey::TwoFingerAdaptive);
+        assert!(overlay.update(painted, &mesh, no_clock));
+        let second = overlay.take_request().expect("asked again");
+        assert_ne!(second.id, request.id);
+        assert!(!overlay.accept(request.id, Ok(expected.clone()), 1.0));
+        assert!(overlay.shown().is_empty() && overlay.pending());
+
+        // The worker went away: the same key is asked for again.
+        overlay.background_lost();
+        assert!(!overlay.pending());
+        assert!(overlay.update(painted, &mesh, no_clock));
+        assert!(overlay.take_request().is_some_and(|r| r.id != second.id));
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

@@ -21,6 +21,7 @@ use flexgrasp_core::task::{Algorithm, Goal, TaskOptions, TaskRequest};
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
+use crate::candidates::ShownCandidate;
 use crate::scenes::{
     AlgorithmKey, GOAL_NAMES, GoalChoice, GripperKey, MAX_OBJECTS, MeshData, SceneKey, with_copies,
     with_object,
@@ -67,6 +68,20 @@ pub enum WorkerCommand {
     /// Generate the object's grasp dataset for the gripper (the request's scene and goal are
     /// not used).
     Dataset(PlanRequest),
+    /// Find the candidates "Show candidates" draws, for an object too big to search on the
+    /// page's main thread ([`crate::candidates::MAX_CANDIDATE_FACES`]).
+    Candidates(CandidatesRequest),
+}
+
+/// What "Show candidates" asks the worker for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidatesRequest {
+    /// Matches the reply to the request.
+    pub id: u32,
+    /// The object, with its paint, in its own frame.
+    pub mesh: MeshData,
+    /// The gripper (every mode of it is searched).
+    pub gripper: GripperKey,
 }
 
 /// What the worker tells the page.
@@ -95,6 +110,15 @@ pub enum WorkerReply {
         id: u32,
         /// The result.
         outcome: DatasetOutcome,
+    },
+    /// Candidates found ([`WorkerCommand::Candidates`]).
+    Candidates {
+        /// The request's id.
+        id: u32,
+        /// The best candidates, or a note for the user why there are none.
+        result: Result<Vec<ShownCandidate>, String>,
+        /// How long the search took in the worker (ms).
+        compute_ms: f64,
     },
 }
 

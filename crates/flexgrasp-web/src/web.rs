@@ -240,7 +240,9 @@ pub fn start() -> Result<(), JsValue> {
             page.app.borrow_mut().renderer_failed(&message);
             page.after_event(UiRefresh::Now);
         }
-        // Once the view is up: the planning worker starts and warms up in the background.
+        // Once the view is up: the planning worker starts and warms up in the background; it
+        // also searches the candidates of objects too big for the main thread.
+        page.app.borrow_mut().set_background_candidates(true);
         page.warm_up_worker();
     });
     Ok(())
@@ -565,6 +567,8 @@ impl Page {
             }
         }
         drop(viewer);
+        // Drawing brought the candidates up to date: a big object's search goes to the worker.
+        self.send_candidates();
         // Playback draws every frame (the view keeps moving).
         {
             let mut app = self.app.borrow_mut();
@@ -1128,6 +1132,34 @@ impl Page {
         if let Some(Err(error)) = sent {
             self.app.borrow_mut().worker_failed(&format!(
                 "the planner did not take the job: {}",
+                describe_js_error(&error)
+            ));
+        }
+    }
+
+    /// Sends the candidate search the overlay queued (an object too big for the main thread) to
+    /// the worker, starting one when there is none. Without a worker the overlay searches no
+    /// big object any more and says to decimate instead.
+    fn send_candidates(self: &Rc<Self>) {
+        let Some(command) = self.app.borrow_mut().take_candidates_command() else {
+            return;
+        };
+        if !self.ensure_worker() {
+            let mut app = self.app.borrow_mut();
+            app.set_background_candidates(false);
+            app.request_redraw();
+            return;
+        }
+        let sent = self
+            .worker
+            .borrow()
+            .as_ref()
+            .map(|worker| worker.send(&command));
+        if let Some(Err(error)) = sent {
+            let mut app = self.app.borrow_mut();
+            app.set_background_candidates(false);
+            app.worker_failed(&format!(
+                "the planner did not take the candidate search: {}",
                 describe_js_error(&error)
             ));
         }

@@ -7,13 +7,15 @@
 //! *compiled* `WebAssembly.Module` (sent in the first message, so nothing is fetched or compiled
 //! again), and calls [`worker_start`]. The module's start function sees that there is no window
 //! and does nothing. Messages both ways are [`WorkerCommand`] and [`WorkerReply`], serialised
-//! with serde-wasm-bindgen. A job runs to its end inside the worker (the core is synchronous),
+//! with serde-wasm-bindgen: plans, datasets, and the candidates "Show candidates" draws for
+//! objects too big for the page's main thread. A job runs to its end inside the worker (the core is synchronous),
 //! so "Cancel" terminates the worker and the next job starts a new one.
 
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 use web_sys::{DedicatedWorkerGlobalScope, MessageEvent, Worker, WorkerOptions, WorkerType};
 
+use crate::candidates::search_candidates;
 use crate::planner::{WorkerCommand, WorkerReply, run_dataset, run_job};
 
 /// The shim the worker runs; `%JS%` is replaced by the URL of the page's wasm-bindgen module.
@@ -86,6 +88,21 @@ fn handle(scope: &DedicatedWorkerGlobalScope, data: JsValue) {
                     id: request.id,
                     outcome: Box::new(job.outcome),
                     tasks: job.tasks,
+                },
+            );
+        }
+        WorkerCommand::Candidates(request) => {
+            let started = worker_clock();
+            let result = request
+                .mesh
+                .to_mesh()
+                .and_then(|mesh| search_candidates(&mesh, request.gripper));
+            post(
+                scope,
+                &WorkerReply::Candidates {
+                    id: request.id,
+                    result,
+                    compute_ms: (worker_clock() - started) * 1000.0,
                 },
             );
         }
@@ -297,6 +314,46 @@ mod tests {
         assert_eq!(outcome.grasp, direct.grasp);
         assert_eq!(outcome.stages, direct.stages);
         assert_eq!(outcome.candidates_tried, direct.candidates_tried);
+    }
+
+    #[wasm_bindgen_test]
+    fn a_candidate_search_through_the_worker_messages_equals_the_main_threads() {
+        let loaded = crate::objects::BUILTIN_FILES[0].load().expect("cube");
+        let command = WorkerCommand::Candidates(crate::planner::CandidatesRequest {
+            id: 9,
+            mesh: MeshData::from_mesh(&loaded.mesh),
+            gripper: GripperKey::TwoFingerAdaptive,
+        });
+        let received: WorkerCommand = decode(encode(&command).expect("encodes")).expect("decodes");
+        assert_eq!(received, command);
+        let WorkerCommand::Candidates(request) = received else {
+            panic!("not a candidate search");
+        };
+        let mesh = request.mesh.to_mesh().expect("mesh");
+        let reply = WorkerReply::Candidates {
+            id: request.id,
+            result: search_candidates(&mesh, request.gripper),
+            compute_ms: 1.5,
+        };
+        let back: WorkerReply = decode(encode(&reply).expect("encodes")).expect("decodes");
+        assert_eq!(back, reply);
+        let WorkerReply::Candidates { result, .. } = back else {
+            panic!("not candidates");
+        };
+        let main_thread =
+            crate::candidates::best_candidates(&loaded.mesh, GripperKey::TwoFingerAdaptive);
+        assert_eq!(result, main_thread);
+        assert!(result.is_ok_and(|shown| !shown.is_empty()));
+        // A note survives the boundary too.
+        let note = WorkerReply::Candidates {
+            id: 10,
+            result: Err("No candidates: every face is forbidden.".into()),
+            compute_ms: 0.0,
+        };
+        assert_eq!(
+            decode::<WorkerReply>(encode(&note).expect("encodes")).expect("decodes"),
+            note
+        );
     }
 
     #[wasm_bindgen_test]
