@@ -164,6 +164,19 @@ pub struct GraspCandidate {
     pub layout: CandidateLayout,
 }
 
+/// What [`GraspMesh::cast_within`] has seen of a search's rays: how many were cast and how many
+/// found a face within the angle.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct CastChoice {
+    rays: u32,
+    kept: u32,
+}
+
+impl CastChoice {
+    /// Rays cast narrowly before the counts decide.
+    const WARM_UP: u32 = 16;
+}
+
 /// Why candidates were dropped during a search (for error messages and reports).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SearchStats {
@@ -366,6 +379,41 @@ impl<'a> GraspMesh<'a> {
     /// The flat BVH the search's rays use.
     pub(crate) fn bvh(&self) -> &FlatBvh {
         &self.bvh
+    }
+
+    /// The first back face the ray `origin + t direction` leaves the object through (from the
+    /// surface: `from_surface`), (face, t), whenever that face's normal is within `angle_rad`
+    /// of `direction`; otherwise that hit or `None`. `choice` picks the cast: the narrow one
+    /// ([`FlatBvh::cast_opposite`], [`FlatBvh::cast_exit_within`]) while fewer than half of the
+    /// rays cast so far found a face within the angle (then it skips most of the tree), the
+    /// plain nearest-back-face cast once most do (then the narrow pass would only be repeated).
+    /// Either gives the same kept hits.
+    pub(crate) fn cast_within(
+        &self,
+        choice: &mut CastChoice,
+        origin: glam::Vec3,
+        direction: glam::Vec3,
+        angle_rad: f32,
+        from_surface: bool,
+    ) -> Option<(usize, f32)> {
+        let narrow = choice.rays < CastChoice::WARM_UP || 2 * choice.kept < choice.rays;
+        let culling = if from_surface {
+            crate::bvh::Culling::OnlyBackFacesFromSurface
+        } else {
+            crate::bvh::Culling::OnlyBackFaces
+        };
+        let hit = match (narrow, from_surface) {
+            (true, true) => self.bvh.cast_opposite(origin, direction, angle_rad),
+            (true, false) => self.bvh.cast_exit_within(origin, direction, angle_rad),
+            (false, _) => self.bvh.cast(origin, direction, f32::MAX, culling),
+        };
+        choice.rays += 1;
+        if let Some((face, _)) = hit
+            && self.mesh.normals()[face].dot(direction) >= angle_rad.cos() * direction.length()
+        {
+            choice.kept += 1;
+        }
+        hit
     }
 
     /// Quality of `contacts` on this object.
@@ -995,6 +1043,50 @@ pub(crate) fn empty_error(
 mod tests {
     use super::*;
     use crate::shapes::BuiltinObject;
+
+    /// The narrow cast and the plain one that [`CastChoice`] picks between keep the same hits
+    /// (from the surface and from inside), and both are picked on the way.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn narrow_and_plain_casts_keep_the_same_hits() {
+        let narrow = || CastChoice {
+            rays: 1000,
+            kept: 0,
+        };
+        let plain = || CastChoice {
+            rays: 1000,
+            kept: 1000,
+        };
+        let (mut some_kept, mut some_dropped) = (false, false);
+        for object in BuiltinObject::THESIS {
+            let triangles = object.mesh();
+            let mesh = GraspMesh::new(&triangles).expect("mesh");
+            let angle = 8f32.to_radians();
+            let mut adaptive = CastChoice::default();
+            for face in 0..triangles.face_count() {
+                let origin = triangles.centroids()[face];
+                let inward = -triangles.normals()[face];
+                let inside = origin + inward * 0.01;
+                let across = (inward + glam::Vec3::new(0.2, -0.1, 0.3)).normalize();
+                for (start, direction, from_surface) in
+                    [(origin, inward, true), (inside, across, false)]
+                {
+                    let kept = |hit: Option<(usize, f32)>| {
+                        hit.filter(|&(f, _)| triangles.normals()[f].dot(direction) >= angle.cos())
+                            .map(|(f, t)| (f, t.to_bits()))
+                    };
+                    let a = mesh.cast_within(&mut narrow(), start, direction, angle, from_surface);
+                    let b = mesh.cast_within(&mut plain(), start, direction, angle, from_surface);
+                    let c = mesh.cast_within(&mut adaptive, start, direction, angle, from_surface);
+                    assert_eq!(kept(a), kept(b), "{object:?} face {face}");
+                    assert_eq!(kept(c), kept(b), "{object:?} face {face}");
+                    some_kept |= kept(b).is_some();
+                    some_dropped |= b.is_some() && kept(b).is_none();
+                }
+            }
+        }
+        assert!(some_kept && some_dropped);
+    }
 
     /// The heap's bounds of a triple (coarse, then refined) are never below its exact epsilon,
     /// for both three-finger layouts, and refining never loosens a bound.

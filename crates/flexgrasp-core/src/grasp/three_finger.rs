@@ -22,8 +22,8 @@ use glam::DVec3;
 
 use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
 use super::{
-    CandidateLayout, Candidates, GraspCandidate, GraspError, GraspMesh, GraspOptions, SearchStats,
-    empty_error, rank,
+    CandidateLayout, Candidates, CastChoice, GraspCandidate, GraspError, GraspMesh, GraspOptions,
+    SearchStats, empty_error, rank,
 };
 use crate::bvh::Culling;
 use crate::gripper::Gripper;
@@ -136,13 +136,18 @@ fn exit(
 /// ([`crate::bvh::FlatBvh::cast_exit_within`]).
 fn exit_within(
     mesh: &GraspMesh<'_>,
+    choice: &mut CastChoice,
     origin: DVec3,
     direction: DVec3,
     angle_rad: f32,
 ) -> Option<(usize, DVec3)> {
-    let (face, t) =
-        mesh.bvh()
-            .cast_exit_within(origin.as_vec3(), direction.as_vec3(), angle_rad)?;
+    let (face, t) = mesh.cast_within(
+        choice,
+        origin.as_vec3(),
+        direction.as_vec3(),
+        angle_rad,
+        false,
+    )?;
     Some((face, origin + direction * f64::from(t)))
 }
 
@@ -205,6 +210,7 @@ fn face_hits(
     face: usize,
     samples: usize,
     tolerance_rad: f64,
+    choice: &mut CastChoice,
 ) -> Option<FaceHits> {
     let cos_tolerance = tolerance_rad.cos();
     let n = mesh.normal(face);
@@ -229,10 +235,10 @@ fn face_hits(
                 // The faces the rays leave through, looked for only when within the tolerance
                 // (the check below), and the second only when the first is.
                 let angle = tolerance_rad as f32;
-                let Some(b) = exit_within(mesh, centre, directions[0], angle) else {
+                let Some(b) = exit_within(mesh, choice, centre, directions[0], angle) else {
                     continue;
                 };
-                let Some(c) = exit_within(mesh, centre, directions[1], angle) else {
+                let Some(c) = exit_within(mesh, choice, centre, directions[1], angle) else {
                     continue;
                 };
                 let ok = [b, c]
@@ -283,9 +289,17 @@ pub fn search(
     // The rays of every face, cast in the BVH's leaf order (consecutive faces are neighbours, so
     // their rays find the same nodes in the cache), then taken in face order as before.
     let mut hits: Vec<Option<FaceHits>> = vec![None; faces];
+    let mut choice = CastChoice::default();
     for face in mesh.bvh().faces_in_leaf_order() {
         if !mesh.forbidden(face) {
-            hits[face] = face_hits(mesh, layout, face, samples, options.angle_tolerance_rad);
+            hits[face] = face_hits(
+                mesh,
+                layout,
+                face,
+                samples,
+                options.angle_tolerance_rad,
+                &mut choice,
+            );
         }
     }
     for (face, face_hits) in hits.into_iter().enumerate() {

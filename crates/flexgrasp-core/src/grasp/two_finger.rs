@@ -17,8 +17,8 @@ use parry3d::shape::Triangle;
 
 use super::pads::{PadFootprint, approach_blocked, forbidden_under_pad};
 use super::{
-    CandidateLayout, Candidates, GraspCandidate, GraspError, GraspMesh, GraspOptions, PairSearch,
-    SearchStats, empty_error, rank,
+    CandidateLayout, Candidates, CastChoice, GraspCandidate, GraspError, GraspMesh, GraspOptions,
+    PairSearch, SearchStats, empty_error, rank,
 };
 use crate::gripper::Gripper;
 use crate::hash::FastHashSet;
@@ -51,13 +51,16 @@ impl WidthRange {
 
 /// The first face the inward line of `face` leaves the object through, (face, distance),
 /// whenever that face is opposite within `angle_rad`; otherwise that or `None`
-/// ([`crate::bvh::FlatBvh::cast_opposite`]).
-fn partner_by_ray(mesh: &GraspMesh<'_>, face: usize, angle_rad: f64) -> Option<(usize, f64)> {
+/// ([`GraspMesh::cast_within`]).
+fn partner_by_ray(
+    mesh: &GraspMesh<'_>,
+    choice: &mut CastChoice,
+    face: usize,
+    angle_rad: f64,
+) -> Option<(usize, f64)> {
     let origin = mesh.mesh().centroids()[face];
     let direction = -mesh.mesh().normals()[face];
-    let (other, t) = mesh
-        .bvh()
-        .cast_opposite(origin, direction, angle_rad as f32)?;
+    let (other, t) = mesh.cast_within(choice, origin, direction, angle_rad as f32, true)?;
     Some((other, f64::from(t)))
 }
 
@@ -141,10 +144,12 @@ pub fn search(
     // The inward chords, cast in the BVH's leaf order (consecutive rays start, and mostly end,
     // near each other, so they find the same nodes in the cache), then taken in face order.
     let mut partners = vec![None; faces];
+    let mut choice = CastChoice::default();
     if options.search == PairSearch::RayCast {
         for face in mesh.bvh().faces_in_leaf_order() {
             if !mesh.forbidden(face) {
-                partners[face] = partner_by_ray(mesh, face, options.angle_tolerance_rad);
+                partners[face] =
+                    partner_by_ray(mesh, &mut choice, face, options.angle_tolerance_rad);
             }
         }
     }
