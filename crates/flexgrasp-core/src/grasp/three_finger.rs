@@ -9,8 +9,8 @@
 //!   through must have normals within the tolerance of the ray directions. So contacts are
 //!   coplanar by construction and each normal line passes within `distance × sin(tolerance)` of
 //!   the centre. Those rays look first only for faces within the tolerance
-//!   ([`crate::bvh::FlatBvh::cast_exit_within`]), which skips most of the BVH, and the second
-//!   only when the first found one. O(n · samples · log n) instead of the thesis's pairs-then-third loop.
+//!   (`GraspMesh::cast_within`), which skips most of the BVH, and the second only when the
+//!   first found one. O(n · samples · log n) instead of the thesis's pairs-then-third loop.
 //! - **Opposed** (the Robotiq grip: one finger against two side by side): for each allowed face
 //!   (the lone finger's contact) and each orientation of the pair's offset about its normal, the
 //!   two other contacts are where lines at the gripper's lateral offsets, parallel to the face's

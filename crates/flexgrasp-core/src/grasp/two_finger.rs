@@ -5,8 +5,8 @@
 //! the mesh's BVH, keeping only faces the ray leaves the object through (back-face culling):
 //! the first such face is the one across the object, and the pair is kept when its normal is
 //! opposite within the angle tolerance (the ray first looks only for faces within the
-//! tolerance, and for the nearest back face only when it finds one). That is O(n log n) instead of the thesis's O(n²) loop
-//! over all pairs, which is kept as [`PairSearch::Exhaustive`] with exactly the same acceptance
+//! tolerance, and for the nearest back face only when it finds one: `GraspMesh::cast_within`).
+//! That is O(n log n) instead of the thesis's O(n²) loop over all pairs, which is kept as [`PairSearch::Exhaustive`] with exactly the same acceptance
 //! rules (the first face the centre's inward line leaves through). The contacts are the face
 //! centre and the point where its line meets the other face, so the contact line is the closing
 //! axis. Pairs found from both sides with the same contacts count once.
@@ -51,7 +51,7 @@ impl WidthRange {
 
 /// The first face the inward line of `face` leaves the object through, (face, distance),
 /// whenever that face is opposite within `angle_rad`; otherwise that or `None`
-/// ([`GraspMesh::cast_within`]).
+/// (`GraspMesh::cast_within`).
 fn partner_by_ray(
     mesh: &GraspMesh<'_>,
     choice: &mut CastChoice,
