@@ -228,7 +228,10 @@ test('a mesh above the face limit is searched by the worker, off its paint, and 
     "the page's candidates are the CLI's",
   );
   assert.equal((await candidates()).note, '');
-  assert.equal(await page.locator('#candidates-note').textContent(), '');
+  // The note under the box is rewritten with the page's next refresh.
+  await page.waitForFunction(() => document.querySelector('#candidates-note').textContent === '', null, {
+    timeout: 10_000,
+  });
   await recordSearch('tomato soup can (16k faces), two-finger, in the worker');
   searchMs['tomato soup can: upload to loaded (ms, wall)'] = loadedMs;
   searchMs['tomato soup can: upload to candidates shown (ms, wall)'] = shownMs;
@@ -257,7 +260,9 @@ test('a mesh above the face limit is searched by the worker, off its paint, and 
   await page.getByLabel('Decimate ratio', { exact: true }).fill('0.1');
   await page.getByRole('button', { name: 'Decimate', exact: true }).click();
   await waitForState(page, (s) => s.faces <= 2000 && s.candidates_shown > 0, 'the decimated can\'s candidates', 60_000);
-  assert.equal(await page.locator('#candidates-note').textContent(), '');
+  await page.waitForFunction(() => document.querySelector('#candidates-note').textContent === '', null, {
+    timeout: 10_000,
+  });
   await recordSearch('tomato soup can decimated to 10 %, two-finger');
   await selectObject(page, 'Cube');
   await waitForState(page, (s) => s.candidates_shown > 0, 'the cube\'s candidates again');
