@@ -353,14 +353,9 @@ impl FlatBvh {
         &self,
         origin: Vec3,
         direction: Vec3,
-        angle_rad: f32,
+        angle: NarrowAngle,
     ) -> Option<(usize, f32)> {
-        self.cast_within(
-            origin,
-            direction,
-            angle_rad,
-            Culling::OnlyBackFacesFromSurface,
-        )
+        self.cast_within(origin, direction, angle, Culling::OnlyBackFacesFromSurface)
     }
 
     /// The same for a ray from inside the object (the three-finger search's rays from the
@@ -370,24 +365,25 @@ impl FlatBvh {
         &self,
         origin: Vec3,
         direction: Vec3,
-        angle_rad: f32,
+        angle: NarrowAngle,
     ) -> Option<(usize, f32)> {
-        self.cast_within(origin, direction, angle_rad, Culling::OnlyBackFaces)
+        self.cast_within(origin, direction, angle, Culling::OnlyBackFaces)
     }
 
     /// The nearest hit under `nearest` (a back-face culling) up to the nearest back face within
-    /// `angle_rad` of `direction`, `None` without one.
+    /// `angle` of `direction`, `None` without one.
     fn cast_within(
         &self,
         origin: Vec3,
         direction: Vec3,
-        angle_rad: f32,
+        angle: NarrowAngle,
         nearest: Culling,
     ) -> Option<(usize, f32)> {
-        let narrow = Ray::new(origin, direction).within_angle(angle_rad);
+        let ray = Ray::new(origin, direction);
+        let narrow = ray.within_angle(angle);
         let (_, reach) =
             self.traverse(&narrow, f32::MAX, Culling::OnlyBackFacesNearlyAlong, false)?;
-        self.traverse(&Ray::new(origin, direction), reach, nearest, false)
+        self.traverse(&ray, reach, nearest, false)
     }
 
     /// Whether the ray `origin + t direction` (0 ≤ t ≤ `max_t`) hits any face under `culling`
@@ -686,6 +682,7 @@ impl NormalCone {
 }
 
 /// A ray prepared for the SIMD tests: its components splatted across the lanes.
+#[derive(Clone, Copy)]
 struct Ray {
     origin: [Vec4; 3],
     direction: [Vec4; 3],
@@ -703,6 +700,28 @@ struct Ray {
     angle_sin: Vec4,
     /// For the same culling at the leaves: (cos(angle) · length)², with `angle_cos > 0`.
     leaf_cos_squared: Vec4,
+}
+
+/// The angle of the narrow casts ([`FlatBvh::cast_opposite`], [`FlatBvh::cast_exit_within`]):
+/// its cosine and sine, computed once for all the rays of a search. Widened by
+/// [`CONE_MARGIN_RAD`] so that rounding never drops a face within the angle, and at most 90°.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct NarrowAngle {
+    cos: f32,
+    sin: f32,
+}
+
+impl NarrowAngle {
+    /// `angle_rad` (negative counts as 0).
+    pub(crate) fn new(angle_rad: f32) -> Self {
+        let angle =
+            (f64::from(angle_rad).max(0.0) + CONE_MARGIN_RAD).min(std::f64::consts::FRAC_PI_2);
+        let (sin, cos) = angle.sin_cos();
+        Self {
+            cos: cos as f32,
+            sin: sin as f32,
+        }
+    }
 }
 
 /// Direction components smaller than this count as zero for the slab tests (crossing a slab
@@ -729,18 +748,16 @@ impl Ray {
         }
     }
 
-    /// The ray for [`Culling::OnlyBackFacesNearlyAlong`] with faces within `angle_rad` (at most
-    /// 90°) of its direction, widened by [`CONE_MARGIN_RAD`] so that rounding never drops a face
-    /// within the angle.
-    fn within_angle(mut self, angle_rad: f32) -> Self {
-        let angle =
-            (f64::from(angle_rad).max(0.0) + CONE_MARGIN_RAD).min(std::f64::consts::FRAC_PI_2);
-        let (sin, cos) = angle.sin_cos();
-        self.angle_cos = Vec4::splat(cos as f32);
-        self.angle_sin = Vec4::splat(sin as f32);
-        let leaf = cos as f32 * self.length.x;
-        self.leaf_cos_squared = Vec4::splat(leaf * leaf);
-        self
+    /// This ray for [`Culling::OnlyBackFacesNearlyAlong`] with faces within `angle` of its
+    /// direction.
+    fn within_angle(&self, angle: NarrowAngle) -> Self {
+        let leaf = angle.cos * self.length.x;
+        Self {
+            angle_cos: Vec4::splat(angle.cos),
+            angle_sin: Vec4::splat(angle.sin),
+            leaf_cos_squared: Vec4::splat(leaf * leaf),
+            ..*self
+        }
     }
 
     /// The entry t into each child's box within `[0, limit]` and the mask of children met.
@@ -1250,7 +1267,7 @@ mod tests {
                         f32::MAX,
                         Culling::OnlyBackFacesFromSurface,
                     );
-                    let opposite = bvh.cast_opposite(origin, direction, angle);
+                    let opposite = bvh.cast_opposite(origin, direction, NarrowAngle::new(angle));
                     let bits = |hit: Option<(usize, f32)>| hit.map(|(f, t)| (f, t.to_bits()));
                     let within = nearest.is_some_and(|(other, _)| {
                         let n = mesh.normals()[other].as_dvec3().normalize();
@@ -1270,7 +1287,7 @@ mod tests {
                     let inside = origin + direction * (0.5 * t);
                     let across = Vec3::new(normal.y - normal.z, 0.3, normal.x) + direction;
                     let nearest = bvh.cast(inside, across, f32::MAX, Culling::OnlyBackFaces);
-                    let exit = bvh.cast_exit_within(inside, across, angle);
+                    let exit = bvh.cast_exit_within(inside, across, NarrowAngle::new(angle));
                     let within = nearest.is_some_and(|(other, _)| {
                         let n = mesh.normals()[other].as_dvec3().normalize();
                         n.dot(across.as_dvec3().normalize()) >= f64::from(angle).cos()

@@ -20,7 +20,7 @@ use glam::DVec3;
 use parry3d::shape::TriMesh;
 use thiserror::Error;
 
-use crate::bvh::FlatBvh;
+use crate::bvh::{FlatBvh, NarrowAngle};
 use crate::gripper::Gripper;
 use crate::hash::FastHashMap;
 use crate::mesh::TriangleMesh;
@@ -164,10 +164,13 @@ pub struct GraspCandidate {
     pub layout: CandidateLayout,
 }
 
-/// What [`GraspMesh::cast_within`] has seen of a search's rays: how many were cast and how many
+/// A search's rays for [`GraspMesh::cast_within`]: their angle, how many were cast and how many
 /// found a face within the angle.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub(crate) struct CastChoice {
+    angle: NarrowAngle,
+    /// The angle's cosine, unwidened (for counting kept hits).
+    cos: f32,
     rays: u32,
     kept: u32,
 }
@@ -175,6 +178,16 @@ pub(crate) struct CastChoice {
 impl CastChoice {
     /// Rays cast narrowly before the counts decide.
     const WARM_UP: u32 = 16;
+
+    /// For rays that keep a face within `angle_rad` of their direction.
+    pub(crate) fn new(angle_rad: f32) -> Self {
+        Self {
+            angle: NarrowAngle::new(angle_rad),
+            cos: angle_rad.cos(),
+            rays: 0,
+            kept: 0,
+        }
+    }
 }
 
 /// Why candidates were dropped during a search (for error messages and reports).
@@ -382,8 +395,8 @@ impl<'a> GraspMesh<'a> {
     }
 
     /// The first back face the ray `origin + t direction` leaves the object through (from the
-    /// surface: `from_surface`), (face, t), whenever that face's normal is within `angle_rad`
-    /// of `direction`; otherwise that hit or `None`. `choice` picks the cast: the narrow one
+    /// surface: `from_surface`), (face, t), whenever that face's normal is within `choice`'s
+    /// angle of `direction`; otherwise that hit or `None`. `choice` picks the cast: the narrow one
     /// ([`FlatBvh::cast_opposite`], [`FlatBvh::cast_exit_within`]) while fewer than half of the
     /// rays cast so far found a face within the angle (then it skips most of the tree), the
     /// plain nearest-back-face cast once most do (then the narrow pass would only be repeated).
@@ -393,7 +406,6 @@ impl<'a> GraspMesh<'a> {
         choice: &mut CastChoice,
         origin: glam::Vec3,
         direction: glam::Vec3,
-        angle_rad: f32,
         from_surface: bool,
     ) -> Option<(usize, f32)> {
         let narrow = choice.rays < CastChoice::WARM_UP || 2 * choice.kept < choice.rays;
@@ -403,13 +415,13 @@ impl<'a> GraspMesh<'a> {
             crate::bvh::Culling::OnlyBackFaces
         };
         let hit = match (narrow, from_surface) {
-            (true, true) => self.bvh.cast_opposite(origin, direction, angle_rad),
-            (true, false) => self.bvh.cast_exit_within(origin, direction, angle_rad),
+            (true, true) => self.bvh.cast_opposite(origin, direction, choice.angle),
+            (true, false) => self.bvh.cast_exit_within(origin, direction, choice.angle),
             (false, _) => self.bvh.cast(origin, direction, f32::MAX, culling),
         };
         choice.rays += 1;
         if let Some((face, _)) = hit
-            && self.mesh.normals()[face].dot(direction) >= angle_rad.cos() * direction.length()
+            && self.mesh.normals()[face].dot(direction) >= choice.cos * direction.length()
         {
             choice.kept += 1;
         }
@@ -1049,20 +1061,22 @@ mod tests {
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn narrow_and_plain_casts_keep_the_same_hits() {
+        let angle = 8f32.to_radians();
         let narrow = || CastChoice {
             rays: 1000,
             kept: 0,
+            ..CastChoice::new(angle)
         };
         let plain = || CastChoice {
             rays: 1000,
             kept: 1000,
+            ..CastChoice::new(angle)
         };
         let (mut some_kept, mut some_dropped) = (false, false);
         for object in BuiltinObject::THESIS {
             let triangles = object.mesh();
             let mesh = GraspMesh::new(&triangles).expect("mesh");
-            let angle = 8f32.to_radians();
-            let mut adaptive = CastChoice::default();
+            let mut adaptive = CastChoice::new(angle);
             for face in 0..triangles.face_count() {
                 let origin = triangles.centroids()[face];
                 let inward = -triangles.normals()[face];
@@ -1075,9 +1089,9 @@ mod tests {
                         hit.filter(|&(f, _)| triangles.normals()[f].dot(direction) >= angle.cos())
                             .map(|(f, t)| (f, t.to_bits()))
                     };
-                    let a = mesh.cast_within(&mut narrow(), start, direction, angle, from_surface);
-                    let b = mesh.cast_within(&mut plain(), start, direction, angle, from_surface);
-                    let c = mesh.cast_within(&mut adaptive, start, direction, angle, from_surface);
+                    let a = mesh.cast_within(&mut narrow(), start, direction, from_surface);
+                    let b = mesh.cast_within(&mut plain(), start, direction, from_surface);
+                    let c = mesh.cast_within(&mut adaptive, start, direction, from_surface);
                     assert_eq!(kept(a), kept(b), "{object:?} face {face}");
                     assert_eq!(kept(c), kept(b), "{object:?} face {face}");
                     some_kept |= kept(b).is_some();

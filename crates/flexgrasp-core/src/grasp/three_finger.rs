@@ -132,22 +132,15 @@ fn exit(
 }
 
 /// The first face a ray from inside leaves the object through, (face, point), whenever that
-/// face's normal is within `angle_rad` of `direction`; otherwise that or `None`
-/// ([`crate::bvh::FlatBvh::cast_exit_within`]).
+/// face's normal is within `choice`'s angle of `direction`; otherwise that or `None`
+/// (`GraspMesh::cast_within`).
 fn exit_within(
     mesh: &GraspMesh<'_>,
     choice: &mut CastChoice,
     origin: DVec3,
     direction: DVec3,
-    angle_rad: f32,
 ) -> Option<(usize, DVec3)> {
-    let (face, t) = mesh.cast_within(
-        choice,
-        origin.as_vec3(),
-        direction.as_vec3(),
-        angle_rad,
-        false,
-    )?;
+    let (face, t) = mesh.cast_within(choice, origin.as_vec3(), direction.as_vec3(), false)?;
     Some((face, origin + direction * f64::from(t)))
 }
 
@@ -209,10 +202,9 @@ fn face_hits(
     layout: &FingerLayout,
     face: usize,
     samples: usize,
-    tolerance_rad: f64,
+    cos_tolerance: f64,
     choice: &mut CastChoice,
 ) -> Option<FaceHits> {
-    let cos_tolerance = tolerance_rad.cos();
     let n = mesh.normal(face);
     let point = mesh.centroid(face);
     let u0 = anchor(n);
@@ -234,11 +226,10 @@ fn face_hits(
                 let directions = [-0.5 * n + half * t, -0.5 * n - half * t];
                 // The faces the rays leave through, looked for only when within the tolerance
                 // (the check below), and the second only when the first is.
-                let angle = tolerance_rad as f32;
-                let Some(b) = exit_within(mesh, choice, centre, directions[0], angle) else {
+                let Some(b) = exit_within(mesh, choice, centre, directions[0]) else {
                     continue;
                 };
-                let Some(c) = exit_within(mesh, choice, centre, directions[1], angle) else {
+                let Some(c) = exit_within(mesh, choice, centre, directions[1]) else {
                     continue;
                 };
                 let ok = [b, c]
@@ -289,17 +280,11 @@ pub fn search(
     // The rays of every face, cast in the BVH's leaf order (consecutive faces are neighbours, so
     // their rays find the same nodes in the cache), then taken in face order as before.
     let mut hits: Vec<Option<FaceHits>> = vec![None; faces];
-    let mut choice = CastChoice::default();
+    let cos_tolerance = options.angle_tolerance_rad.cos();
+    let mut choice = CastChoice::new(options.angle_tolerance_rad as f32);
     for face in mesh.bvh().faces_in_leaf_order() {
         if !mesh.forbidden(face) {
-            hits[face] = face_hits(
-                mesh,
-                layout,
-                face,
-                samples,
-                options.angle_tolerance_rad,
-                &mut choice,
-            );
+            hits[face] = face_hits(mesh, layout, face, samples, cos_tolerance, &mut choice);
         }
     }
     for (face, face_hits) in hits.into_iter().enumerate() {

@@ -50,17 +50,16 @@ impl WidthRange {
 }
 
 /// The first face the inward line of `face` leaves the object through, (face, distance),
-/// whenever that face is opposite within `angle_rad`; otherwise that or `None`
+/// whenever that face is opposite within `choice`'s angle; otherwise that or `None`
 /// (`GraspMesh::cast_within`).
 fn partner_by_ray(
     mesh: &GraspMesh<'_>,
     choice: &mut CastChoice,
     face: usize,
-    angle_rad: f64,
 ) -> Option<(usize, f64)> {
     let origin = mesh.mesh().centroids()[face];
     let direction = -mesh.mesh().normals()[face];
-    let (other, t) = mesh.cast_within(choice, origin, direction, angle_rad as f32, true)?;
+    let (other, t) = mesh.cast_within(choice, origin, direction, true)?;
     Some((other, f64::from(t)))
 }
 
@@ -144,12 +143,11 @@ pub fn search(
     // The inward chords, cast in the BVH's leaf order (consecutive rays start, and mostly end,
     // near each other, so they find the same nodes in the cache), then taken in face order.
     let mut partners = vec![None; faces];
-    let mut choice = CastChoice::default();
+    let mut choice = CastChoice::new(options.angle_tolerance_rad as f32);
     if options.search == PairSearch::RayCast {
         for face in mesh.bvh().faces_in_leaf_order() {
             if !mesh.forbidden(face) {
-                partners[face] =
-                    partner_by_ray(mesh, &mut choice, face, options.angle_tolerance_rad);
+                partners[face] = partner_by_ray(mesh, &mut choice, face);
             }
         }
     }
