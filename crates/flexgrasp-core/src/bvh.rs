@@ -11,7 +11,7 @@
 //! children are visited first; rays that hit only back faces (the inward chords) also skip the
 //! children whose cone of face normals is turned away from them ([`NormalCone`]), as the faces
 //! around an inward ray's start are; a ray that looks for a face turned along it (an opposite
-//! face, [`FlatBvh::cast_opposite`] and [`FlatBvh::cast_exit_within`]) first skips every child
+//! face, [`FlatBvh::cast_within`]) first skips every child
 //! without a normal near its direction.
 //! Against the binary tree with scalar tests it replaced, the two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
 //! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
@@ -86,7 +86,7 @@ pub(crate) enum Culling {
     OnlyBackFacesFromSurface,
     /// Of those, only faces whose normal is within the ray's angle ([`Ray::within_angle`]) of
     /// its direction, the cones skipping every child with none (the opposite faces an inward
-    /// chord looks for: [`FlatBvh::cast_opposite`]).
+    /// chord looks for: [`FlatBvh::cast_within`]).
     OnlyBackFacesNearlyAlong,
 }
 
@@ -149,7 +149,7 @@ impl FlatBvh {
     }
 
     /// Builds the hierarchy of `mesh`'s faces with the normal cones that
-    /// [`Culling::OnlyBackFacesFromSurface`] and [`FlatBvh::cast_opposite`] skip subtrees by
+    /// [`Culling::OnlyBackFacesFromSurface`] and [`FlatBvh::cast_within`] skip subtrees by
     /// (the grasp search's; they cost about a tenth of the build).
     pub(crate) fn with_normal_cones(mesh: &TriangleMesh) -> Self {
         Self::build_over(mesh, (0..mesh.face_count() as u32).collect(), true)
@@ -344,35 +344,13 @@ impl FlatBvh {
         self.traverse(&Ray::new(origin, direction), max_t, culling, false)
     }
 
-    /// For an inward chord from the surface: the hit of [`FlatBvh::cast`] under
-    /// [`Culling::OnlyBackFacesFromSurface`] whenever its face's normal is within `angle_rad`
-    /// (at most 90°) of `direction`. Otherwise that hit or `None`: the chord first looks only
-    /// for faces within the angle, whose normal cones cull far more of the tree, and only when it
-    /// finds one, for the nearest back face up to it.
-    pub(crate) fn cast_opposite(
-        &self,
-        origin: Vec3,
-        direction: Vec3,
-        angle: NarrowAngle,
-    ) -> Option<(usize, f32)> {
-        self.cast_within(origin, direction, angle, Culling::OnlyBackFacesFromSurface)
-    }
-
-    /// The same for a ray from inside the object (the three-finger search's rays from the
-    /// contacts' centre): the hit of [`FlatBvh::cast`] under [`Culling::OnlyBackFaces`] whenever
-    /// its face's normal is within `angle_rad` of `direction`; otherwise that hit or `None`.
-    pub(crate) fn cast_exit_within(
-        &self,
-        origin: Vec3,
-        direction: Vec3,
-        angle: NarrowAngle,
-    ) -> Option<(usize, f32)> {
-        self.cast_within(origin, direction, angle, Culling::OnlyBackFaces)
-    }
-
-    /// The nearest hit under `nearest` (a back-face culling) up to the nearest back face within
-    /// `angle` of `direction`, `None` without one.
-    fn cast_within(
+    /// The hit of [`FlatBvh::cast`] under `nearest` ([`Culling::OnlyBackFacesFromSurface`] for an
+    /// inward chord from the surface, [`Culling::OnlyBackFaces`] for a ray from inside, as the
+    /// three-finger search's from the contacts' centre) whenever its face's normal is within
+    /// `angle` of `direction`. Otherwise that hit or `None`: the ray first looks only for faces
+    /// within the angle, whose normal cones cull far more of the tree, and only when it finds
+    /// one, for the nearest back face up to it.
+    pub(crate) fn cast_within(
         &self,
         origin: Vec3,
         direction: Vec3,
@@ -702,7 +680,7 @@ struct Ray {
     leaf_cos_squared: Vec4,
 }
 
-/// The angle of the narrow casts ([`FlatBvh::cast_opposite`], [`FlatBvh::cast_exit_within`]):
+/// The angle of the narrow casts ([`FlatBvh::cast_within`]):
 /// its cosine and sine, computed once for all the rays of a search. Widened by
 /// [`CONE_MARGIN_RAD`] so that rounding never drops a face within the angle, and at most 90°.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1267,7 +1245,12 @@ mod tests {
                         f32::MAX,
                         Culling::OnlyBackFacesFromSurface,
                     );
-                    let opposite = bvh.cast_opposite(origin, direction, NarrowAngle::new(angle));
+                    let opposite = bvh.cast_within(
+                        origin,
+                        direction,
+                        NarrowAngle::new(angle),
+                        Culling::OnlyBackFacesFromSurface,
+                    );
                     let bits = |hit: Option<(usize, f32)>| hit.map(|(f, t)| (f, t.to_bits()));
                     let within = nearest.is_some_and(|(other, _)| {
                         let n = mesh.normals()[other].as_dvec3().normalize();
@@ -1287,7 +1270,12 @@ mod tests {
                     let inside = origin + direction * (0.5 * t);
                     let across = Vec3::new(normal.y - normal.z, 0.3, normal.x) + direction;
                     let nearest = bvh.cast(inside, across, f32::MAX, Culling::OnlyBackFaces);
-                    let exit = bvh.cast_exit_within(inside, across, NarrowAngle::new(angle));
+                    let exit = bvh.cast_within(
+                        inside,
+                        across,
+                        NarrowAngle::new(angle),
+                        Culling::OnlyBackFaces,
+                    );
                     let within = nearest.is_some_and(|(other, _)| {
                         let n = mesh.normals()[other].as_dvec3().normalize();
                         n.dot(across.as_dvec3().normalize()) >= f64::from(angle).cos()

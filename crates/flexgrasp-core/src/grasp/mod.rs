@@ -397,7 +397,7 @@ impl<'a> GraspMesh<'a> {
     /// The first back face the ray `origin + t direction` leaves the object through (from the
     /// surface: `from_surface`), (face, t), whenever that face's normal is within `choice`'s
     /// angle of `direction`; otherwise that hit or `None`. `choice` picks the cast: the narrow one
-    /// ([`FlatBvh::cast_opposite`], [`FlatBvh::cast_exit_within`]) while fewer than half of the
+    /// ([`FlatBvh::cast_within`]) while fewer than half of the
     /// rays cast so far found a face within the angle (then it skips most of the tree), the
     /// plain nearest-back-face cast once most do (then the narrow pass would only be repeated).
     /// Either gives the same kept hits.
@@ -414,10 +414,11 @@ impl<'a> GraspMesh<'a> {
         } else {
             crate::bvh::Culling::OnlyBackFaces
         };
-        let hit = match (narrow, from_surface) {
-            (true, true) => self.bvh.cast_opposite(origin, direction, choice.angle),
-            (true, false) => self.bvh.cast_exit_within(origin, direction, choice.angle),
-            (false, _) => self.bvh.cast(origin, direction, f32::MAX, culling),
+        let hit = if narrow {
+            self.bvh
+                .cast_within(origin, direction, choice.angle, culling)
+        } else {
+            self.bvh.cast(origin, direction, f32::MAX, culling)
         };
         choice.rays += 1;
         if let Some((face, _)) = hit
