@@ -10,13 +10,18 @@
 //! open position (joint value 0) over its `stroke` (joint value `stroke`: fully closed), plus
 //! finger shapes that move with it.
 //!
-//! Closing ([`Gripper::close`]): every pad advances from open until it touches the object (a
-//! parry3d shape cast of the pad's box against the object's triangle mesh), independently of the
-//! others — as the thesis's adaptive grippers do, and as a parallel gripper does once the object
-//! has been pushed to its centre ([`Closure::travel_spread`] tells how far that would be). The
-//! result lists per finger the joint value, the contact point and the object's normal there, and
-//! the object faces under the pad (so that pads over forbidden faces can be rejected); it fails
-//! when a pad closes fully without contact or the object does not fit in the opening.
+//! Closing ([`Gripper::close`]): every pad advances from open until it touches the object,
+//! independently of the others — as the thesis's adaptive grippers do, and as a parallel gripper
+//! does once the object has been pushed to its centre ([`Closure::travel_spread`] tells how far
+//! that would be). The result lists per finger the joint value, the contact point and the
+//! object's normal there, and the object faces under the pad (so that pads over forbidden faces
+//! can be rejected); it fails when a pad closes fully without contact or the object does not fit
+//! in the opening.
+//!
+//! A pad's box slides along its own x axis, so its first contact is found exactly: the object's
+//! triangles near its path are clipped to the pad's outline, and the least x of what is left is
+//! the joint value. (A parry3d shape cast of the box, the first closing model, came back short of
+//! the contact or past it on many poses.) The contact is the centre of the touching patch.
 //!
 //! JSON fields (all required unless marked optional):
 //! - `name`; `description` (optional);
@@ -37,14 +42,14 @@
 //! behind the face (`-thickness ≤ x ≤ 0`).
 
 use glam::{DAffine3, DVec3, Vec3};
-use parry3d::math::Pose as ParryPose;
-use parry3d::query::{Ray, RayCast, ShapeCastOptions};
-use parry3d::shape::{Cuboid, TriMesh};
+use parry3d::bounding_volume::Aabb;
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::TriMesh;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::mesh::{RawMesh, Rgba, TriangleMesh};
-use crate::robot::geometry::{Geometry, parry_pose};
+use crate::robot::geometry::Geometry;
 use crate::robot::origin_from_xyz_rpy;
 use crate::shapes;
 
@@ -408,6 +413,280 @@ impl Finger {
     }
 }
 
+/// Contacts closer than this (m) to the first one along the closing direction belong to the same
+/// contact patch.
+const PATCH_TOLERANCE_M: f64 = 1e-6;
+
+/// How far inside a pad's outline (m) the object must come to touch it: an object edge exactly on
+/// the outline (common for poses on a grid) only grazes the pad and is no contact.
+const OUTLINE_MARGIN_M: f64 = 1e-6;
+
+/// An object triangle clipped to a pad's outline, in the pad frame at fully open.
+#[derive(Debug, Clone, Copy)]
+struct PadPiece {
+    face: u32,
+    /// The clipped polygon's corners (`len` of them).
+    corners: [DVec3; 7],
+    len: usize,
+    /// The least and greatest x (along the closing direction) of the corners.
+    x_min: f64,
+    x_max: f64,
+}
+
+impl PadPiece {
+    /// `triangle` (pad frame) clipped to `|y| ≤ half_y`, `|z| ≤ half_z`: the part of it the pad's
+    /// box can ever touch while it slides along x. `None` when nothing is left.
+    fn clip(face: u32, triangle: [DVec3; 3], half_y: f64, half_z: f64) -> Option<Self> {
+        let mut corners = [DVec3::ZERO; 7];
+        corners[..3].copy_from_slice(&triangle);
+        let mut len = 3;
+        let mut scratch = [DVec3::ZERO; 7];
+        // Keep `sign * p[axis] <= limit` (Sutherland–Hodgman, one plane at a time).
+        for (axis, sign, limit) in [
+            (1, 1.0, half_y),
+            (1, -1.0, half_y),
+            (2, 1.0, half_z),
+            (2, -1.0, half_z),
+        ] {
+            let outside = |p: &DVec3| sign * p[axis] - limit;
+            if corners[..len].iter().all(|p| outside(p) <= 0.0) {
+                continue;
+            }
+            let mut kept = 0;
+            // A convex polygon gains at most one corner per plane (3 + 4 = 7); the bound only
+            // guards against rounding.
+            let mut keep = |p: DVec3| {
+                if let Some(slot) = scratch.get_mut(kept) {
+                    *slot = p;
+                    kept += 1;
+                }
+            };
+            for i in 0..len {
+                let (p, q) = (corners[i], corners[(i + 1) % len]);
+                let (dp, dq) = (outside(&p), outside(&q));
+                if dp <= 0.0 {
+                    keep(p);
+                }
+                if (dp <= 0.0) != (dq <= 0.0) {
+                    let mut cut = p + (q - p) * (dp / (dp - dq));
+                    cut[axis] = sign * limit;
+                    keep(cut);
+                }
+            }
+            if kept == 0 {
+                return None;
+            }
+            corners = scratch;
+            len = kept;
+        }
+        let (x_min, x_max) = corners[..len]
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.x), hi.max(p.x))
+            });
+        Some(Self {
+            face,
+            corners,
+            len,
+            x_min,
+            x_max,
+        })
+    }
+}
+
+impl PadPiece {
+    /// The clipped polygon's corners.
+    fn corners(&self) -> &[DVec3] {
+        &self.corners[..self.len]
+    }
+
+    /// The point nearest `target` of the part of the piece the pad's face touches first: the
+    /// whole polygon when it lies flat (all corners at x ≤ `near`), else its corners and edges
+    /// at x ≤ `near`.
+    fn touching_point_nearest(&self, target: DVec3, near: f64) -> DVec3 {
+        let corners = self.corners();
+        let edges = || (0..corners.len()).map(|i| (corners[i], corners[(i + 1) % corners.len()]));
+        let on_segment = |(a, b): (DVec3, DVec3)| {
+            let along = b - a;
+            let t = (target - a).dot(along) / along.length_squared().max(f64::MIN_POSITIVE);
+            a + along * t.clamp(0.0, 1.0)
+        };
+        let nearest = |points: &mut dyn Iterator<Item = DVec3>| {
+            points
+                .min_by(|p, q| {
+                    p.distance_squared(target)
+                        .total_cmp(&q.distance_squared(target))
+                })
+                .unwrap_or(corners[0])
+        };
+        if self.x_max <= near {
+            // Newell's normal of the (convex) polygon; inside, the projection is the answer.
+            let normal = edges().fold(DVec3::ZERO, |sum, (a, b)| sum + a.cross(b));
+            if let Some(normal) = normal.try_normalize() {
+                let projected = target - normal * (target - corners[0]).dot(normal);
+                if edges().all(|(a, b)| (b - a).cross(projected - a).dot(normal) >= 0.0) {
+                    return projected;
+                }
+            }
+            return nearest(&mut edges().map(on_segment));
+        }
+        let mut touching = edges()
+            .filter(|(a, b)| a.x <= near && b.x <= near)
+            .map(on_segment)
+            .chain(corners.iter().copied().filter(|corner| corner.x <= near));
+        nearest(&mut touching)
+    }
+}
+
+/// The object triangles a pad's box can meet while it slides from fully open (pad frame x = 0)
+/// over its stroke: exact, where a parry3d shape cast of the box would iterate per triangle.
+#[derive(Debug)]
+struct PadPath {
+    pieces: Vec<PadPiece>,
+    stroke: f64,
+}
+
+impl PadPath {
+    /// The pieces of `object` along `finger`'s path, its pad frame fully open at
+    /// `mesh_from_pad_open`. `None` when the open pad's box already overlaps the object.
+    fn new(object: &GraspObject, mesh_from_pad_open: &DAffine3, finger: &Finger) -> Option<Self> {
+        let half = finger.pad_half;
+        let depth = 2.0 * half.x;
+        // Faces under the pad are looked for up to the tolerance beyond the contact.
+        let reach = finger.stroke + PAD_CONTACT_TOLERANCE_M;
+        let behind = depth.max(PAD_CONTACT_TOLERANCE_M);
+        let centre_in_pad = DVec3::new(0.5 * (reach - behind), 0.0, 0.0);
+        let half_extent = DVec3::new(0.5 * (reach + behind), half.y, half.z);
+        let rotation = mesh_from_pad_open.matrix3;
+        let centre = mesh_from_pad_open.transform_point3(centre_in_pad);
+        let spread = rotation.x_axis.abs() * half_extent.x
+            + rotation.y_axis.abs() * half_extent.y
+            + rotation.z_axis.abs() * half_extent.z
+            + DVec3::splat(1e-6);
+        let bounds = Aabb::new((centre - spread).as_vec3(), (centre + spread).as_vec3());
+        let pad_from_mesh = mesh_from_pad_open.inverse();
+        let vertices = object.mesh.vertices();
+        let mut pieces = Vec::new();
+        for face in object.mesh.bvh().intersect_aabb(&bounds) {
+            let Some(&[a, b, c]) = object.mesh.indices().get(face as usize) else {
+                continue;
+            };
+            let corner = |i: u32| pad_from_mesh.transform_point3(vertices[i as usize].as_dvec3());
+            let outline = (half.y - OUTLINE_MARGIN_M, half.z - OUTLINE_MARGIN_M);
+            let Some(piece) = PadPiece::clip(
+                face,
+                [corner(a), corner(b), corner(c)],
+                outline.0,
+                outline.1,
+            ) else {
+                continue;
+            };
+            if piece.x_max < -behind || piece.x_min > reach {
+                continue;
+            }
+            if piece.x_min <= 0.0 && piece.x_max >= -depth {
+                return None;
+            }
+            pieces.push(piece);
+        }
+        Some(Self {
+            pieces,
+            stroke: finger.stroke,
+        })
+    }
+
+    /// Where the pad's face first meets a piece, within its stroke: the joint value, the face
+    /// most turned towards the pad among those touched first, the centre of the contact patch
+    /// and its normal, and the faces under the pad there. The patch is the pieces lying flat
+    /// against the pad (area-weighted centre and normal); for an edge or vertex contact, the
+    /// mean of the first corners reached and of the touched faces' normals.
+    fn first_contact(
+        &self,
+        object: &GraspObject,
+        mesh_from_pad_open: &DAffine3,
+    ) -> Option<FingerContact> {
+        let travel = self
+            .pieces
+            .iter()
+            .filter(|piece| piece.x_min > 0.0 && piece.x_min <= self.stroke)
+            .map(|piece| piece.x_min)
+            .min_by(f64::total_cmp)?;
+        let x_in_mesh = mesh_from_pad_open.matrix3.x_axis;
+        let normal_of = |face: u32| {
+            object
+                .normals
+                .get(face as usize)
+                .map_or(DVec3::ZERO, |n| n.as_dvec3())
+        };
+        let near = travel + PATCH_TOLERANCE_M;
+        let touched: Vec<&PadPiece> = self
+            .pieces
+            .iter()
+            .filter(|piece| piece.x_min > 0.0 && piece.x_min <= near)
+            .collect();
+        let (mut area_sum, mut area_centre, mut area_normal) = (0.0, DVec3::ZERO, DVec3::ZERO);
+        let (mut corner_count, mut corner_sum) = (0usize, DVec3::ZERO);
+        let mut normal_sum = DVec3::ZERO;
+        for piece in &touched {
+            let normal = normal_of(piece.face);
+            normal_sum += normal;
+            let corners = piece.corners();
+            if piece.x_max <= near {
+                for pair in corners[1..].windows(2) {
+                    let area = 0.5 * (pair[0] - corners[0]).cross(pair[1] - corners[0]).length();
+                    area_sum += area;
+                    area_centre += area * (corners[0] + pair[0] + pair[1]) / 3.0;
+                    area_normal += area * normal;
+                }
+            }
+            for corner in corners.iter().filter(|corner| corner.x <= near) {
+                corner_count += 1;
+                corner_sum += *corner;
+            }
+        }
+        let (centre, normal) = if area_sum > 0.0 {
+            (area_centre / area_sum, area_normal)
+        } else {
+            (corner_sum / corner_count.max(1) as f64, normal_sum)
+        };
+        // The contact is the touching point nearest the patch's centre, so that it lies on the
+        // object even when the patch is in parts (a pad across the ridges of a screw cap).
+        let (_, _, face, point_in_pad) = touched
+            .iter()
+            .map(|piece| {
+                let point = piece.touching_point_nearest(centre, near);
+                let turned = normal_of(piece.face).dot(x_in_mesh);
+                (point.distance(centre), turned, piece.face, point)
+            })
+            .min_by(|a, b| {
+                let tied = (a.0 - b.0).abs() <= 1e-12;
+                (if tied { 0.0 } else { a.0 })
+                    .total_cmp(&(if tied { 0.0 } else { b.0 }))
+                    .then(a.1.total_cmp(&b.1))
+                    .then(a.2.cmp(&b.2))
+            })?;
+        let normal = normal
+            .try_normalize()
+            .unwrap_or_else(|| normal_of(face))
+            .as_vec3();
+        let tolerance = PAD_CONTACT_TOLERANCE_M;
+        let mut faces_under_pad: Vec<usize> = self
+            .pieces
+            .iter()
+            .filter(|piece| piece.x_min <= travel + tolerance && piece.x_max >= travel - tolerance)
+            .map(|piece| piece.face as usize)
+            .collect();
+        faces_under_pad.sort_unstable();
+        Some(FingerContact {
+            travel,
+            point: mesh_from_pad_open.transform_point3(point_in_pad).as_vec3(),
+            normal,
+            face: face as usize,
+            faces_under_pad,
+        })
+    }
+}
+
 /// A gripper: its [`GripperSpec`], checked and prepared for closing.
 #[derive(Debug, Clone)]
 pub struct Gripper {
@@ -714,27 +993,22 @@ impl Gripper {
             mode,
             modes: self.modes.len(),
         })?;
-        let identity = ParryPose::IDENTITY;
         let mut contacts = Vec::with_capacity(fingers.len());
         for finger in fingers {
             let mesh_from_pad_open = *mesh_from_tcp * finger.tcp_from_pad_open;
-            let mesh_from_box = parry_pose(&(mesh_from_pad_open * finger.pad_from_box()));
-            let pad = Cuboid::new(finger.pad_half.as_vec3());
-            let direction = (mesh_from_tcp.matrix3 * finger.closing_direction).as_vec3();
             let wider = || ClosingError::ObjectWiderThanOpening {
                 finger: finger.name.clone(),
             };
-
             // Fully open, the pad must neither overlap the object nor sit inside it (a ray from
             // the pad backwards leaving the object through a face means the pad is inside).
-            let overlaps =
-                parry3d::query::intersection_test(&mesh_from_box, &pad, &identity, &object.mesh)
-                    .map_err(|_| ClosingError::BadObject("unsupported shape pair".into()))?
-                    .intersecting;
-            if overlaps {
+            let Some(path) = PadPath::new(object, &mesh_from_pad_open, finger) else {
                 return Err(wider());
-            }
-            let backwards = Ray::new(mesh_from_box.translation, -direction);
+            };
+            let direction = (mesh_from_tcp.matrix3 * finger.closing_direction).as_vec3();
+            let back = (mesh_from_pad_open * finger.pad_from_box())
+                .translation
+                .as_vec3();
+            let backwards = Ray::new(back, -direction);
             if let Some(hit) =
                 object
                     .mesh
@@ -749,62 +1023,13 @@ impl Gripper {
                     return Err(wider());
                 }
             }
-
-            let options = ShapeCastOptions {
-                max_time_of_impact: finger.stroke as f32,
-                target_distance: 0.0,
-                stop_at_penetration: true,
-                compute_impact_geometry_on_penetration: true,
-            };
-            let hit = parry3d::query::cast_shapes(
-                &mesh_from_box,
-                direction,
-                &pad,
-                &identity,
-                Vec3::ZERO,
-                &object.mesh,
-                options,
-            )
-            .map_err(|_| ClosingError::BadObject("unsupported shape pair".into()))?
-            .ok_or_else(|| ClosingError::NoContact {
-                finger: finger.name.clone(),
-                stroke: finger.stroke,
-            })?;
-            let travel = f64::from(hit.time_of_impact).clamp(0.0, finger.stroke);
-
-            // Faces under the pad: a slab of ± tolerance around the contact face, pad-sized.
-            let mesh_from_face = parry_pose(
-                &(DAffine3::from_translation(
-                    mesh_from_tcp.matrix3 * finger.closing_direction * travel,
-                ) * mesh_from_pad_open),
-            );
-            let slab = Cuboid::new(Vec3::new(
-                PAD_CONTACT_TOLERANCE_M as f32,
-                finger.pad_half.y as f32,
-                finger.pad_half.z as f32,
-            ));
-            let bounds = slab.aabb(&mesh_from_face);
-            let mut under: Vec<usize> = object
-                .mesh
-                .bvh()
-                .intersect_aabb(&bounds)
-                .filter(|&face| {
-                    let triangle = object.mesh.triangle(face);
-                    parry3d::query::intersection_test(&mesh_from_face, &slab, &identity, &triangle)
-                        .is_ok_and(|result| result.intersecting)
-                })
-                .map(|face| face as usize)
-                .collect();
-            under.sort_unstable();
-            let face = hit.subshape2 as usize;
-            let normal = hit.normal2.try_normalize().unwrap_or(-direction);
-            contacts.push(FingerContact {
-                travel,
-                point: hit.witness2,
-                normal,
-                face,
-                faces_under_pad: under,
-            });
+            let contact = path
+                .first_contact(object, &mesh_from_pad_open)
+                .ok_or_else(|| ClosingError::NoContact {
+                    finger: finger.name.clone(),
+                    stroke: finger.stroke,
+                })?;
+            contacts.push(contact);
         }
         Ok(Closure {
             mode,
@@ -828,7 +1053,11 @@ impl Gripper {
 mod tests {
     use super::*;
     use crate::mesh::{FORBIDDEN_COLOR, TriangleMesh};
+    use crate::robot::geometry::parry_pose;
     use glam::DMat3;
+    use parry3d::bounding_volume::BoundingVolume;
+    use parry3d::math::Pose as ParryPose;
+    use parry3d::shape::{Cuboid, Shape};
     use std::f64::consts::PI;
 
     fn builtin(name: &str) -> Gripper {
@@ -957,6 +1186,130 @@ mod tests {
             assert!((radial - 0.03).abs() < 1e-3, "{contact:?}");
         }
         assert!(closure.fingers[0].normal.dot(closure.fingers[1].normal) < -0.99);
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn a_flat_contact_lies_at_the_patch_centre() {
+        // The pads (0.02 × 0.035 m) lie wholly on the cube's side faces: the contact is the
+        // middle of the pad's outline on the face, not some corner of it.
+        let gripper = builtin("two_finger_adaptive");
+        let cube = centred_box(0.05);
+        let closure = gripper
+            .close_on_mesh(0, &cube, &from_above(0.0))
+            .expect("closes");
+        for (contact, side) in closure.fingers.iter().zip([1.0, -1.0]) {
+            let expected = Vec3::new(0.025 * side, 0.0, 0.0);
+            assert!(contact.point.distance(expected) < 1e-6, "{contact:?}");
+        }
+    }
+
+    /// Checks `object`'s closures at a grid of poses against parry3d's box–mesh and box–triangle
+    /// intersection tests: the pad's box is clear of the object just before its joint value and
+    /// inside it just after, the faces under the pad are those a slab of ± the tolerance meets
+    /// (up to 2 µm at its boundary), and the contact lies on the pad's face and on the object.
+    fn check_closing_against_the_pad_box(object: crate::shapes::BuiltinObject, name: &str) {
+        use crate::dataset::{DatasetOptions, Generator};
+        let gripper = builtin(name);
+        let mesh = object.mesh();
+        let grasp_object = GraspObject::new(&mesh).expect("object");
+        let trimesh = &grasp_object.mesh;
+        let options = DatasetOptions {
+            points_per_axis: 2,
+            angle_step_rad: 72f64.to_radians(),
+            ..DatasetOptions::default()
+        };
+        let poses = Generator::new(&mesh, &gripper, options).expect("grid");
+        let identity = ParryPose::IDENTITY;
+        let mut fingers_checked = 0;
+        for index in 0..poses.pose_count() {
+            let object_from_tcp = poses.pose(index).expect("pose");
+            let Ok(closure) = gripper.close(0, &grasp_object, &object_from_tcp) else {
+                continue;
+            };
+            let travels = closure.travels();
+            for (i, (contact, finger)) in closure.fingers.iter().zip(&gripper.modes[0]).enumerate()
+            {
+                let object_from_pad = |travel: f64| object_from_tcp * finger.tcp_from_pad(travel);
+                let pad_box = Cuboid::new(finger.pad_half.as_vec3());
+                let overlaps = |travel: f64| {
+                    let pose = parry_pose(&(object_from_pad(travel) * finger.pad_from_box()));
+                    parry3d::query::intersection_test(&pose, &pad_box, &identity, trimesh)
+                        .is_ok_and(|hit| hit.intersecting)
+                };
+                assert!(
+                    !overlaps(contact.travel - 2e-5),
+                    "{object:?} pose {index}: {contact:?}"
+                );
+                if contact.travel + 1e-4 < finger.stroke {
+                    assert!(
+                        overlaps(contact.travel + 1e-4),
+                        "{object:?} pose {index}: {contact:?}"
+                    );
+                }
+                let slab_faces = |grow: f32| -> Vec<usize> {
+                    let slab = Cuboid::new(
+                        Vec3::new(PAD_CONTACT_TOLERANCE_M as f32, 0.0, 0.0)
+                            + finger.pad_half.as_vec3() * Vec3::new(0.0, 1.0, 1.0)
+                            + Vec3::splat(grow),
+                    );
+                    let pose = parry_pose(&object_from_pad(contact.travel));
+                    let bounds = slab.compute_aabb(&pose).loosened(1e-5);
+                    let mut faces: Vec<usize> = trimesh
+                        .bvh()
+                        .intersect_aabb(&bounds)
+                        .filter(|&face| {
+                            parry3d::query::intersection_test(
+                                &pose,
+                                &slab,
+                                &identity,
+                                &trimesh.triangle(face),
+                            )
+                            .is_ok_and(|hit| hit.intersecting)
+                        })
+                        .map(|face| face as usize)
+                        .collect();
+                    faces.sort_unstable();
+                    faces
+                };
+                let (inner, outer) = (slab_faces(-2e-6), slab_faces(2e-6));
+                let under = &contact.faces_under_pad;
+                assert!(
+                    inner.iter().all(|face| under.contains(face)),
+                    "{inner:?} ⊄ {under:?}"
+                );
+                assert!(
+                    under.iter().all(|face| outer.contains(face)),
+                    "{under:?} ⊄ {outer:?}"
+                );
+                let on_pad = object_from_pad(contact.travel)
+                    .inverse()
+                    .transform_point3(contact.point.as_dvec3());
+                let half = finger.pad_half;
+                assert!(on_pad.x.abs() < 1e-5, "{on_pad:?}");
+                assert!(on_pad.y.abs() <= half.y + 1e-6 && on_pad.z.abs() <= half.z + 1e-6);
+                let off = distance_to_surface(&mesh, contact.point);
+                assert!(
+                    off < 1e-5,
+                    "{object:?} pose {index}: {off} m off, {contact:?}"
+                );
+                assert_eq!(travels[i], contact.travel);
+                fingers_checked += 1;
+            }
+        }
+        assert!(
+            fingers_checked > 150,
+            "{object:?}: {fingers_checked} fingers closed"
+        );
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn closing_agrees_with_the_pad_box() {
+        use crate::shapes::BuiltinObject;
+        check_closing_against_the_pad_box(BuiltinObject::Flashlight, "two_finger_adaptive");
+        check_closing_against_the_pad_box(BuiltinObject::LightBulb, "three_finger_parallel");
+        check_closing_against_the_pad_box(BuiltinObject::Bottle, "robotiq_three_finger");
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
