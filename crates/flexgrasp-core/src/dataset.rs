@@ -21,9 +21,8 @@ use thiserror::Error;
 
 use crate::grasp::quality::{Contact, FrictionModel, grasp_quality};
 use crate::grasp::{GraspError, GraspMesh};
-use crate::gripper::{GraspObject, Gripper, GripperPart};
+use crate::gripper::{GraspObject, Gripper};
 use crate::mesh::TriangleMesh;
-use crate::robot::geometry::parry_pose;
 
 /// Settings of a dataset generation.
 #[derive(Debug, Clone, PartialEq)]
@@ -286,37 +285,16 @@ impl<'a> Generator<'a> {
         }
         let travels = closure.travels();
         // Nothing but the pads may touch the object, nothing may come near a red face.
-        let trimesh = self.mesh.trimesh();
-        for shape in self.gripper.shapes(mode, &travels) {
-            let Some((shape_from_parry, parry)) = shape.geometry.parry_shape() else {
-                continue;
-            };
-            let pose = parry_pose(&(*object_from_tcp * shape.tcp_from_shape)) * shape_from_parry;
-            if let Some(red) = &self.forbidden
-                && parry3d::query::distance(
-                    &pose,
-                    parry.as_ref(),
-                    &parry3d::math::Pose::IDENTITY,
-                    red,
-                )
-                .is_ok_and(|d| f64::from(d.distance) < self.options.red_clearance_m)
-            {
-                return None;
-            }
-            if matches!(shape.part, GripperPart::Pad { .. }) {
-                continue;
-            }
-            if parry3d::query::intersection_test(
-                &pose,
-                parry.as_ref(),
-                &parry3d::math::Pose::IDENTITY,
-                trimesh,
-            )
-            .map_or(true, |hit| hit.intersecting)
-            {
-                return None;
-            }
-        }
+        crate::task::clear_of_object(
+            self.gripper,
+            mode,
+            &travels,
+            object_from_tcp,
+            &self.mesh,
+            self.forbidden.as_ref(),
+            self.options.red_clearance_m,
+        )
+        .ok()?;
         let contacts: Vec<Contact> = closure
             .fingers
             .iter()

@@ -647,8 +647,9 @@ pub(crate) fn forbidden_mesh(mesh: &crate::mesh::TriangleMesh) -> Option<parry3d
 }
 
 /// Checks the gripper at `object_from_tcp` (fingers at `travels`) against the object alone: no
-/// part but the pads inside the object, no part within `padding_m` of a red face.
-fn clear_of_object(
+/// part but the pads inside the object, no part within `padding_m` of a red face. The error names
+/// the part. The dataset generator and the task planner share it.
+pub(crate) fn clear_of_object(
     gripper: &Gripper,
     mode: usize,
     travels: &[f64],
@@ -658,6 +659,7 @@ fn clear_of_object(
     padding_m: f64,
 ) -> Result<(), String> {
     use crate::gripper::GripperPart;
+    use parry3d::bounding_volume::BoundingVolume;
     let identity = parry3d::math::Pose::IDENTITY;
     for shape in gripper.shapes(mode, travels) {
         let Some((shape_from_parry, parry)) = shape.geometry.parry_shape() else {
@@ -665,22 +667,33 @@ fn clear_of_object(
         };
         let pose = crate::robot::geometry::parry_pose(&(*object_from_tcp * shape.tcp_from_shape))
             * shape_from_parry;
-        let name = match shape.part {
+        let name = || match shape.part {
             GripperPart::Body => "the gripper body".to_owned(),
             GripperPart::Pad { finger } => format!("pad {finger}"),
             GripperPart::Finger { finger } => format!("finger {finger}"),
         };
+        // A query parry3d cannot answer counts as a collision.
         if !matches!(shape.part, GripperPart::Pad { .. })
             && parry3d::query::intersection_test(&pose, parry.as_ref(), &identity, mesh.trimesh())
-                .is_ok_and(|hit| hit.intersecting)
+                .map_or(true, |hit| hit.intersecting)
         {
-            return Err(format!("{name} would be inside the object"));
+            return Err(format!("{} would be inside the object", name()));
         }
-        if let Some(red) = forbidden
-            && parry3d::query::distance(&pose, parry.as_ref(), &identity, red)
-                .is_ok_and(|d| f64::from(d.distance) < padding_m)
-        {
-            return Err(format!("{name} would touch a red face"));
+        // Only red triangles whose boxes come within the padding are measured, and the first
+        // one nearer than it settles the question: an exact distance to the red mesh searches
+        // it all. (parry3d's `closest_points` with a margin is no substitute: it reports points
+        // twice the margin apart as within it.)
+        if let Some(red) = forbidden {
+            let reach = parry
+                .compute_aabb(&pose)
+                .loosened(padding_m.max(0.0) as f32);
+            let near = red.bvh().intersect_aabb(&reach).any(|face| {
+                parry3d::query::distance(&pose, parry.as_ref(), &identity, &red.triangle(face))
+                    .map_or(true, |d| f64::from(d.distance) < padding_m)
+            });
+            if near {
+                return Err(format!("{} would touch a red face", name()));
+            }
         }
     }
     Ok(())
@@ -1380,5 +1393,62 @@ mod tests {
                 panic!("{}: retract collides: {c}", resolved.scene.name);
             }
         }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn clear_of_object_keeps_the_padding_from_red_faces() {
+        use crate::shapes::BuiltinObject;
+        let gripper = Gripper::builtin("two_finger_adaptive").expect("gripper");
+        let mut cube = BuiltinObject::Cube.mesh();
+        for face in 0..cube.face_count() {
+            if cube.normals()[face].x > 0.99 {
+                cube.set_forbidden(face, true, crate::mesh::DEFAULT_MESH_COLOR);
+            }
+        }
+        let mesh = GraspMesh::new(&cube).expect("mesh");
+        let object = GraspObject::new(&cube).expect("object");
+        let red = forbidden_mesh(&cube).expect("red faces");
+        // From above, fingers across y: the red +x side is beside the pads, not under them.
+        let object_from_tcp = DAffine3::from_mat3(
+            glam::DMat3::from_rotation_z(std::f64::consts::FRAC_PI_2)
+                * glam::DMat3::from_rotation_x(std::f64::consts::PI),
+        );
+        let travels = gripper
+            .close(0, &object, &object_from_tcp)
+            .expect("closes")
+            .travels();
+        // The gripper's distance to the red faces, the slow way: every part against the whole
+        // red mesh.
+        let nearest = gripper
+            .shapes(0, &travels)
+            .iter()
+            .filter_map(|shape| {
+                let (shape_from_parry, parry) = shape.geometry.parry_shape()?;
+                let pose =
+                    crate::robot::geometry::parry_pose(&(object_from_tcp * shape.tcp_from_shape))
+                        * shape_from_parry;
+                let identity = parry3d::math::Pose::IDENTITY;
+                parry3d::query::distance(&pose, parry.as_ref(), &identity, &red)
+                    .ok()
+                    .map(|d| f64::from(d.distance))
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!((0.005..0.05).contains(&nearest), "{nearest} m");
+        let check = |padding_m: f64| {
+            clear_of_object(
+                &gripper,
+                0,
+                &travels,
+                &object_from_tcp,
+                &mesh,
+                Some(&red),
+                padding_m,
+            )
+        };
+        assert_eq!(check(nearest - 1e-4), Ok(()));
+        let error = check(nearest + 1e-4).expect_err("within the padding");
+        assert!(error.ends_with("would touch a red face"), "{error}");
+        assert_eq!(check(0.0), Ok(()));
     }
 }
