@@ -672,10 +672,8 @@ pub(crate) fn clear_of_object(
             GripperPart::Pad { finger } => format!("pad {finger}"),
             GripperPart::Finger { finger } => format!("finger {finger}"),
         };
-        // A query parry3d cannot answer counts as a collision.
         if !matches!(shape.part, GripperPart::Pad { .. })
-            && parry3d::query::intersection_test(&pose, parry.as_ref(), &identity, mesh.trimesh())
-                .map_or(true, |hit| hit.intersecting)
+            && meets_mesh(&pose, parry.as_ref(), mesh.trimesh())
         {
             return Err(format!("{} would be inside the object", name()));
         }
@@ -697,6 +695,32 @@ pub(crate) fn clear_of_object(
         }
     }
     Ok(())
+}
+
+/// Whether `shape` at `mesh_from_shape` meets a triangle of `mesh`, as parry3d's shape–mesh
+/// intersection test answers, but cheaper: triangles wholly beyond a face of the shape's own
+/// bounding box (and a micrometre) are dropped before parry3d tests the rest one by one. A query
+/// parry3d cannot answer counts as a collision.
+fn meets_mesh(
+    mesh_from_shape: &parry3d::math::Pose,
+    shape: &dyn parry3d::shape::Shape,
+    mesh: &parry3d::shape::TriMesh,
+) -> bool {
+    let local = shape.compute_local_aabb();
+    let (lo, hi) = (local.mins - 1e-6, local.maxs + 1e-6);
+    let shape_from_mesh = mesh_from_shape.inverse();
+    let identity = parry3d::math::Pose::IDENTITY;
+    let bounds = shape.compute_aabb(mesh_from_shape);
+    mesh.bvh().intersect_aabb(&bounds).any(|face| {
+        let triangle = mesh.triangle(face);
+        let corners = [triangle.a, triangle.b, triangle.c].map(|p| shape_from_mesh * p);
+        let beyond = (0..3).any(|axis| {
+            corners.iter().all(|p| p[axis] > hi[axis]) || corners.iter().all(|p| p[axis] < lo[axis])
+        });
+        !beyond
+            && parry3d::query::intersection_test(mesh_from_shape, shape, &identity, &triangle)
+                .map_or(true, |hit| hit.intersecting)
+    })
 }
 
 /// The arm's reach, for ordering grasps: shoulder and wrist points at the zero configuration.
