@@ -428,8 +428,7 @@ struct PadPiece {
     /// The clipped polygon's corners (`len` of them).
     corners: [DVec3; 7],
     len: usize,
-    /// The least and greatest x (along the closing direction) of the corners.
-    x_min: f64,
+    /// The greatest x (along the closing direction) of the corners.
     x_max: f64,
 }
 
@@ -438,60 +437,90 @@ impl PadPiece {
     /// box can ever touch while it slides along x. `None` when nothing is left.
     fn clip(face: u32, triangle: [DVec3; 3], half_y: f64, half_z: f64) -> Option<Self> {
         let mut corners = [DVec3::ZERO; 7];
-        corners[..3].copy_from_slice(&triangle);
-        let mut len = 3;
-        let mut scratch = [DVec3::ZERO; 7];
-        // Keep `sign * p[axis] <= limit` (Sutherland–Hodgman, one plane at a time).
-        for (axis, sign, limit) in [
-            (1, 1.0, half_y),
-            (1, -1.0, half_y),
-            (2, 1.0, half_z),
-            (2, -1.0, half_z),
-        ] {
-            let outside = |p: &DVec3| sign * p[axis] - limit;
-            if corners[..len].iter().all(|p| outside(p) <= 0.0) {
-                continue;
-            }
-            let mut kept = 0;
-            // A convex polygon gains at most one corner per plane (3 + 4 = 7); the bound only
-            // guards against rounding.
-            let mut keep = |p: DVec3| {
-                if let Some(slot) = scratch.get_mut(kept) {
-                    *slot = p;
-                    kept += 1;
-                }
-            };
-            for i in 0..len {
-                let (p, q) = (corners[i], corners[(i + 1) % len]);
-                let (dp, dq) = (outside(&p), outside(&q));
-                if dp <= 0.0 {
-                    keep(p);
-                }
-                if (dp <= 0.0) != (dq <= 0.0) {
-                    let mut cut = p + (q - p) * (dp / (dp - dq));
-                    cut[axis] = sign * limit;
-                    keep(cut);
-                }
-            }
-            if kept == 0 {
-                return None;
-            }
-            corners = scratch;
-            len = kept;
-        }
-        let (x_min, x_max) = corners[..len]
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p.x), hi.max(p.x))
-            });
+        let len = clip_to_outline(triangle, half_y, half_z, &mut corners);
+        let (_, x_max) = x_range(&corners[..len])?;
         Some(Self {
             face,
             corners,
             len,
-            x_min,
             x_max,
         })
     }
+}
+
+/// Clips `triangle` to `|y| ≤ half_y`, `|z| ≤ half_z` (Sutherland–Hodgman, one side at a time)
+/// into `out`; the number of corners left (0 when nothing is).
+fn clip_to_outline(triangle: [DVec3; 3], half_y: f64, half_z: f64, out: &mut [DVec3; 7]) -> usize {
+    out[..3].copy_from_slice(&triangle);
+    let mut len = 3;
+    let mut scratch = [DVec3::ZERO; 7];
+    // Keep `sign * p[axis] <= limit`.
+    for (axis, sign, limit) in [
+        (1, 1.0, half_y),
+        (1, -1.0, half_y),
+        (2, 1.0, half_z),
+        (2, -1.0, half_z),
+    ] {
+        let outside = |p: &DVec3| sign * p[axis] - limit;
+        let (mut inside, mut beyond) = (true, true);
+        for p in &out[..len] {
+            let d = outside(p);
+            inside &= d <= 0.0;
+            beyond &= d > 0.0;
+        }
+        if inside {
+            continue;
+        }
+        if beyond {
+            return 0;
+        }
+        let mut kept = 0;
+        // A convex polygon gains at most one corner per side (3 + 4 = 7); the bound only guards
+        // against rounding.
+        let mut keep = |p: DVec3| {
+            if let Some(slot) = scratch.get_mut(kept) {
+                *slot = p;
+                kept += 1;
+            }
+        };
+        for i in 0..len {
+            let (p, q) = (out[i], out[(i + 1) % len]);
+            let (dp, dq) = (outside(&p), outside(&q));
+            if dp <= 0.0 {
+                keep(p);
+            }
+            if (dp <= 0.0) != (dq <= 0.0) {
+                let mut cut = p + (q - p) * (dp / (dp - dq));
+                cut[axis] = sign * limit;
+                keep(cut);
+            }
+        }
+        out[..kept].copy_from_slice(&scratch[..kept]);
+        len = kept;
+    }
+    len
+}
+
+/// The least and greatest x of `points`; `None` for none.
+fn x_range(points: &[DVec3]) -> Option<(f64, f64)> {
+    (!points.is_empty()).then(|| {
+        points
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.x), hi.max(p.x))
+            })
+    })
+}
+
+/// The x range of `triangle` (pad frame) clipped to the outline, without keeping the corners.
+fn clipped_x_range(triangle: [DVec3; 3], half_y: f64, half_z: f64) -> Option<(f64, f64)> {
+    let within = |p: &DVec3| p.y.abs() <= half_y && p.z.abs() <= half_z;
+    if triangle.iter().all(within) {
+        return x_range(&triangle);
+    }
+    let mut corners = [DVec3::ZERO; 7];
+    let len = clip_to_outline(triangle, half_y, half_z, &mut corners);
+    x_range(&corners[..len])
 }
 
 impl PadPiece {
@@ -542,8 +571,12 @@ impl PadPiece {
 /// over its stroke: exact, where a parry3d shape cast of the box would iterate per triangle.
 #[derive(Debug)]
 struct PadPath {
-    pieces: Vec<PadPiece>,
+    /// Per piece: its face and the least and greatest x of its corners.
+    spans: Vec<(u32, f64, f64)>,
     stroke: f64,
+    pad_from_mesh: DAffine3,
+    /// Half the outline's width and length, less the margin.
+    outline: (f64, f64),
 }
 
 impl PadPath {
@@ -564,35 +597,46 @@ impl PadPath {
             + rotation.z_axis.abs() * half_extent.z
             + DVec3::splat(1e-6);
         let bounds = Aabb::new((centre - spread).as_vec3(), (centre + spread).as_vec3());
-        let pad_from_mesh = mesh_from_pad_open.inverse();
-        let vertices = object.mesh.vertices();
-        let mut pieces = Vec::new();
+        let mut path = Self {
+            spans: Vec::new(),
+            stroke: finger.stroke,
+            pad_from_mesh: mesh_from_pad_open.inverse(),
+            outline: (half.y - OUTLINE_MARGIN_M, half.z - OUTLINE_MARGIN_M),
+        };
         for face in object.mesh.bvh().intersect_aabb(&bounds) {
-            let Some(&[a, b, c]) = object.mesh.indices().get(face as usize) else {
+            let Some(triangle) = path.triangle(object, face) else {
                 continue;
             };
-            let corner = |i: u32| pad_from_mesh.transform_point3(vertices[i as usize].as_dvec3());
-            let outline = (half.y - OUTLINE_MARGIN_M, half.z - OUTLINE_MARGIN_M);
-            let Some(piece) = PadPiece::clip(
-                face,
-                [corner(a), corner(b), corner(c)],
-                outline.0,
-                outline.1,
-            ) else {
+            let Some((x_min, x_max)) = clipped_x_range(triangle, path.outline.0, path.outline.1)
+            else {
                 continue;
             };
-            if piece.x_max < -behind || piece.x_min > reach {
+            if x_max < -behind || x_min > reach {
                 continue;
             }
-            if piece.x_min <= 0.0 && piece.x_max >= -depth {
+            if x_min <= 0.0 && x_max >= -depth {
                 return None;
             }
-            pieces.push(piece);
+            path.spans.push((face, x_min, x_max));
         }
-        Some(Self {
-            pieces,
-            stroke: finger.stroke,
-        })
+        Some(path)
+    }
+
+    /// Face `face` of `object` in the pad frame.
+    fn triangle(&self, object: &GraspObject, face: u32) -> Option<[DVec3; 3]> {
+        let &[a, b, c] = object.mesh.indices().get(face as usize)?;
+        let vertices = object.mesh.vertices();
+        let corner = |i: u32| {
+            let vertex = vertices.get(i as usize).copied().unwrap_or(Vec3::NAN);
+            self.pad_from_mesh.transform_point3(vertex.as_dvec3())
+        };
+        Some([corner(a), corner(b), corner(c)])
+    }
+
+    /// Face `face` of `object` clipped to the outline, in the pad frame.
+    fn piece(&self, object: &GraspObject, face: u32) -> Option<PadPiece> {
+        let triangle = self.triangle(object, face)?;
+        PadPiece::clip(face, triangle, self.outline.0, self.outline.1)
     }
 
     /// Where the pad's face first meets a piece, within its stroke: the joint value, the face
@@ -606,10 +650,10 @@ impl PadPath {
         mesh_from_pad_open: &DAffine3,
     ) -> Option<FingerContact> {
         let travel = self
-            .pieces
+            .spans
             .iter()
-            .filter(|piece| piece.x_min > 0.0 && piece.x_min <= self.stroke)
-            .map(|piece| piece.x_min)
+            .filter(|&&(_, x_min, _)| x_min > 0.0 && x_min <= self.stroke)
+            .map(|&(_, x_min, _)| x_min)
             .min_by(f64::total_cmp)?;
         let x_in_mesh = mesh_from_pad_open.matrix3.x_axis;
         let normal_of = |face: u32| {
@@ -619,10 +663,11 @@ impl PadPath {
                 .map_or(DVec3::ZERO, |n| n.as_dvec3())
         };
         let near = travel + PATCH_TOLERANCE_M;
-        let touched: Vec<&PadPiece> = self
-            .pieces
+        let touched: Vec<PadPiece> = self
+            .spans
             .iter()
-            .filter(|piece| piece.x_min > 0.0 && piece.x_min <= near)
+            .filter(|&&(_, x_min, _)| x_min > 0.0 && x_min <= near)
+            .filter_map(|&(face, _, _)| self.piece(object, face))
             .collect();
         let (mut area_sum, mut area_centre, mut area_normal) = (0.0, DVec3::ZERO, DVec3::ZERO);
         let (mut corner_count, mut corner_sum) = (0usize, DVec3::ZERO);
@@ -671,10 +716,12 @@ impl PadPath {
             .as_vec3();
         let tolerance = PAD_CONTACT_TOLERANCE_M;
         let mut faces_under_pad: Vec<usize> = self
-            .pieces
+            .spans
             .iter()
-            .filter(|piece| piece.x_min <= travel + tolerance && piece.x_max >= travel - tolerance)
-            .map(|piece| piece.face as usize)
+            .filter(|&&(_, x_min, x_max)| {
+                x_min <= travel + tolerance && x_max >= travel - tolerance
+            })
+            .map(|&(face, _, _)| face as usize)
             .collect();
         faces_under_pad.sort_unstable();
         Some(FingerContact {
