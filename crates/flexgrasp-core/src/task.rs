@@ -219,7 +219,7 @@ pub enum TaskError {
         below: usize,
         /// Failing IK (no free configuration at the grasp or pre-grasp).
         ik: usize,
-        /// ", N failed at <stage>" per stage.
+        /// ", N failed at `<stage>`" per stage.
         stages: String,
         /// The last failure, in words.
         last: String,

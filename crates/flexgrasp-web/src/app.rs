@@ -2,7 +2,7 @@
 //! page reports — everything except the browser (so it is unit-tested natively and could run
 //! elsewhere).
 //!
-//! The DOM glue ([`crate::web`]) feeds it input events and file contents and reads back what to
+//! The DOM glue (`crate::web`, wasm32 only) feeds it input events and file contents and reads back what to
 //! show; the viewer draws [`App::mesh`] with [`App::camera`]. Every change sets a flag that the
 //! glue collects with [`App::take_redraw`] (draw a frame) and [`App::take_ui_changed`] (refresh
 //! the controls), so nothing is redrawn or rewritten unless something changed. What the page

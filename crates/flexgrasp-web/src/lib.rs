@@ -37,7 +37,7 @@
 //!   the red `forbidden` material).
 //!
 //! - **Task** (issue 7): Scene, Gripper, Algorithm and Goal ([`scenes`]); "Plan" and "Generate
-//!   dataset CSV" run in a Web Worker ([`worker`], messages in [`planner`]); the scene, the arm
+//!   dataset CSV" run in a Web Worker (`worker`, messages in [`planner`]); the scene, the arm
 //!   and the playback are [`scene_view`]; the panel's state is [`task_panel`]. "Show candidates"
 //!   draws the object's best grasp candidates for the gripper ([`candidates`]).
 //!

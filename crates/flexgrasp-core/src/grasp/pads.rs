@@ -44,7 +44,7 @@ impl PadFootprint {
 ///
 /// The forbidden faces near the footprint come from a hierarchy of the forbidden faces alone
 /// (built with the [`GraspMesh`]); each is tested exactly against the footprint's solid cylinder
-/// ([`cylinder_meets_triangle`]).
+/// (`cylinder_meets_triangle`).
 pub fn forbidden_under_pad(
     mesh: &GraspMesh<'_>,
     point: DVec3,
