@@ -9,8 +9,9 @@
 //! (no pad over a red face), then the stage planner. **Dataset** (thesis 4.2): the stored grasps,
 //! ordered by their clearance from the scene's obstacles, tried in order. The first grasp whose
 //! whole task plans wins; a grasp failing at IK or at a stage makes way for the next, within the
-//! budget. Grasps are tried by approach class first — from above (within 45° of vertical), then
-//! tilted down, then sideways — and in the algorithm's order within a class. Errors say what
+//! budget. Grasps are tried by approach class first — from straight above (within 20° of
+//! vertical), from above (within 45°), then tilted down, then sideways — and in the algorithm's
+//! order within a class. Errors say what
 //! failed and how often, so a user knows what to change.
 
 use std::collections::BTreeMap;
@@ -455,20 +456,23 @@ pub fn plan_task(
                 .collect();
         }
     }
-    // Approach classes first (from above within 45°, then tilted down, then the rest), the
-    // algorithm's order (quality, or clearance) within each: top-down grasps reach the table
-    // from the most arm configurations, and an unreachable grasp costs a full IK search.
+    // Approach classes first (from above within 20°, within 45°, then tilted down, then the
+    // rest), the algorithm's order (quality, or clearance) within each: top-down grasps reach
+    // the table from the most arm configurations and fit between walls (in a box the last link
+    // must be vertical), and an unreachable grasp costs a full IK search.
     let class_of = |world_from_tcp: &DAffine3| {
         let z = world_from_tcp
             .transform_vector3(approach_axis)
             .normalize_or_zero()
             .z;
-        if z < -0.7 {
+        if z < -0.94 {
             0
-        } else if z < -0.2 {
+        } else if z < -0.7 {
             1
-        } else {
+        } else if z < -0.2 {
             2
+        } else {
+            3
         }
     };
     // Reach: the arm's wrist point (the origin of the second-last moving joint's link) must be
@@ -1254,6 +1258,66 @@ mod tests {
         )
         .unwrap_or_else(|e| panic!("{e}"));
         check_plan(&resolved, &plan, "c");
+    }
+
+    /// In the box (thesis 5.2.3) only a vertical last link fits between the walls: the dataset's
+    /// grasps from straight above are tried before its 45° ones, which reach over a wall.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn in_the_box_grasps_from_straight_above_come_first() {
+        let mut scene: serde_json::Value =
+            serde_json::from_str(include_str!("../../../assets/scenes/in_box.json")).expect("json");
+        scene["objects"][0]["name"] = "sphere".into();
+        scene["objects"][0]["shape"] = serde_json::json!({ "builtin": "sphere" });
+        let resolved = resolved(&scene.to_string());
+        let gripper = Gripper::builtin("three_finger_parallel").expect("gripper");
+        let options = crate::dataset::DatasetOptions {
+            points_per_axis: 3,
+            angle_step_rad: 45f64.to_radians(),
+            ..crate::dataset::DatasetOptions::default()
+        };
+        let dataset = crate::dataset::generate(
+            &resolved.object_meshes[0],
+            &gripper,
+            options,
+            "sphere",
+            &mut |_, _| true,
+        )
+        .expect("dataset");
+        let tilted = dataset
+            .grasps
+            .iter()
+            .filter(|g| {
+                let z = g
+                    .object_from_tcp()
+                    .transform_vector3(gripper.approach_axis())
+                    .z;
+                (-0.94..-0.7).contains(&z)
+            })
+            .count();
+        assert!(tilted > 0, "the dataset has grasps tilted 45°");
+        let plan = plan_task(
+            &resolved,
+            &TaskRequest {
+                gripper: Some("three_finger_parallel".into()),
+                ..request("sphere", "a")
+            },
+            Algorithm::Dataset(&dataset),
+            &TaskOptions::default(),
+            &Budget::iterations(u64::MAX),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        check_plan(&resolved, &plan, "a");
+        let approach = plan
+            .grasp
+            .world_from_tcp
+            .transform_vector3(gripper.approach_axis());
+        assert!(approach.z < -0.94, "approach {approach}");
+        assert!(
+            plan.candidates_tried <= 3,
+            "{} grasps tried",
+            plan.candidates_tried
+        );
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
