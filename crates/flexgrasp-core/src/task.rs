@@ -26,7 +26,8 @@ use crate::grasp::{GraspError, GraspMesh, GraspOptions, find_candidates};
 use crate::gripper::{GraspObject, Gripper};
 use crate::math::Pose;
 use crate::planning::pick_place::{
-    PickPlace, PickPlaceError, PickPlaceOptions, Stage, StageFailure, plan_pick_place,
+    PickPlace, PickPlaceError, PickPlaceOptions, Stage, StageFailure, placement_turns,
+    plan_pick_place,
 };
 use crate::planning::{Budget, Exhausted, PlanError};
 use crate::robot::{affine_from_pose, pose_from_affine};
@@ -207,13 +208,15 @@ pub enum TaskError {
     EmptyDataset(String),
     /// Every grasp was tried and failed.
     #[error(
-        "no grasp could be executed: {tried} tried ({beyond_reach} beyond the arm's reach, {closing} did not close on the object or came near a red face, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
+        "no grasp could be executed: {tried} tried ({beyond_reach} beyond the arm's reach, {beyond_reach_at_placement} of them only at the placement; {closing} did not close on the object or came near a red face, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
     )]
     AllFailed {
         /// Grasps (TCP poses) considered.
         tried: usize,
-        /// Dropped because the arm's wrist could not get there.
+        /// Dropped because the arm's wrist could not get there, at the grasp or the placement.
         beyond_reach: usize,
+        /// Of those, the ones the arm could grasp but not place (in any turn about the vertical).
+        beyond_reach_at_placement: usize,
         /// Failing the closing model or touching red faces.
         closing: usize,
         /// Approaching from below.
@@ -478,15 +481,52 @@ pub fn plan_task(
     // Reach: the arm's wrist point (the origin of the second-last moving joint's link) must be
     // within the shoulder-to-wrist length of the shoulder (the second moving joint's origin);
     // grasps beyond it are dropped without IK, those near the limit tried last.
+    // The same for the placement: the held object must be set down (and carried to above its
+    // place) with this grasp, in one of the turns about the vertical the planner may try.
     let reach = Reach::of(&world, &gripper);
+    let placements: Vec<DAffine3> =
+        placement_turns(&world_from_object_place, options.pick_place.place_yaw_steps).collect();
+    let lift = DVec3::new(0.0, 0.0, options.pick_place.lift_m.max(0.0));
+    // (at the grasp, at the best placement); the placement only while the grasp is in reach,
+    // and only until a turn is within it (the order goes by the grasp alone: the placement's
+    // IK is cheap next to the grasp's, which is searched with the arm still free).
+    let ratios = |world_from_tcp: &DAffine3, attempt: &Option<Attempt>| -> (f64, f64) {
+        let pick = reach.ratio(world_from_tcp);
+        let Some(attempt) = attempt else {
+            return (pick, 0.0);
+        };
+        if pick > 1.0 {
+            return (pick, f64::INFINITY);
+        }
+        let wrist_in_object = attempt.object_from_tcp.transform_point3(reach.wrist_in_tcp);
+        let mut place = f64::INFINITY;
+        for turned in &placements {
+            let wrist = turned.transform_point3(wrist_in_object);
+            let ratio = reach
+                .ratio_of_wrist(wrist)
+                .max(reach.ratio_of_wrist(wrist + lift));
+            place = place.min(ratio);
+            if place <= 1.0 {
+                break;
+            }
+        }
+        (pick, place)
+    };
     let before_reach = attempts.len();
-    attempts.retain(|(world_from_tcp, _)| reach.ratio(world_from_tcp) <= 1.0);
+    let mut beyond_reach_at_placement = 0usize;
+    let mut attempts: Vec<(f64, DAffine3, Option<Attempt>)> = attempts
+        .into_iter()
+        .filter_map(|(world_from_tcp, attempt)| {
+            let (pick, place) = ratios(&world_from_tcp, &attempt);
+            if pick <= 1.0 && place > 1.0 {
+                beyond_reach_at_placement += 1;
+            }
+            (pick.max(place) <= 1.0).then_some((pick, world_from_tcp, attempt))
+        })
+        .collect();
     let beyond_reach = before_reach - attempts.len();
-    attempts.sort_by_key(|(world_from_tcp, _)| {
-        (
-            usize::from(reach.ratio(world_from_tcp) > 0.9),
-            class_of(world_from_tcp),
-        )
+    attempts.sort_by_key(|(ratio, world_from_tcp, _)| {
+        (usize::from(*ratio > 0.9), class_of(world_from_tcp))
     });
     let candidates_secs = budget.elapsed_secs() - started;
 
@@ -497,7 +537,7 @@ pub fn plan_task(
     let mut per_stage: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut last = String::from("no grasp reached the stage planner");
     let mut failed_secs = 0.0;
-    for (world_from_tcp, attempt) in attempts {
+    for (_, world_from_tcp, attempt) in attempts {
         let Some(mut attempt) = attempt else { continue };
         if tried >= options.max_tries {
             break;
@@ -625,6 +665,7 @@ pub fn plan_task(
     Err(TaskError::AllFailed {
         tried: tried + closing + below + beyond_reach,
         beyond_reach,
+        beyond_reach_at_placement,
         closing,
         below,
         ik,
@@ -731,8 +772,8 @@ fn meets_mesh(
 struct Reach {
     shoulder: DVec3,
     length_m: f64,
-    flange_from_wrist: DVec3,
-    tcp_from_flange: DAffine3,
+    /// The wrist point in the TCP frame (fixed: only joints before it move).
+    wrist_in_tcp: DVec3,
 }
 
 impl Reach {
@@ -752,21 +793,23 @@ impl Reach {
             .get(world.mount_link())
             .copied()
             .unwrap_or(DAffine3::IDENTITY);
+        let tcp_from_flange = gripper.flange_from_tcp().inverse();
         Self {
             shoulder,
             length_m: shoulder.distance(wrist).max(1e-6),
-            flange_from_wrist: flange.inverse().transform_point3(wrist),
-            tcp_from_flange: gripper.flange_from_tcp().inverse(),
+            wrist_in_tcp: tcp_from_flange
+                .transform_point3(flange.inverse().transform_point3(wrist)),
         }
     }
 
     /// Shoulder-to-wrist distance over the arm's length for the TCP at `world_from_tcp`.
     fn ratio(&self, world_from_tcp: &DAffine3) -> f64 {
-        let world_from_flange = *world_from_tcp * self.tcp_from_flange;
-        world_from_flange
-            .transform_point3(self.flange_from_wrist)
-            .distance(self.shoulder)
-            / self.length_m
+        self.ratio_of_wrist(world_from_tcp.transform_point3(self.wrist_in_tcp))
+    }
+
+    /// The same for the wrist point at `wrist_in_world`.
+    fn ratio_of_wrist(&self, wrist_in_world: DVec3) -> f64 {
+        wrist_in_world.distance(self.shoulder) / self.length_m
     }
 }
 
@@ -1114,6 +1157,7 @@ pub fn plan_handover_task(
     Err(TaskError::AllFailed {
         tried,
         beyond_reach: 0,
+        beyond_reach_at_placement: 0,
         closing: 0,
         below: 0,
         ik: 0,
@@ -1249,15 +1293,26 @@ mod tests {
             &mut |_, _| true,
         )
         .expect("dataset");
-        let plan = plan_task(
-            &resolved,
-            &request("cube", "c"),
-            Algorithm::Dataset(&dataset),
-            &TaskOptions::default(),
-            &Budget::iterations(u64::MAX),
-        )
-        .unwrap_or_else(|e| panic!("{e}"));
-        check_plan(&resolved, &plan, "c");
+        // Goal b is at the far corner (0.81 m from the base axis): the grasps from straight
+        // above that the dataset ranks first can pick the cube but not set it down there, and
+        // are dropped before any IK instead of using up every try at the transfer.
+        for goal in ["c", "b"] {
+            let plan = plan_task(
+                &resolved,
+                &request("cube", goal),
+                Algorithm::Dataset(&dataset),
+                &TaskOptions::default(),
+                &Budget::iterations(u64::MAX),
+            )
+            .unwrap_or_else(|e| panic!("{goal}: {e}"));
+            check_plan(&resolved, &plan, goal);
+            // (b: 7 tries with the placement checked, 31 without)
+            assert!(
+                plan.candidates_tried <= 10,
+                "{goal}: {}",
+                plan.candidates_tried
+            );
+        }
     }
 
     /// In the box (thesis 5.2.3) only a vertical last link fits between the walls: the dataset's
@@ -1344,14 +1399,27 @@ mod tests {
         })
         .expect_err("no such gripper");
         assert_eq!(e.kind(), "gripper");
-        // A goal out of reach: every grasp fails at the transfer stage.
+        // A goal out of reach: every grasp is dropped before any IK, and the error says that
+        // the placement is what the arm cannot reach.
         let e = run(TaskRequest {
             goal: Goal::Pose(Pose::from_position(glam::Vec3::new(3.0, 0.0, 0.2))),
             ..request("cube", "a")
         });
         let e = e.expect_err("3 m away");
         assert_eq!(e.kind(), "all_failed", "{e}");
-        assert!(e.to_string().contains("failed at transfer"), "{e}");
+        assert!(e.to_string().contains("only at the placement"), "{e}");
+        let TaskError::AllFailed {
+            tried,
+            beyond_reach,
+            beyond_reach_at_placement,
+            ..
+        } = e
+        else {
+            unreachable!("checked above")
+        };
+        assert!(tried > 0);
+        assert_eq!(beyond_reach, tried);
+        assert!(beyond_reach_at_placement > 0);
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

@@ -330,6 +330,23 @@ struct Placement {
     yaw_steps: usize,
 }
 
+/// The placements `carry` tries, in its order: `world_from_object_place` turned about the
+/// vertical through the object's origin in `yaw_steps` steps of a full turn, smallest turns first
+/// (0, +45°, -45°, +90°, ... for 8 steps; 0 or 1 step: the placement as given).
+pub(crate) fn placement_turns(
+    world_from_object_place: &DAffine3,
+    yaw_steps: usize,
+) -> impl Iterator<Item = DAffine3> + '_ {
+    let steps = yaw_steps.max(1);
+    (0..steps).map(move |k| {
+        let turn = k.div_ceil(2) as f64 * std::f64::consts::TAU / steps as f64;
+        let yaw = if k % 2 == 1 { turn } else { -turn };
+        let mut turned = DAffine3::from_rotation_z(yaw) * *world_from_object_place;
+        turned.translation = world_from_object_place.translation;
+        turned
+    })
+}
+
 /// Carries the held object from `from` to `world_from_object_place`: transfer to `descend_m`
 /// above it, then descend (no descend stage when `descend_m` is 0). The placement may be turned
 /// about the vertical in `yaw_steps` steps of a full turn (1: exactly as given) when the arm
@@ -357,15 +374,9 @@ fn carry(
     } else {
         "placement"
     };
-    // Turns of the placement about the vertical, smallest first (0, +45°, -45°, +90°, ...).
-    let steps = yaw_steps.max(1);
     let mut failure = None;
     let mut found = None;
-    for k in 0..steps {
-        let turn = k.div_ceil(2) as f64 * std::f64::consts::TAU / steps as f64;
-        let yaw = if k % 2 == 1 { turn } else { -turn };
-        let mut turned = DAffine3::from_rotation_z(yaw) * *world_from_object_place;
-        turned.translation = world_from_object_place.translation;
+    for turned in placement_turns(world_from_object_place, yaw_steps) {
         let world_from_tcp_place = turned * tcp_from_object.inverse();
         let mut above = world_from_tcp_place;
         above.translation.z += descend_m;
