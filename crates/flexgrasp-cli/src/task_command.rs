@@ -168,23 +168,28 @@ fn generate_parallel(
     Dataset::from_grasps(gripper, object, grasps)
 }
 
-/// The object's dataset made on the fly for `plan --algorithm dataset` without `--dataset`.
+/// The object's dataset made on the fly for `plan --algorithm dataset` without `--dataset`: every
+/// mode of the gripper, as the task planner searches them all (the Robotiq's basic mode has no
+/// grasp from straight above on the cylinder; its pinch mode has).
 fn dataset_for(
     resolved: &ResolvedScene,
     object: usize,
     gripper: &Gripper,
 ) -> anyhow::Result<Dataset> {
-    let generator = Generator::new(
-        &resolved.object_meshes[object],
-        gripper,
-        DatasetOptions::default(),
-    )?;
-    Ok(generate_parallel(
-        &generator,
-        gripper.name(),
-        &resolved.scene.objects[object].name,
-        &|_, _| {},
-    ))
+    let name = &resolved.scene.objects[object].name;
+    let mut grasps = Vec::new();
+    for mode in 0..gripper.mode_count() {
+        let generator = Generator::new(
+            &resolved.object_meshes[object],
+            gripper,
+            DatasetOptions {
+                mode,
+                ..DatasetOptions::default()
+            },
+        )?;
+        grasps.extend(generate_parallel(&generator, gripper.name(), name, &|_, _| {}).grasps);
+    }
+    Ok(Dataset::from_grasps(gripper.name(), name, grasps))
 }
 
 /// Plans one task with a wall-clock budget.

@@ -320,25 +320,38 @@ pub fn task_options(request: &PlanRequest) -> TaskOptions {
     options
 }
 
-/// Generates the dataset of `mesh` for `gripper` in slices, reporting `progress(done, total)`
-/// after each (which returns false to stop). `None` when stopped.
+/// Generates the dataset of `mesh` for `gripper`, every mode of it (the planner searches them
+/// all), in slices, reporting `progress(done, total)` after each (which returns false to stop).
+/// `None` when stopped.
 pub fn generate_dataset(
     mesh: &flexgrasp_core::mesh::TriangleMesh,
     gripper: &Gripper,
     object_name: &str,
     progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<Option<(Dataset, usize)>, String> {
-    let generator = Generator::new(mesh, gripper, DatasetOptions::default())
-        .map_err(|error| error.to_string())?;
-    let total = generator.pose_count();
+    let generators = (0..gripper.mode_count())
+        .map(|mode| {
+            let options = DatasetOptions {
+                mode,
+                ..DatasetOptions::default()
+            };
+            Generator::new(mesh, gripper, options).map_err(|error| error.to_string())
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let total: usize = generators.iter().map(Generator::pose_count).sum();
     let mut grasps = Vec::new();
-    let mut start = 0;
-    while start < total {
-        let end = (start + DATASET_SLICE).min(total);
-        grasps.extend(generator.run(start..end, &mut |_| true));
-        start = end;
-        if !progress(start, total) {
-            return Ok(None);
+    let mut done = 0;
+    for generator in &generators {
+        let count = generator.pose_count();
+        let mut start = 0;
+        while start < count {
+            let end = (start + DATASET_SLICE).min(count);
+            grasps.extend(generator.run(start..end, &mut |_| true));
+            done += end - start;
+            start = end;
+            if !progress(done, total) {
+                return Ok(None);
+            }
         }
     }
     Ok(Some((
@@ -829,6 +842,40 @@ mod tests {
             let error = (glam::DVec3::from_array(placed) - target).length();
             assert!(error < 0.01, "{error} m from {goal}");
         }
+    }
+
+    /// The Robotiq's basic mode has no grasp of the cylinder from straight above, which the box
+    /// needs; its pinch mode has. The dataset holds every mode, so the planner finds it.
+    #[test]
+    fn datasets_hold_every_mode_of_the_gripper() {
+        let mut request = request_for(SceneKey::InBox, 1, 0);
+        request.gripper = GripperKey::RobotiqThreeFinger;
+        request.algorithm = AlgorithmKey::Dataset;
+        let mut fractions = Vec::new();
+        let job = run_job(&request, &wall_clock, &|| false, &mut |p| {
+            if p.stage == "dataset" {
+                fractions.push(p.fraction.unwrap_or(-1.0));
+            }
+        });
+        assert!(job.outcome.success, "{}", job.outcome.error);
+        assert_eq!(job.outcome.grasp.as_ref().map(|g| g.mode), Some(1));
+        // A message before the generation, then one per slice of each mode's poses.
+        let mesh = request.mesh.to_mesh().expect("mesh");
+        let gripper = Gripper::builtin(request.gripper.name()).expect("gripper");
+        assert_eq!(gripper.mode_count(), 2);
+        let slices: usize = (0..2)
+            .map(|mode| {
+                let options = DatasetOptions {
+                    mode,
+                    ..DatasetOptions::default()
+                };
+                let generator = Generator::new(&mesh, &gripper, options).expect("generator");
+                generator.pose_count().div_ceil(DATASET_SLICE)
+            })
+            .sum();
+        assert_eq!(fractions.len(), 1 + slices);
+        assert!(fractions.windows(2).all(|w| w[0] <= w[1]), "{fractions:?}");
+        assert!((fractions.last().copied().unwrap_or(0.0) - 1.0).abs() < 1e-9);
     }
 
     #[test]
