@@ -8,7 +8,9 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::Args;
-use flexgrasp_core::collision::{CollisionOptions, CollisionWorld, DEFAULT_EDGE_RESOLUTION_RAD};
+use flexgrasp_core::collision::{
+    CollisionOptions, CollisionWorld, DEFAULT_EDGE_RESOLUTION_RAD, MIN_EDGE_STEP,
+};
 use flexgrasp_core::mesh::load::LoadOptions;
 use flexgrasp_core::planning::queries::QuerySet;
 use flexgrasp_core::planning::{
@@ -47,7 +49,7 @@ pub struct PlanJointsArgs {
     pub resolution_rad: f64,
     /// Conservative edges: no point of the robot moves more than this (m) between two checked
     /// samples (see the README).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_step_m: Option<f64>,
     /// Print one JSON object.
     #[arg(long)]
@@ -223,6 +225,17 @@ pub(crate) fn run(args: &PlanJointsArgs, out: &mut dyn Write) -> anyhow::Result<
     check_timeout(args.timeout_secs)?;
     if !(args.resolution_rad.is_finite() && args.resolution_rad > 0.0) {
         bail!("--resolution-rad {}: must be positive", args.resolution_rad);
+    }
+    if args.resolution_rad < MIN_EDGE_STEP {
+        bail!(
+            "--resolution-rad {}: must be at least {MIN_EDGE_STEP} rad (finer, one edge check would outlast the time limit)",
+            args.resolution_rad
+        );
+    }
+    if let Some(step) = args.max_step_m
+        && !(step.is_finite() && step >= MIN_EDGE_STEP)
+    {
+        bail!("--max-step-m {step}: must be a finite number of at least {MIN_EDGE_STEP} m");
     }
     let resolved = load_scene(&args.scene)?;
     let name = args.queries.display().to_string();

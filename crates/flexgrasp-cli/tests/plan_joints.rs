@@ -142,11 +142,22 @@ fn failures_are_per_query_and_explained() {
 fn bad_arguments_fail_with_a_message() {
     let scene = asset("scenes/table_wall.json");
     let queries = first_queries(1).display().to_string();
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 8] = [
         (&["--planner", "astar"], "unknown planner 'astar'"),
         (&["--timeout-secs", "-1"], "--timeout-secs"),
         (&["--robot", "panda"], "no robot 'panda'"),
         (&["--resolution-rad", "0"], "--resolution-rad"),
+        // So fine that one edge check would outlast any time limit.
+        (
+            &["--resolution-rad", "1e-12"],
+            "--resolution-rad 0.000000000001: must be at least",
+        ),
+        (
+            &["--max-step-m", "1e-12"],
+            "--max-step-m 0.000000000001: must be",
+        ),
+        (&["--max-step-m", "-1"], "--max-step-m -1: must be"),
+        (&["--max-step-m", "NaN"], "--max-step-m NaN: must be"),
     ];
     for (extra, message) in cases {
         let mut args = vec!["plan-joints", "--scene", &scene, "--queries", &queries];

@@ -488,8 +488,9 @@ pub fn plan_task(
         placement_turns(&world_from_object_place, options.pick_place.place_yaw_steps).collect();
     let lift = DVec3::new(0.0, 0.0, options.pick_place.lift_m.max(0.0));
     // (at the grasp, at the best placement); the placement only while the grasp is in reach,
-    // and only until a turn is within it (the order goes by the grasp alone: the placement's
-    // IK is cheap next to the grasp's, which is searched with the arm still free).
+    // and only until a turn is within it. The order goes by the grasp's reach alone: putting
+    // grasps near the limit at the placement last as well lost 4 of 48 scene × goal × gripper
+    // cases of a sweep (they place fine; the grasps left first failed at the grasp's IK).
     let ratios = |world_from_tcp: &DAffine3, attempt: &Option<Attempt>| -> (f64, f64) {
         let pick = reach.ratio(world_from_tcp);
         let Some(attempt) = attempt else {

@@ -70,6 +70,11 @@ use narrow::{Bound, boxes_overlap, mesh_within, static_within, within};
 /// The default joint-space resolution (rad, max-norm) of edge checks.
 pub const DEFAULT_EDGE_RESOLUTION_RAD: f64 = 0.02;
 
+/// The finest edge resolution (rad) and displacement step (m) a world accepts: finer ones make
+/// a single edge check take minutes (a 6 rad edge at 1e-7 rad is 60 million checks), longer
+/// than any planning budget, which is only looked at between checks of whole edges.
+pub const MIN_EDGE_STEP: f64 = 1e-4;
+
 /// How far (rad or m) a joint value may lie outside its limits and still count as within them.
 pub const JOINT_LIMIT_TOLERANCE: f64 = 1e-9;
 
@@ -400,6 +405,18 @@ pub enum CollisionError {
         /// The value given.
         value: f64,
     },
+    /// A resolution or step is so fine that one edge check would take minutes.
+    #[error(
+        "{what} {value} is too fine: it must be at least {min} (one edge check would take minutes)"
+    )]
+    TooFine {
+        /// What was set.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+        /// The finest accepted.
+        min: f64,
+    },
     /// The configuration given is unusable.
     #[error(transparent)]
     Configuration(#[from] ConfigurationError),
@@ -626,6 +643,23 @@ impl CollisionWorld {
                 what: "edge resolution",
                 value: options.edge_resolution,
             });
+        }
+        if options.edge_resolution < MIN_EDGE_STEP {
+            return Err(CollisionError::TooFine {
+                what: "edge resolution (rad)",
+                value: options.edge_resolution,
+                min: MIN_EDGE_STEP,
+            });
+        }
+        if let Some(step) = options.max_step_m {
+            check_value("max step", step)?;
+            if step < MIN_EDGE_STEP {
+                return Err(CollisionError::TooFine {
+                    what: "max step (m)",
+                    value: step,
+                    min: MIN_EDGE_STEP,
+                });
+            }
         }
         if active >= robots.len() {
             return Err(CollisionError::NoSuchRobot {

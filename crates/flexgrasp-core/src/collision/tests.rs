@@ -655,3 +655,32 @@ fn box_overlap_test_matches_parry() {
     }
     assert!(overlapping > 200 && apart > 200, "{overlapping} / {apart}");
 }
+
+/// Resolutions and steps too fine to check an edge in any planning budget are refused.
+#[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+#[cfg_attr(not(target_arch = "wasm32"), test)]
+fn too_fine_edge_checks_are_refused() {
+    let resolved = scene(0.01, &[FLOOR], &[])
+        .resolve_builtin()
+        .expect("resolve");
+    let with = |edge_resolution: f64, max_step_m: Option<f64>| {
+        CollisionWorld::from_scene(
+            &resolved,
+            CollisionOptions {
+                edge_resolution,
+                max_step_m,
+                ..CollisionOptions::default()
+            },
+        )
+    };
+    assert!(with(MIN_EDGE_STEP, Some(MIN_EDGE_STEP)).is_ok());
+    let e = with(1e-7, None).expect_err("1e-7 rad");
+    assert!(matches!(e, CollisionError::TooFine { .. }), "{e}");
+    assert!(e.to_string().contains("edge resolution (rad)"), "{e}");
+    let e = with(0.02, Some(1e-7)).expect_err("1e-7 m");
+    assert!(e.to_string().contains("max step (m)"), "{e}");
+    for bad in [-1.0, f64::NAN] {
+        let e = with(0.02, Some(bad)).expect_err("bad step");
+        assert!(matches!(e, CollisionError::BadValue { .. }), "{e}");
+    }
+}
