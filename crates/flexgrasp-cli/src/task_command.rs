@@ -96,12 +96,24 @@ pub struct DatasetArgs {
     /// Orientation step (degrees).
     #[arg(long, default_value_t = 45.0)]
     pub angle_step_deg: f64,
-    /// Threads (default: all cores).
+    /// Threads (default: all cores; at most 256).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Most poses (grid points kept × orientations) to generate; more is refused up front.
+    #[arg(long, default_value_t = DatasetOptions::default().max_poses)]
+    pub max_poses: usize,
     /// Print one JSON summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The most threads `dataset --threads` starts (each is an OS thread with its own stack).
+const MAX_THREADS: usize = 256;
+
+/// Whether `path` ends in `.json` (any case).
+fn is_json(path: &std::path::Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"))
 }
 
 /// Arguments of `flexgrasp experiment`.
@@ -137,7 +149,7 @@ struct SequenceJson {
 fn read_dataset(path: &std::path::Path, gripper: &str, object: &str) -> anyhow::Result<Dataset> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).with_context(|| format!("{name}: cannot read"))?;
-    if path.extension().is_some_and(|e| e == "json") {
+    if is_json(path) {
         serde_json::from_str(&text).with_context(|| format!("{name}: not a dataset"))
     } else {
         Dataset::from_csv(&text, gripper, object).with_context(|| name.clone())
@@ -441,15 +453,21 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
         points_per_axis: args.points,
         angle_step_rad: args.angle_step_deg.to_radians(),
         mode: args.mode,
+        max_poses: args.max_poses,
         ..DatasetOptions::default()
     };
+    if let Some(threads) = args.threads
+        && !(1..=MAX_THREADS).contains(&threads)
+    {
+        bail!("--threads {threads}: must be 1 to {MAX_THREADS}");
+    }
     let generator = Generator::new(&loaded.mesh, &gripper, options)
         .with_context(|| args.mesh.display().to_string())?;
+    let began = Instant::now();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()?;
     let object = args.mesh.display().to_string();
-    let began = Instant::now();
     let quiet = args.json;
     let last_percent = std::sync::atomic::AtomicUsize::new(0);
     let progress = |done: usize, total: usize| {
@@ -461,7 +479,7 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
     };
     let dataset = pool.install(|| generate_parallel(&generator, gripper_name, &object, &progress));
     let time_ms = elapsed_ms(began);
-    let text = if args.out.extension().is_some_and(|e| e == "json") {
+    let text = if is_json(&args.out) {
         serde_json::to_string_pretty(&dataset)?
     } else {
         dataset.to_csv()

@@ -207,6 +207,63 @@ fn dataset_round_trip_through_plan() {
 }
 
 #[test]
+fn dataset_refuses_runs_of_hours_and_thread_storms() {
+    let dir = std::env::temp_dir().join(format!("flexgrasp-limits-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let out_file = dir.join("cube.csv").display().to_string();
+    let cube = asset("objects/cube.obj");
+    let cases: [(&[&str], &str); 4] = [
+        // 2° steps: 343 grid points × 2.9 million orientations.
+        (&["--angle-step-deg", "2"], "orientations): at most 5000000"),
+        (
+            &["--points", "3", "--max-poses", "10"],
+            "at most 10 are generated",
+        ),
+        (
+            &["--threads", "100000"],
+            "--threads 100000: must be 1 to 256",
+        ),
+        (&["--threads", "0"], "--threads 0: must be 1 to 256"),
+    ];
+    for (extra, message) in cases {
+        let mut args = vec![
+            "dataset",
+            &cube,
+            "--gripper",
+            "two-finger",
+            "--out",
+            &out_file,
+        ];
+        args.extend_from_slice(extra);
+        let out = flexgrasp(&args);
+        assert!(!out.status.success(), "{extra:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(message), "{extra:?}: {stderr}");
+    }
+    // An upper-case extension still means JSON.
+    let upper = dir.join("cube.JSON").display().to_string();
+    let out = flexgrasp(&[
+        "dataset",
+        &cube,
+        "--gripper",
+        "two-finger",
+        "--points",
+        "2",
+        "--out",
+        &upper,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&upper).expect("written");
+    let value: Value = serde_json::from_str(&text).expect("JSON");
+    assert!(value["grasps"].is_array(), "{value}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn experiment_reports_every_table() {
     let out = flexgrasp(&[
         "experiment",

@@ -45,6 +45,10 @@ pub struct DatasetOptions {
     /// and the grid covers the bounding box grown by it: a TCP just outside a short feature (a
     /// bulb's cap) still closes the fingers on it. The thesis kept inside points only (0).
     pub surface_margin_m: f64,
+    /// Most poses (grid points kept × orientations) a generation takes on: at a few
+    /// microseconds each, the default 5 million is about a minute on one core. Finer grids are
+    /// refused up front instead of running for hours (1° steps are 23 million orientations).
+    pub max_poses: usize,
 }
 
 impl Default for DatasetOptions {
@@ -57,6 +61,7 @@ impl Default for DatasetOptions {
             keep_without_force_closure: false,
             red_clearance_m: 0.01,
             surface_margin_m: 0.01,
+            max_poses: 5_000_000,
         }
     }
 }
@@ -203,7 +208,18 @@ impl<'a> Generator<'a> {
         let step = options.angle_step_rad;
         let turns = ((std::f64::consts::TAU / step).round() as usize).max(1);
         let half_turns = ((std::f64::consts::PI / step).round() as usize).max(1);
-        let mut orientations = Vec::new();
+        // Roll × yaw at every pitch but the two poles, where one roll is enough.
+        let orientation_count = turns * turns * (half_turns - 1) + 2 * turns;
+        let poses = points.len().saturating_mul(orientation_count);
+        if poses > options.max_poses {
+            return Err(DatasetError::BadOption(format!(
+                "{poses} poses ({} grid points × {orientation_count} orientations): at most {} \
+                 are generated; use fewer points per axis or a larger angle step",
+                points.len(),
+                options.max_poses
+            )));
+        }
+        let mut orientations = Vec::with_capacity(orientation_count);
         for r in 0..turns {
             for p in 0..=half_turns {
                 let pitch = -std::f64::consts::FRAC_PI_2
@@ -219,6 +235,7 @@ impl<'a> Generator<'a> {
                 }
             }
         }
+        debug_assert_eq!(orientations.len(), orientation_count);
         Ok(Self {
             forbidden: crate::task::forbidden_mesh(mesh),
             gripper,
