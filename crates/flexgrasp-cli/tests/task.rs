@@ -203,6 +203,28 @@ fn dataset_round_trip_through_plan() {
     let plan = json(&out);
     assert_eq!(plan["success"], true, "{plan}");
     assert_eq!(plan["algorithm"], "dataset");
+    // The two-finger grasps do not fit the Robotiq: refused, not planned with.
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &asset("scenes/simple.json"),
+        "--object",
+        "cube",
+        "--goal",
+        "a",
+        "--gripper",
+        "robotiq",
+        "--algorithm",
+        "dataset",
+        "--dataset",
+        &csv,
+        "--json",
+    ]);
+    let plan = json(&out);
+    assert_eq!(plan["success"], false, "{plan}");
+    assert_eq!(plan["error_kind"], "bad_dataset", "{plan}");
+    let error = plan["error"].as_str().unwrap_or_default();
+    assert!(error.contains("2 finger travels, but mode 0"), "{error}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -136,6 +136,24 @@ pub enum DatasetError {
     /// A setting is out of range.
     #[error("{0}")]
     BadOption(String),
+    /// A grasp does not fit the gripper or the object it is used with.
+    #[error("dataset grasp {grasp} of {count}: {message}")]
+    Misfit {
+        /// 1-based, in the dataset's order (a CSV's rows).
+        grasp: usize,
+        /// Grasps in the dataset.
+        count: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// The dataset was made for another built-in gripper.
+    #[error("the dataset is for gripper '{dataset}', not '{gripper}'")]
+    OtherGripper {
+        /// The dataset's gripper.
+        dataset: String,
+        /// The one it is used with.
+        gripper: String,
+    },
     /// A CSV line cannot be read.
     #[error("dataset CSV line {line}: {message}")]
     Csv {
@@ -468,6 +486,10 @@ impl Dataset {
                     message: format!("column {} is not a number: '{}'", i + 1, cells[i]),
                 })
             };
+            // The thesis's triangle points are not read back, but must be numbers.
+            for i in 0..9 {
+                number(i)?;
+            }
             let mode = cells[16].parse::<usize>().map_err(|_| DatasetError::Csv {
                 line: line_no,
                 message: format!("column 17 (mode) is not a whole number: '{}'", cells[16]),
@@ -503,6 +525,91 @@ impl Dataset {
             object: object.to_owned(),
             grasps,
         })
+    }
+}
+
+impl Dataset {
+    /// Checks that every grasp can be used with `gripper` on `mesh` (object frame): a mode the
+    /// gripper has, one travel per finger of it, faces the mesh has, finite numbers, a
+    /// quaternion that is not zero, and a TCP within the mesh's bounding box grown by 5 cm (the
+    /// generator keeps TCPs within 1 cm), and no other built-in gripper's name on the dataset.
+    /// A dataset made for another object or gripper, or edited by hand, fails here with the
+    /// grasp and what is wrong instead of planning with it.
+    pub fn check_for(&self, mesh: &TriangleMesh, gripper: &Gripper) -> Result<(), DatasetError> {
+        const BOX_MARGIN_M: f64 = 0.05;
+        if self.gripper != gripper.name() && Gripper::builtin(&self.gripper).is_some() {
+            return Err(DatasetError::OtherGripper {
+                dataset: self.gripper.clone(),
+                gripper: gripper.name().to_owned(),
+            });
+        }
+        let count = self.grasps.len();
+        let (lo, hi) = mesh.bounds();
+        let (lo, hi) = (
+            lo.as_dvec3() - DVec3::splat(BOX_MARGIN_M),
+            hi.as_dvec3() + DVec3::splat(BOX_MARGIN_M),
+        );
+        let faces = mesh.face_count();
+        let modes = &gripper.spec().modes;
+        for (k, g) in self.grasps.iter().enumerate() {
+            let misfit = |message: String| DatasetError::Misfit {
+                grasp: k + 1,
+                count,
+                message,
+            };
+            let Some(mode) = modes.get(g.mode) else {
+                return Err(misfit(format!(
+                    "mode {}, but gripper '{}' has {} mode(s)",
+                    g.mode,
+                    gripper.name(),
+                    modes.len()
+                )));
+            };
+            if g.travels.len() != mode.fingers.len() {
+                return Err(misfit(format!(
+                    "{} finger travels, but mode {} of gripper '{}' has {} fingers (a dataset of \
+                     another gripper?)",
+                    g.travels.len(),
+                    g.mode,
+                    gripper.name(),
+                    mode.fingers.len()
+                )));
+            }
+            let numbers = g
+                .position
+                .iter()
+                .chain(&g.quaternion_xyzw)
+                .chain(&g.travels)
+                .chain(g.contacts.iter().flatten())
+                .chain(g.normals.iter().flatten())
+                .chain([&g.width_m, &g.quality]);
+            if let Some(bad) = numbers.copied().find(|v| !v.is_finite()) {
+                return Err(misfit(format!("{bad} is not a finite number")));
+            }
+            if g.quaternion_xyzw.iter().map(|v| v * v).sum::<f64>() < 1e-12 {
+                return Err(misfit("the quaternion is zero".into()));
+            }
+            if g.width_m < 0.0 || g.quality < 0.0 {
+                return Err(misfit(format!(
+                    "width {} m and quality {} must not be negative",
+                    g.width_m, g.quality
+                )));
+            }
+            if let Some(&face) = g.faces.iter().find(|&&f| f >= faces) {
+                return Err(misfit(format!(
+                    "face {face}, but the object has {faces} faces (a dataset of another object?)"
+                )));
+            }
+            let p = DVec3::from_array(g.position);
+            if p.cmplt(lo).any() || p.cmpgt(hi).any() {
+                return Err(misfit(format!(
+                    "the TCP at ({:.3}, {:.3}, {:.3}) m is more than {BOX_MARGIN_M} m outside \
+                     the object's bounding box (a dataset of another object?)",
+                    p.x, p.y, p.z
+                )));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -552,6 +659,68 @@ mod tests {
         for w in dataset.grasps.windows(2) {
             assert!(w[0].quality >= w[1].quality);
         }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn datasets_that_do_not_fit_say_which_grasp_and_why() {
+        let dataset = cube_dataset();
+        let cube = BuiltinObject::Cube.mesh();
+        let two = Gripper::builtin("two_finger_adaptive").expect("gripper");
+        dataset.check_for(&cube, &two).expect("fits what made it");
+        // The Robotiq's basic mode has three fingers, the two-finger grasps two travels.
+        let robotiq = Gripper::builtin("robotiq_three_finger").expect("gripper");
+        let e = dataset
+            .check_for(&cube, &robotiq)
+            .expect_err("other gripper");
+        assert_eq!(
+            e.to_string(),
+            "the dataset is for gripper 'two_finger_adaptive', not 'robotiq_three_finger'"
+        );
+        let unnamed = Dataset {
+            gripper: String::new(),
+            ..dataset.clone()
+        };
+        let e = unnamed
+            .check_for(&cube, &robotiq)
+            .expect_err("other gripper");
+        assert!(e.to_string().contains("2 finger travels"), "{e}");
+        let edited = |k: usize, edit: &dyn Fn(&mut DatasetGrasp)| {
+            let mut d = dataset.clone();
+            edit(&mut d.grasps[k]);
+            d.check_for(&cube, &two).expect_err("edited").to_string()
+        };
+        type Edit<'a> = &'a dyn Fn(&mut DatasetGrasp);
+        let cases: [(Edit, &str); 7] = [
+            (&|g| g.mode = 3, "mode 3, but gripper"),
+            (
+                &|g| g.faces = vec![0, 999],
+                "face 999, but the object has 48 faces",
+            ),
+            (
+                &|g| g.position[2] = 1.0,
+                "outside the object's bounding box",
+            ),
+            (&|g| g.quaternion_xyzw = [0.0; 4], "the quaternion is zero"),
+            (&|g| g.travels[1] = f64::NAN, "NaN is not a finite number"),
+            (&|g| g.quality = f64::INFINITY, "inf is not a finite number"),
+            (&|g| g.width_m = -0.01, "must not be negative"),
+        ];
+        for (edit, message) in cases {
+            let e = edited(4, edit);
+            assert!(e.starts_with("dataset grasp 5 of "), "{e}");
+            assert!(e.contains(message), "{e}");
+        }
+        // The thesis's columns of a CSV must be numbers too.
+        let csv = dataset.to_csv();
+        let mut lines: Vec<String> = csv.lines().map(str::to_owned).collect();
+        lines[2] = lines[2].replacen(|c: char| c.is_ascii_digit(), "x", 1);
+        let e = Dataset::from_csv(&lines.join("\n"), "two_finger_adaptive", "cube")
+            .expect_err("not a number");
+        assert!(
+            e.to_string().starts_with("dataset CSV line 3: column 1"),
+            "{e}"
+        );
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

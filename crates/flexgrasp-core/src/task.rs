@@ -206,6 +206,9 @@ pub enum TaskError {
     /// The dataset is empty or for another gripper.
     #[error("the dataset has no grasps for this gripper and mode ({0})")]
     EmptyDataset(String),
+    /// A grasp of the dataset does not fit the gripper or the object.
+    #[error(transparent)]
+    BadDataset(crate::dataset::DatasetError),
     /// Every grasp was tried and failed.
     #[error(
         "no grasp could be executed: {tried} tried ({beyond_reach} beyond the arm's reach, {beyond_reach_at_placement} of them only at the placement; {closing} did not close on the object or came near a red face, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
@@ -260,6 +263,7 @@ impl TaskError {
             TaskError::NoCandidates(GraspError::WiderThanOpening { .. }) => "too_wide",
             TaskError::NoCandidates(_) => "no_candidates",
             TaskError::EmptyDataset(_) => "empty_dataset",
+            TaskError::BadDataset(_) => "bad_dataset",
             TaskError::AllFailed { .. } => "all_failed",
             TaskError::TimedOut { .. } => "timed_out",
             TaskError::Stopped { .. } => "stopped",
@@ -410,6 +414,9 @@ pub fn plan_task(
             }
         }
         Algorithm::Dataset(dataset) => {
+            dataset
+                .check_for(mesh, &gripper)
+                .map_err(TaskError::BadDataset)?;
             let mut grasps: Vec<(f64, Attempt)> = dataset
                 .grasps
                 .iter()
