@@ -1,5 +1,6 @@
 //! The `flexgrasp` binary: parses arguments and reports errors; the work is in the library.
 
+use std::io::Write as _;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -12,7 +13,8 @@ fn main() -> ExitCode {
                 let _ = clap_error.print();
                 return ExitCode::from(u8::try_from(clap_error.exit_code()).unwrap_or(2));
             }
-            eprintln!("error: {error:#}");
+            // Not eprintln!: it panics when stderr is closed (`2>&1 | head -1`).
+            let _ = writeln!(std::io::stderr(), "error: {error:#}");
             ExitCode::FAILURE
         }
     }

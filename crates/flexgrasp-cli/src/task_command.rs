@@ -474,7 +474,7 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
         let percent = 100 * done / total.max(1);
         if !quiet && percent >= last_percent.load(std::sync::atomic::Ordering::Relaxed) + 10 {
             last_percent.store(percent, std::sync::atomic::Ordering::Relaxed);
-            eprintln!("dataset: {percent} % of {total} poses");
+            let _ = writeln!(std::io::stderr(), "dataset: {percent} % of {total} poses");
         }
     };
     let dataset = pool.install(|| generate_parallel(&generator, gripper_name, &object, &progress));

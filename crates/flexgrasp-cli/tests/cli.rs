@@ -248,3 +248,18 @@ fn bench_paint_prints_one_json_object() {
         );
     }
 }
+
+/// With stdout and stderr both closed (`flexgrasp … 2>&1 | head -1` once `head` has gone), the
+/// binary still fails cleanly (exit 1), not with a panic (101) from printing its error.
+#[test]
+fn closed_output_streams_exit_cleanly() {
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_flexgrasp"))
+        .args(["grasps", &asset("objects/cube.obj"), "--max", "3"])
+        .stdout(writer.try_clone().expect("clone"))
+        .stderr(writer)
+        .status()
+        .expect("runs");
+    assert_eq!(status.code(), Some(1), "{status}");
+}
