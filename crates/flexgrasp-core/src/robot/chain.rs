@@ -260,8 +260,20 @@ pub enum RobotError {
         /// Values given.
         got: usize,
     },
+    /// A home configuration lies outside a joint's limits.
+    #[error("home: joint '{joint}' at {value} is outside its limits [{lower}, {upper}]")]
+    HomeOutOfLimits {
+        /// The joint's name.
+        joint: String,
+        /// The value given.
+        value: f64,
+        /// Its lowest position.
+        lower: f64,
+        /// Its highest position.
+        upper: f64,
+    },
     /// A configuration value is NaN or infinite.
-    #[error("configuration value {index} is not a finite number")]
+    #[error("configuration value {index} (counting from 0) is not a finite number")]
     NonFinite {
         /// Index in `q`.
         index: usize,
@@ -799,9 +811,22 @@ impl RobotModel {
         Ok(robot)
     }
 
-    /// Replaces the home configuration (checked for length and finiteness, moved into the limits).
+    /// Replaces the home configuration, checked for length, finiteness and limits (values
+    /// within 1e-9 of a limit are moved onto it): a home out of the limits is refused, not
+    /// moved, since the plans would start and end elsewhere than asked.
     pub fn with_home(mut self, home: &[f64]) -> Result<Self, RobotError> {
         self.check_configuration(home)?;
+        for (&value, &j) in home.iter().zip(&self.variable_joint) {
+            let joint = &self.joints[j];
+            if !joint.limits.contains(value, 1e-9) {
+                return Err(RobotError::HomeOutOfLimits {
+                    joint: joint.name.clone(),
+                    value,
+                    lower: joint.limits.lower,
+                    upper: joint.limits.upper,
+                });
+            }
+        }
         let mut home = home.to_vec();
         self.clamp_to_limits(&mut home);
         self.home = home;
@@ -1497,9 +1522,17 @@ mod tests {
         assert_eq!(q, vec![2.0, 0.0, 100.0, -1.0]);
         let home = robot
             .clone()
-            .with_home(&[3.0, 0.1, 0.2, 0.0])
+            .with_home(&[2.0 + 1e-12, 0.1, 0.2, 0.0])
             .expect("home");
         assert_eq!(home.home(), &[2.0, 0.1, 0.2, 0.0]);
+        let e = robot
+            .clone()
+            .with_home(&[3.0, 0.1, 0.2, 0.0])
+            .expect_err("beyond the limit");
+        assert!(
+            matches!(&e, RobotError::HomeOutOfLimits { value, upper, .. } if *value == 3.0 && *upper == 2.0),
+            "{e}"
+        );
         let pose = robot.link_pose(&[0.0; 4], 4).expect("pose");
         let back = crate::robot::affine_from_pose(&pose);
         let frame = robot.world_from_link(&[0.0; 4], 4).expect("fk");
