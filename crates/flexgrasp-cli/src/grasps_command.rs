@@ -169,6 +169,10 @@ pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> 
     if args.all {
         options.max_candidates = None;
     } else if let Some(max) = args.max {
+        anyhow::ensure!(
+            max > 0,
+            "--max 0: must be at least 1 (--all returns every candidate)"
+        );
         options.max_candidates = Some(max);
     }
     options.require_force_closure = !args.keep_unstable;

@@ -164,6 +164,15 @@ fn write_obj(mesh: &TriangleMesh, path: &Path) -> anyhow::Result<()> {
     let Some(stem) = path.file_stem().map(|s| s.to_string_lossy().into_owned()) else {
         bail!("--out {}: not a file name", path.display());
     };
+    if !path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
+    {
+        bail!(
+            "--out {}: only OBJ is written (with its MTL); give a .obj name",
+            path.display()
+        );
+    }
     let mtl_name = format!("{stem}.mtl");
     let exported = export::to_obj_mtl(mesh, &mtl_name);
     std::fs::write(path, exported.obj)

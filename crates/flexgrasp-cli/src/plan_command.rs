@@ -244,6 +244,9 @@ pub(crate) fn run(args: &PlanJointsArgs, out: &mut dyn Write) -> anyhow::Result<
     let set: QuerySet = serde_json::from_str(&text).with_context(|| {
         format!("{name}: expected {{\"queries\": [{{\"start\": [...], \"goal\": [...]}}, ...]}}")
     })?;
+    if set.queries.is_empty() {
+        bail!("{name}: no queries (\"queries\" is empty)");
+    }
     let options = CollisionOptions {
         edge_resolution: args.resolution_rad,
         max_step_m: args.max_step_m,

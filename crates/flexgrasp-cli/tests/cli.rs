@@ -104,6 +104,21 @@ fn export_writes_obj_and_mtl_that_reload_the_same() {
     let reloaded = json(&flexgrasp(&["mesh", &out, "--json"]));
     assert_eq!(original["faces"], reloaded["faces"]);
     assert_eq!(original["forbidden_faces"], reloaded["forbidden_faces"]);
+    // Only OBJ is written: another extension is refused, not filled with OBJ text.
+    let stl = scratch.0.join("bulb.stl");
+    let refused = flexgrasp(&[
+        "mesh",
+        &asset("objects/light_bulb.obj"),
+        "--out",
+        &stl.display().to_string(),
+    ]);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("only OBJ is written"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
+    assert!(!stl.exists());
 }
 
 #[test]
@@ -129,7 +144,7 @@ fn bad_input_fails_with_a_message_naming_what_was_wrong() {
         (vec![scratch.file("empty.stl", b"")], "not a STL mesh"),
         (
             vec![scratch.file("range.obj", format!("{triangle}f 1 2 9\n").as_bytes())],
-            "OBJ line 4: face 0 uses vertex index 8",
+            "OBJ line 4: face 0 uses vertex 9, but there are 3 vertices",
         ),
         (
             vec![scratch.file("nan.off", b"OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n")],
@@ -145,7 +160,8 @@ fn bad_input_fails_with_a_message_naming_what_was_wrong() {
                 "--max-faces".into(),
                 "10".into(),
             ],
-            "more than the limit of 10",
+            // The bottle's own count, not where the scan passed the limit.
+            "mesh has 800 faces, more than the limit of 10",
         ),
         (
             vec![asset("objects/bottle.obj"), "--decimate".into(), "0".into()],

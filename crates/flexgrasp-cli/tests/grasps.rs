@@ -94,3 +94,11 @@ fn a_mesh_too_big_for_the_gripper_says_so_with_numbers() {
     );
     assert!(stderr.contains(" m across"), "{stderr}");
 }
+
+#[test]
+fn max_zero_is_refused_with_what_to_use_instead() {
+    let out = flexgrasp(&["grasps", &asset("objects/cube.obj"), "--max", "0"]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--max 0: must be at least 1"), "{stderr}");
+}

@@ -180,6 +180,20 @@ fn bad_arguments_fail_with_a_message() {
     ]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("broken.json"), "{}", stderr(&out));
+    let empty = scratch("empty.json", r#"{"queries": []}"#);
+    let out = flexgrasp(&[
+        "plan-joints",
+        "--scene",
+        &scene,
+        "--queries",
+        &empty.display().to_string(),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("empty.json: no queries"),
+        "{}",
+        stderr(&out)
+    );
     let out = flexgrasp(&[
         "plan-joints",
         "--scene",

@@ -228,7 +228,6 @@ fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
                 let corners = check_face_line(words, face, line_index + 1, &mut indexed)
                     .map_err(|e| e.at_line(line_index + 1))?;
                 triangles += corners - 2;
-                options.check_face_count(FORMAT, triangles)?;
                 face += 1;
             }
             Some("l") => polylines.push(keyword_at),
@@ -236,6 +235,8 @@ fn scan_lines(text: &str, options: &LoadOptions) -> Result<Scan, MeshError> {
             _ => {}
         }
     }
+    // After the whole scan (cheap: nothing is stored per face), so that the count is the file's.
+    options.check_face_count(FORMAT, triangles)?;
     let [vertices, texcoords, normals] = &indexed;
     if vertices.max_positive.0 > vertices.count as i64 {
         return Err(first_face_beyond(text, vertices.count));
@@ -293,12 +294,10 @@ impl FaceLineError {
                 face,
                 index,
                 vertex_count,
-            } => MeshError::IndexOutOfRange {
-                format: Some(FORMAT),
-                line: Some(line),
-                face,
-                index,
-                vertex_count,
+            } => MeshError::Parse {
+                format: FORMAT,
+                line,
+                message: bad_vertex_index(face, index, vertex_count),
             },
         }
     }
@@ -379,6 +378,25 @@ fn check_face_line(
     Ok(corners)
 }
 
+/// What is wrong with vertex `index` as written in face `face` (0-based) of an OBJ file with
+/// `vertex_count` vertices (so far, for a negative index): OBJ numbers vertices from 1, and
+/// negative numbers count back from the last one read.
+fn bad_vertex_index(face: usize, index: i64, vertex_count: usize) -> String {
+    if index == 0 {
+        format!("face {face} uses vertex 0, but OBJ numbers vertices from 1")
+    } else if index < 0 {
+        format!(
+            "face {face} uses vertex {index}, which counts back past the first of the \
+             {vertex_count} vertices before it"
+        )
+    } else {
+        format!(
+            "face {face} uses vertex {index}, but there are {vertex_count} vertices (numbered \
+             from 1)"
+        )
+    }
+}
+
 /// The error for the first face line with a positive index beyond the `total` vertices.
 fn first_face_beyond(text: &str, total: usize) -> MeshError {
     let mut face = 0usize;
@@ -390,12 +408,10 @@ fn first_face_beyond(text: &str, total: usize) -> MeshError {
             let _ = check_face_line(words, face, line_index + 1, &mut indexed);
             let max = indexed[0].max_positive.0;
             if max > total as i64 {
-                return MeshError::IndexOutOfRange {
-                    format: Some(FORMAT),
-                    line: Some(line_index + 1),
-                    face,
-                    index: max - 1,
-                    vertex_count: total,
+                return MeshError::Parse {
+                    format: FORMAT,
+                    line: line_index + 1,
+                    message: bad_vertex_index(face, max, total),
                 };
             }
             face += 1;
@@ -580,15 +596,15 @@ mod tests {
         let cases: &[(&str, &str)] = &[
             (
                 "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n",
-                "OBJ line 4: face 0 uses vertex index 3, but there are 3 vertices",
+                "OBJ line 4: face 0 uses vertex 4, but there are 3 vertices (numbered from 1)",
             ),
             (
                 "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 -7 2\n",
-                "OBJ line 5: face 1 uses vertex index -7",
+                "OBJ line 5: face 1 uses vertex -7, which counts back past the first of the 3 vertices",
             ),
             (
                 "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n",
-                "OBJ line 4: face 0 uses vertex index 0",
+                "OBJ line 4: face 0 uses vertex 0, but OBJ numbers vertices from 1",
             ),
             (
                 "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n",
@@ -629,8 +645,16 @@ mod tests {
     fn face_cap_is_checked_before_parsing() {
         let options = LoadOptions { max_faces: 1 };
         let error = load_obj(QUADS.as_bytes(), &[], &options).expect_err("too many");
+        // The file's count (two quads, four triangles), not where the scan passed the cap.
         assert!(
-            matches!(error, MeshError::TooManyFaces { max: 1, .. }),
+            matches!(
+                error,
+                MeshError::TooManyFaces {
+                    faces: 4,
+                    max: 1,
+                    ..
+                }
+            ),
             "{error}"
         );
     }
