@@ -117,13 +117,20 @@ pub(crate) fn load_scene(path: &Path) -> anyhow::Result<ResolvedScene> {
     }
     .with_context(|| name.clone())?;
     let folder = path.parent().unwrap_or(Path::new("."));
-    scene
+    let mut resolved = scene
         .resolve_meshes(|file| {
             load_file(&folder.join(file), None, &LoadOptions::default())
                 .map(|(loaded, _)| loaded.mesh)
                 .map_err(|e| format!("{e:#}"))
         })
-        .with_context(|| name.clone())
+        .with_context(|| name.clone())?;
+    resolved
+        .load_urdf_robots(|file| {
+            let path = folder.join(file);
+            std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))
+        })
+        .with_context(|| name.clone())?;
+    Ok(resolved)
 }
 
 /// The collision world of `resolved` with robot `robot` (name or index) active.
@@ -151,7 +158,7 @@ pub(crate) fn scene_world(
         },
     };
     let all = (0..robots.len())
-        .map(|i| flexgrasp_core::collision::CollisionRobot::from_scene(&resolved.scene, i))
+        .map(|i| flexgrasp_core::collision::CollisionRobot::from_resolved(resolved, i))
         .collect::<Result<Vec<_>, _>>()?;
     let world = CollisionWorld::new(resolved, all, index, options)?;
     Ok((world, robots[index].name.clone()))

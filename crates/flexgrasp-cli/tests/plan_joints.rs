@@ -221,3 +221,51 @@ fn bench_plan_reports_every_planner() {
     assert!(wall["success_rate"].as_f64().is_some_and(|r| r > 0.9));
     assert_eq!(wall["paths_valid"], true);
 }
+
+/// A scene robot given as `{"urdf": file}` (relative to the scene file) plans like the built-in
+/// model it describes; a missing file is named.
+#[test]
+fn urdf_robots_in_scenes_are_read_next_to_the_scene() {
+    let text = std::fs::read_to_string(asset("scenes/table_wall.json")).expect("scene");
+    let mut scene: Value = serde_json::from_str(&text).expect("json");
+    // The scratch files sit in the temp dir: the URDF path is relative to there.
+    let urdf = PathBuf::from(asset("robots/iiwa14/iiwa14.urdf"));
+    let copy = scratch(
+        "iiwa14.urdf",
+        &std::fs::read_to_string(&urdf).expect("urdf"),
+    );
+    let name = copy
+        .file_name()
+        .expect("name")
+        .to_string_lossy()
+        .into_owned();
+    scene["robots"][0]["model"] = serde_json::json!({ "urdf": name });
+    let file = scratch("urdf_scene.json", &scene.to_string());
+    let queries = first_queries(3);
+    let out = flexgrasp(&[
+        "plan-joints",
+        "--scene",
+        &file.display().to_string(),
+        "--queries",
+        &queries.display().to_string(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(report["success_rate"], 1.0, "{report}");
+    scene["robots"][0]["model"] = serde_json::json!({ "urdf": "no_such_robot.urdf" });
+    let missing = scratch("missing_urdf_scene.json", &scene.to_string());
+    let out = flexgrasp(&[
+        "plan-joints",
+        "--scene",
+        &missing.display().to_string(),
+        "--queries",
+        &queries.display().to_string(),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("robot 'iiwa': URDF 'no_such_robot.urdf' could not be used"),
+        "{}",
+        stderr(&out)
+    );
+}

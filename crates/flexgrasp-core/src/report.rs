@@ -158,7 +158,7 @@ pub fn stage_reports(stages: &[Stage], resolved: &ResolvedScene) -> Vec<StageRep
             let duration_secs = robots
                 .iter()
                 .position(|r| r.name == s.robot)
-                .and_then(|i| CollisionRobot::from_scene(&resolved.scene, i).ok())
+                .and_then(|i| CollisionRobot::from_resolved(resolved, i).ok())
                 .and_then(|r| Trajectory::for_robot(&s.path, &r.model, 1.0).ok())
                 .map_or(0.0, |t| t.duration_secs());
             StageReport {

@@ -49,8 +49,8 @@ use thiserror::Error;
 use crate::gripper::BUILTIN_GRIPPERS;
 use crate::math::Pose;
 use crate::mesh::{DEFAULT_MESH_COLOR, Rgba, TriangleMesh};
-use crate::robot::geometry::Geometry;
-use crate::robot::{BUILTIN_ROBOTS, rotation_from_rpy};
+use crate::robot::geometry::{Geometry, RobotGeometry};
+use crate::robot::{BUILTIN_ROBOTS, RobotModel, rotation_from_rpy};
 use crate::shapes::BuiltinObject;
 
 /// The padding (m) of a scene that gives none: the clearance kept between the robot and the rest.
@@ -385,6 +385,16 @@ pub enum SceneError {
         /// What is wrong.
         detail: String,
     },
+    /// A robot's URDF could not be read or parsed.
+    #[error("robot '{robot}': URDF '{file}' could not be used: {message}")]
+    Urdf {
+        /// The robot's name.
+        robot: String,
+        /// The file referred to.
+        file: String,
+        /// What went wrong.
+        message: String,
+    },
     /// A mesh the scene refers to could not be built.
     #[error("body '{body}': mesh '{file}' could not be used: {message}")]
     Mesh {
@@ -612,6 +622,7 @@ impl Scene {
             scene: self.clone(),
             obstacle_meshes,
             object_meshes,
+            robot_models: vec![None; self.robots.len()],
         })
     }
 
@@ -659,6 +670,33 @@ pub struct ResolvedScene {
     /// One entry per object: its mesh in the object frame (scaled; primitives tessellated), with
     /// its forbidden faces.
     pub object_meshes: Vec<TriangleMesh>,
+    /// One entry per robot: the model and geometry of a `{"urdf": file}` robot once
+    /// [`ResolvedScene::load_urdf_robots`] has read it, `None` for built-in models.
+    pub robot_models: Vec<Option<(RobotModel, RobotGeometry)>>,
+}
+
+impl ResolvedScene {
+    /// Reads and parses the URDF of every `{"urdf": file}` robot, with `read(file)` (the
+    /// caller's file system: the core has none), into [`ResolvedScene::robot_models`].
+    pub fn load_urdf_robots<E: fmt::Display>(
+        &mut self,
+        mut read: impl FnMut(&str) -> Result<String, E>,
+    ) -> Result<(), SceneError> {
+        self.robot_models.resize(self.scene.robots.len(), None);
+        for (robot, slot) in self.scene.robots.iter().zip(&mut self.robot_models) {
+            let RobotModelRef::Urdf(file) = &robot.model else {
+                continue;
+            };
+            let error = |message: String| SceneError::Urdf {
+                robot: robot.name.clone(),
+                file: file.clone(),
+                message,
+            };
+            let text = read(file).map_err(|e| error(e.to_string()))?;
+            *slot = Some(RobotModel::from_urdf(&text).map_err(|e| error(e.to_string()))?);
+        }
+        Ok(())
+    }
 }
 
 /// Removes serde_json's " at line L column C" suffix (the position is reported separately).

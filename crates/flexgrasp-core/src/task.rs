@@ -329,7 +329,7 @@ pub fn plan_task(
         });
     }
     let mut robots = (0..scene.robots.len())
-        .map(|i| CollisionRobot::from_scene(scene, i))
+        .map(|i| CollisionRobot::from_resolved(resolved, i))
         .collect::<Result<Vec<_>, _>>()?;
     if let Some(name) = &request.gripper {
         let gripper = Gripper::builtin(name)
@@ -982,7 +982,7 @@ pub fn plan_handover_task(
         Goal::Pose(pose) => affine_from_pose(pose),
     };
     let robots = (0..scene.robots.len())
-        .map(|i| CollisionRobot::from_scene(scene, i))
+        .map(|i| CollisionRobot::from_resolved(resolved, i))
         .collect::<Result<Vec<_>, _>>()?;
     for index in [giver, taker] {
         if index >= robots.len() {

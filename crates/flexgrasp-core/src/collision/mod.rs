@@ -495,8 +495,40 @@ impl CollisionRobot {
         Ok(Self::new(robot.name.clone(), model, geometry, gripper))
     }
 
-    /// Robot `index` of `scene`, for built-in models (URDF robots: load the file and use
-    /// [`CollisionRobot::from_scene_robot`]).
+    /// Robot `index` of `resolved`: a built-in model, or a URDF robot that
+    /// [`ResolvedScene::load_urdf_robots`] has read.
+    ///
+    /// A URDF names no link pairs to skip in self-collision checks beyond adjacent ones (that is
+    /// an SRDF's job), and rough collision shapes often overlap a link two joints away. As
+    /// MoveIt's setup assistant does by default, link pairs already in contact at the robot's
+    /// home are skipped too (at home they would make every check fail).
+    pub fn from_resolved(resolved: &ResolvedScene, index: usize) -> Result<Self, CollisionError> {
+        let (Some(robot), Some(Some((model, geometry)))) = (
+            resolved.scene.robots.get(index),
+            resolved.robot_models.get(index),
+        ) else {
+            return Self::from_scene(&resolved.scene, index);
+        };
+        let mut loaded = Self::from_scene_robot(robot, model.clone(), geometry.clone())?;
+        let home = loaded.model.home().to_vec();
+        let alone = CollisionWorld::new(
+            resolved,
+            vec![loaded.clone()],
+            0,
+            CollisionOptions::default(),
+        )?;
+        for collision in alone.check_all(&home).collisions {
+            if let (PairKind::SelfCollision, Body::Link(a), Body::Link(b)) =
+                (collision.kind, collision.a, collision.b)
+            {
+                loaded.geometry.ignore_pair(a, b);
+            }
+        }
+        Ok(loaded)
+    }
+
+    /// Robot `index` of `scene`, for built-in models (URDF robots: see
+    /// [`CollisionRobot::from_resolved`]).
     pub fn from_scene(scene: &Scene, index: usize) -> Result<Self, CollisionError> {
         let robot = scene.robots.get(index).ok_or(CollisionError::NoSuchRobot {
             index,
@@ -517,7 +549,7 @@ impl CollisionRobot {
             RobotModelRef::Urdf(file) => Err(CollisionError::Robot {
                 robot: robot.name.clone(),
                 detail: format!(
-                    "the URDF '{file}' must be loaded by the caller (RobotModel::from_urdf, then CollisionRobot::from_scene_robot)"
+                    "its URDF '{file}' was not read (this program takes built-in robots only)"
                 ),
             }),
         }
@@ -614,14 +646,14 @@ pub struct CollisionWorld {
 }
 
 impl CollisionWorld {
-    /// The world of `resolved` with its built-in robots ([`CollisionRobot::from_scene`]); the
-    /// first robot is the active one.
+    /// The world of `resolved` with its robots ([`CollisionRobot::from_resolved`]); the first
+    /// robot is the active one.
     pub fn from_scene(
         resolved: &ResolvedScene,
         options: CollisionOptions,
     ) -> Result<Self, CollisionError> {
         let robots = (0..resolved.scene.robots.len())
-            .map(|i| CollisionRobot::from_scene(&resolved.scene, i))
+            .map(|i| CollisionRobot::from_resolved(resolved, i))
             .collect::<Result<Vec<_>, _>>()?;
         Self::new(resolved, robots, 0, options)
     }
