@@ -188,7 +188,12 @@ pub enum TaskError {
         /// The scene's goals.
         known: String,
     },
-    /// No robot of that name, or none at all.
+    /// The scene has no robot at all.
+    #[error(
+        "the scene has no robot: add one to its \"robots\" (e.g. {{\"name\": \"iiwa\", \"model\": \"iiwa14\", \"gripper\": \"two_finger_adaptive\"}})"
+    )]
+    NoRobots,
+    /// No robot of that name.
     #[error("no robot '{name}' in the scene")]
     UnknownRobot {
         /// The name asked for.
@@ -255,7 +260,7 @@ impl TaskError {
         match self {
             TaskError::UnknownObject { .. } => "unknown_object",
             TaskError::UnknownGoal { .. } => "unknown_goal",
-            TaskError::UnknownRobot { .. } => "unknown_robot",
+            TaskError::UnknownRobot { .. } | TaskError::NoRobots => "unknown_robot",
             TaskError::Gripper(_) => "gripper",
             TaskError::World(_) => "world",
             TaskError::NoCandidates(GraspError::AllForbidden { .. }) => "all_forbidden",
@@ -324,9 +329,7 @@ pub fn plan_task(
             .ok_or_else(|| TaskError::UnknownRobot { name: name.clone() })?,
     };
     if scene.robots.is_empty() {
-        return Err(TaskError::UnknownRobot {
-            name: "(none)".into(),
-        });
+        return Err(TaskError::NoRobots);
     }
     let mut robots = (0..scene.robots.len())
         .map(|i| CollisionRobot::from_resolved(resolved, i))
@@ -1407,6 +1410,18 @@ mod tests {
         })
         .expect_err("no such gripper");
         assert_eq!(e.kind(), "gripper");
+        let mut robotless = resolved.clone();
+        robotless.scene.robots.clear();
+        let e = plan_task(
+            &robotless,
+            &request("cube", "a"),
+            Algorithm::Analytical,
+            &TaskOptions::default(),
+            &Budget::iterations(u64::MAX),
+        )
+        .expect_err("no robot");
+        assert!(matches!(e, TaskError::NoRobots), "{e}");
+        assert!(e.to_string().starts_with("the scene has no robot"), "{e}");
         // A goal out of reach: every grasp is dropped before any IK, and the error says that
         // the placement is what the arm cannot reach.
         let e = run(TaskRequest {
