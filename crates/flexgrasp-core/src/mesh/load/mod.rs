@@ -143,8 +143,8 @@ pub enum MeshError {
         /// How many vertices there are.
         vertex_count: usize,
     },
-    /// A coordinate is NaN or infinite.
-    #[error("{}vertex {vertex} has a coordinate that is not a finite number", prefix(*format, *line))]
+    /// A coordinate is NaN or infinite (or beyond single precision's range, which makes it so).
+    #[error("{}vertex {vertex} has a coordinate that is not a finite number (NaN, infinite, or beyond ±3.4e38, the single-precision range)", prefix(*format, *line))]
     NonFinite {
         /// The format, when known.
         format: Option<MeshFormat>,
