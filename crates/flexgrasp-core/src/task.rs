@@ -1286,24 +1286,31 @@ mod tests {
         assert_eq!(a.grasp, b.grasp);
     }
 
-    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
-    #[cfg_attr(not(target_arch = "wasm32"), test)]
-    fn dataset_plans_too() {
-        let resolved = resolved(include_str!("../../../assets/scenes/simple.json"));
-        let gripper = Gripper::builtin("two_finger_adaptive").expect("gripper");
+    /// A dataset of the scene's first object for `gripper` on a coarse grid (3 points per axis,
+    /// 45° steps), quick in debug builds and in the browser.
+    fn coarse_dataset(resolved: &ResolvedScene, gripper: &str) -> Dataset {
+        let gripper = Gripper::builtin(gripper).expect("gripper");
         let options = crate::dataset::DatasetOptions {
             points_per_axis: 3,
             angle_step_rad: 45f64.to_radians(),
             ..crate::dataset::DatasetOptions::default()
         };
-        let dataset = crate::dataset::generate(
+        let name = &resolved.scene.objects[0].name;
+        crate::dataset::generate(
             &resolved.object_meshes[0],
             &gripper,
             options,
-            "cube",
+            name,
             &mut |_, _| true,
         )
-        .expect("dataset");
+        .expect("dataset")
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn dataset_plans_too() {
+        let resolved = resolved(include_str!("../../../assets/scenes/simple.json"));
+        let dataset = coarse_dataset(&resolved, "two_finger_adaptive");
         // Goal b is at the far corner (0.81 m from the base axis): the grasps from straight
         // above that the dataset ranks first can pick the cube but not set it down there, and
         // are dropped before any IK instead of using up every try at the transfer.
@@ -1337,19 +1344,7 @@ mod tests {
         scene["objects"][0]["shape"] = serde_json::json!({ "builtin": "sphere" });
         let resolved = resolved(&scene.to_string());
         let gripper = Gripper::builtin("three_finger_parallel").expect("gripper");
-        let options = crate::dataset::DatasetOptions {
-            points_per_axis: 3,
-            angle_step_rad: 45f64.to_radians(),
-            ..crate::dataset::DatasetOptions::default()
-        };
-        let dataset = crate::dataset::generate(
-            &resolved.object_meshes[0],
-            &gripper,
-            options,
-            "sphere",
-            &mut |_, _| true,
-        )
-        .expect("dataset");
+        let dataset = coarse_dataset(&resolved, gripper.name());
         let tilted = dataset
             .grasps
             .iter()
