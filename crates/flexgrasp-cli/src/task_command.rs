@@ -231,14 +231,21 @@ fn plan_dataset(
         .scene
         .object_index(object)
         .with_context(|| format!("no object '{object}' in the scene"))?;
+    // The gripper of the robot that will plan (--robot, or the first).
+    let robots = &resolved.scene.robots;
+    let robot = match &args.robot {
+        Some(name) => robots
+            .iter()
+            .find(|r| &r.name == name)
+            .with_context(|| format!("no robot '{name}' in the scene"))?,
+        None => robots.first().context("the scene has no robot")?,
+    };
     let gripper_name = match gripper {
         Some(g) => g.to_owned(),
-        None => resolved
-            .scene
-            .robots
-            .first()
-            .and_then(|r| r.gripper.clone())
-            .context("the scene's robot has no gripper: give --gripper")?,
+        None => robot
+            .gripper
+            .clone()
+            .with_context(|| format!("robot '{}' has no gripper: give --gripper", robot.name))?,
     };
     let built = Gripper::builtin(&gripper_name).context("unknown gripper")?;
     match &args.dataset {
@@ -322,17 +329,40 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
         && args.robot.is_none()
         && scene.robots.len() >= 2
         && scene.goals.contains_key("handover");
-    let dataset = if args.algorithm == "dataset" {
-        Some(plan_dataset(args, &resolved, objects[0], gripper)?)
-    } else {
-        None
-    };
-    let algorithm = match &dataset {
-        Some(d) => Algorithm::Dataset(d),
+    // One dataset per task: `--dataset` for all of them, or one made on the fly per distinct
+    // object mesh (the tower's alike cubes share one).
+    let mut datasets: Vec<Dataset> = Vec::new();
+    let mut dataset_of: Vec<usize> = Vec::new();
+    if args.algorithm == "dataset" {
+        for (k, object) in objects.iter().enumerate() {
+            let mesh_of = |name: &str| {
+                resolved
+                    .scene
+                    .object_index(name)
+                    .and_then(|i| resolved.object_meshes.get(i))
+            };
+            let shared = if args.dataset.is_some() && k > 0 {
+                Some(0)
+            } else {
+                objects[..k]
+                    .iter()
+                    .position(|earlier| mesh_of(earlier) == mesh_of(object))
+            };
+            match shared {
+                Some(earlier) => dataset_of.push(dataset_of[earlier]),
+                None => {
+                    dataset_of.push(datasets.len());
+                    datasets.push(plan_dataset(args, &resolved, object, gripper)?);
+                }
+            }
+        }
+    }
+    let algorithm_of = |k: usize| match dataset_of.get(k) {
+        Some(&i) => Algorithm::Dataset(&datasets[i]),
         None => Algorithm::Analytical,
     };
     if handover {
-        if dataset.is_some() {
+        if !datasets.is_empty() {
             bail!("the handover plans with the analytical algorithm only");
         }
         let result = flexgrasp_core::task::plan_handover_task(
@@ -362,12 +392,17 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
         })
         .collect();
     if requests.len() == 1 {
-        let result = plan_task(&resolved, &requests[0], algorithm, &options, &budget);
+        let result = plan_task(&resolved, &requests[0], algorithm_of(0), &options, &budget);
         let report = PlanReport::from_result(result, &resolved, &args.algorithm, args.seed);
         return finish(args.json, &report, out, |r, o| print_plan(r, o));
     }
-    let result =
-        flexgrasp_core::task::plan_sequence(&resolved, &requests, algorithm, &options, &budget);
+    let result = flexgrasp_core::task::plan_sequence_each(
+        &resolved,
+        &requests,
+        &algorithm_of,
+        &options,
+        &budget,
+    );
     let total = began.elapsed().as_secs_f64() * 1e3;
     let report = match result {
         Ok(plans) => SequenceJson {

@@ -228,6 +228,42 @@ fn dataset_round_trip_through_plan() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A sequence of different objects with the dataset planner makes each object its own dataset.
+#[test]
+fn a_sequence_makes_each_object_its_dataset() {
+    let text = std::fs::read_to_string(asset("scenes/simple.json")).expect("scene");
+    let mut scene: Value = serde_json::from_str(&text).expect("json");
+    let mut cylinder = scene["objects"][0].clone();
+    cylinder["name"] = "cyl".into();
+    cylinder["shape"] = serde_json::json!({ "builtin": "cylinder" });
+    cylinder["pose"]["position"] = serde_json::json!([0.5, -0.3, 0.2]);
+    scene["objects"]
+        .as_array_mut()
+        .expect("objects")
+        .push(cylinder);
+    let file = std::env::temp_dir().join(format!("flexgrasp-two-{}.json", std::process::id()));
+    std::fs::write(&file, scene.to_string()).expect("write");
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &file.display().to_string(),
+        "--object",
+        "cube,cyl",
+        "--goal",
+        "a,c",
+        "--algorithm",
+        "dataset",
+        "--json",
+    ]);
+    std::fs::remove_file(&file).ok();
+    let report = json(&out);
+    assert_eq!(report["success"], true, "{report}");
+    let tasks = report["tasks"].as_array().expect("tasks");
+    assert_eq!(tasks.len(), 2);
+    // The cube's dataset and the cylinder's are not the same size.
+    assert_ne!(tasks[0]["candidates"], tasks[1]["candidates"], "{report}");
+}
+
 #[test]
 fn dataset_refuses_runs_of_hours_and_thread_storms() {
     let dir = std::env::temp_dir().join(format!("flexgrasp-limits-{}", std::process::id()));
