@@ -125,12 +125,47 @@ pub(crate) fn load_scene(path: &Path) -> anyhow::Result<ResolvedScene> {
         })
         .with_context(|| name.clone())?;
     resolved
-        .load_urdf_robots(|file| {
-            let path = folder.join(file);
-            std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))
-        })
+        .load_urdf_robots(
+            |file| {
+                let path = folder.join(file);
+                std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))
+            },
+            |urdf, mesh| {
+                let urdf_folder = folder.join(urdf);
+                let urdf_folder = urdf_folder.parent().unwrap_or(folder);
+                urdf_mesh_candidates(urdf_folder, mesh)
+                    .into_iter()
+                    .find_map(|path| load_file(&path, None, &LoadOptions::default()).ok())
+                    .map(|(loaded, _)| {
+                        loaded
+                            .mesh
+                            .positions()
+                            .iter()
+                            .map(|p| p.as_dvec3())
+                            .collect()
+                    })
+            },
+        )
         .with_context(|| name.clone())?;
     Ok(resolved)
+}
+
+/// Where a URDF's mesh `filename` may be, next to the URDF in `urdf_folder`: `file://` paths as
+/// they are; `package://name/rest` as `rest` in the URDF's folder or its parent (the usual
+/// `urdf/` and `meshes/` siblings of a ROS package); anything else relative to the URDF.
+fn urdf_mesh_candidates(urdf_folder: &Path, filename: &str) -> Vec<PathBuf> {
+    if let Some(path) = filename.strip_prefix("file://") {
+        return vec![PathBuf::from(path)];
+    }
+    if let Some(rest) = filename.strip_prefix("package://") {
+        let rest = rest.split_once('/').map_or(rest, |(_, rest)| rest);
+        let mut candidates = vec![urdf_folder.join(rest)];
+        if let Some(parent) = urdf_folder.parent() {
+            candidates.push(parent.join(rest));
+        }
+        return candidates;
+    }
+    vec![urdf_folder.join(filename)]
 }
 
 /// The collision world of `resolved` with robot `robot` (name or index) active.

@@ -269,3 +269,72 @@ fn urdf_robots_in_scenes_are_read_next_to_the_scene() {
         stderr(&out)
     );
 }
+
+/// A URDF's collision meshes (`package://…` paths) are read next to it and collide; one that
+/// cannot be read is named instead of leaving its link without shapes.
+#[test]
+fn urdf_collision_meshes_are_read_and_collide() {
+    let dir = std::env::temp_dir().join(format!("flexgrasp-urdf-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("meshes")).expect("dir");
+    std::fs::copy(asset("objects/cube.obj"), dir.join("meshes/cube.obj")).expect("copy");
+    let urdf = |mesh: &str| {
+        format!(
+            r#"<robot name="tiny">
+  <link name="base"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+  <link name="arm"><collision><origin xyz="0.3 0 0"/>
+    <geometry><mesh filename="package://tiny/meshes/{mesh}"/></geometry></collision></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="arm"/>
+    <origin xyz="0 0 0.5"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1"/></joint>
+</robot>"#
+        )
+    };
+    std::fs::write(dir.join("arm.urdf"), urdf("cube.obj")).expect("urdf");
+    std::fs::write(dir.join("broken.urdf"), urdf("nope.obj")).expect("urdf");
+    // A ball where the arm's cube ends up after turning 1.5 rad.
+    let scene = |file: &str| {
+        format!(
+            r#"{{"name": "tiny", "padding": 0.01,
+  "robots": [{{"name": "tiny", "model": {{"urdf": "{file}"}}}}],
+  "obstacles": [{{"name": "ball", "shape": {{"sphere": {{"radius": 0.05}}}},
+    "pose": {{"position": [0.02, 0.3, 0.5], "quaternion_xyzw": [0, 0, 0, 1]}}}}],
+  "objects": []}}"#
+        )
+    };
+    std::fs::write(dir.join("scene.json"), scene("arm.urdf")).expect("scene");
+    std::fs::write(dir.join("broken.json"), scene("broken.urdf")).expect("scene");
+    let queries = dir.join("q.json");
+    std::fs::write(&queries, r#"{"queries": [{"start": [0], "goal": [1.5]}]}"#).expect("q");
+    let run = |scene: &str| {
+        flexgrasp(&[
+            "plan-joints",
+            "--scene",
+            &dir.join(scene).display().to_string(),
+            "--queries",
+            &queries.display().to_string(),
+            "--json",
+        ])
+    };
+    let out = run("scene.json");
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(
+        report["results"][0]["error_kind"], "goal_in_collision",
+        "{report}"
+    );
+    assert!(
+        report["results"][0]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("arm vs ball")),
+        "{report}"
+    );
+    let out = run("broken.json");
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains(
+            "could not be read or have no volume (first: 'package://tiny/meshes/nope.obj')"
+        ),
+        "{}",
+        stderr(&out)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -677,10 +677,15 @@ pub struct ResolvedScene {
 
 impl ResolvedScene {
     /// Reads and parses the URDF of every `{"urdf": file}` robot, with `read(file)` (the
-    /// caller's file system: the core has none), into [`ResolvedScene::robot_models`].
+    /// caller's file system: the core has none), into [`ResolvedScene::robot_models`]. Collision
+    /// meshes the URDF refers to are replaced by the convex hulls of their vertices,
+    /// `mesh_points(urdf_file, mesh_filename)` (in the mesh file's units, before the URDF's
+    /// scale); one that cannot be read fails, since a link without its shapes would collide
+    /// with nothing.
     pub fn load_urdf_robots<E: fmt::Display>(
         &mut self,
         mut read: impl FnMut(&str) -> Result<String, E>,
+        mut mesh_points: impl FnMut(&str, &str) -> Option<Vec<glam::DVec3>>,
     ) -> Result<(), SceneError> {
         self.robot_models.resize(self.scene.robots.len(), None);
         for (robot, slot) in self.scene.robots.iter().zip(&mut self.robot_models) {
@@ -693,7 +698,24 @@ impl ResolvedScene {
                 message,
             };
             let text = read(file).map_err(|e| error(e.to_string()))?;
-            *slot = Some(RobotModel::from_urdf(&text).map_err(|e| error(e.to_string()))?);
+            let (model, mut geometry) =
+                RobotModel::from_urdf(&text).map_err(|e| error(e.to_string()))?;
+            let mut missing = Vec::new();
+            let unresolved = geometry.resolve_meshes(|reference| {
+                let points = mesh_points(file, &reference.filename);
+                if points.is_none() {
+                    missing.push(reference.filename.clone());
+                }
+                points
+            });
+            if unresolved > 0 {
+                return Err(error(format!(
+                    "{unresolved} collision mesh(es) could not be read or have no volume (first: \
+                     '{}')",
+                    missing.first().map_or("?", String::as_str)
+                )));
+            }
+            *slot = Some((model, geometry));
         }
         Ok(())
     }
