@@ -509,18 +509,7 @@ pub fn plan_task(
         if pick > 1.0 {
             return (pick, f64::INFINITY);
         }
-        let wrist_in_object = attempt.object_from_tcp.transform_point3(reach.wrist_in_tcp);
-        let mut place = f64::INFINITY;
-        for turned in &placements {
-            let wrist = turned.transform_point3(wrist_in_object);
-            let ratio = reach
-                .ratio_of_wrist(wrist)
-                .max(reach.ratio_of_wrist(wrist + lift));
-            place = place.min(ratio);
-            if place <= 1.0 {
-                break;
-            }
-        }
+        let place = reach.placement_ratio(&placements, &attempt.object_from_tcp, lift, 1.0);
         (pick, place)
     };
     let before_reach = attempts.len();
@@ -822,6 +811,31 @@ impl Reach {
     fn ratio_of_wrist(&self, wrist_in_world: DVec3) -> f64 {
         wrist_in_world.distance(self.shoulder) / self.length_m
     }
+
+    /// The ratio for setting an object held at `object_from_tcp` down at the best of
+    /// `placements` (as `carry` tries them): the worse of the placement and `lift` above it.
+    /// Stops at the first placement within `enough`.
+    fn placement_ratio(
+        &self,
+        placements: &[DAffine3],
+        object_from_tcp: &DAffine3,
+        lift: DVec3,
+        enough: f64,
+    ) -> f64 {
+        let wrist_in_object = object_from_tcp.transform_point3(self.wrist_in_tcp);
+        let mut best = f64::INFINITY;
+        for turned in placements {
+            let wrist = turned.transform_point3(wrist_in_object);
+            let ratio = self
+                .ratio_of_wrist(wrist)
+                .max(self.ratio_of_wrist(wrist + lift));
+            best = best.min(ratio);
+            if best <= enough {
+                break;
+            }
+        }
+        best
+    }
 }
 
 fn count_failure(
@@ -1083,9 +1097,14 @@ pub fn plan_handover_task(
         giver_reach.ratio(&(world_from_object * a.object_from_tcp)) <= 0.95
             && giver_reach.ratio(&(world_from_object_handover * a.object_from_tcp)) <= 0.95
     });
+    // The taker sets the object down as `carry` does: in any turn about the vertical, from
+    // the lift height above.
+    let placements: Vec<DAffine3> =
+        placement_turns(&world_from_object_place, options.pick_place.place_yaw_steps).collect();
+    let lift = DVec3::new(0.0, 0.0, options.pick_place.lift_m.max(0.0));
     taker_poses.retain(|(a, _)| {
         taker_reach.ratio(&(world_from_object_handover * a.object_from_tcp)) <= 0.95
-            && taker_reach.ratio(&(world_from_object_place * a.object_from_tcp)) <= 0.95
+            && taker_reach.placement_ratio(&placements, &a.object_from_tcp, lift, 0.95) <= 0.95
     });
     let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
     for (i, (g, gq)) in giver_poses.iter().enumerate() {
