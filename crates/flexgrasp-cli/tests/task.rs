@@ -186,41 +186,30 @@ fn dataset_round_trip_through_plan() {
     );
     let text = std::fs::read_to_string(&csv).expect("csv");
     assert!(text.starts_with("p1_x,p1_y,p1_z,p2_x"));
-    let out = flexgrasp(&[
-        "plan",
-        "--scene",
-        &asset("scenes/simple.json"),
-        "--object",
-        "cube",
-        "--goal",
-        "a",
-        "--algorithm",
-        "dataset",
-        "--dataset",
-        &csv,
-        "--json",
-    ]);
-    let plan = json(&out);
+    let scene = asset("scenes/simple.json");
+    let plan_with = |gripper: &str| {
+        json(&flexgrasp(&[
+            "plan",
+            "--scene",
+            &scene,
+            "--object",
+            "cube",
+            "--goal",
+            "a",
+            "--gripper",
+            gripper,
+            "--algorithm",
+            "dataset",
+            "--dataset",
+            &csv,
+            "--json",
+        ]))
+    };
+    let plan = plan_with("two-finger");
     assert_eq!(plan["success"], true, "{plan}");
     assert_eq!(plan["algorithm"], "dataset");
     // The two-finger grasps do not fit the Robotiq: refused, not planned with.
-    let out = flexgrasp(&[
-        "plan",
-        "--scene",
-        &asset("scenes/simple.json"),
-        "--object",
-        "cube",
-        "--goal",
-        "a",
-        "--gripper",
-        "robotiq",
-        "--algorithm",
-        "dataset",
-        "--dataset",
-        &csv,
-        "--json",
-    ]);
-    let plan = json(&out);
+    let plan = plan_with("robotiq");
     assert_eq!(plan["success"], false, "{plan}");
     assert_eq!(plan["error_kind"], "bad_dataset", "{plan}");
     let error = plan["error"].as_str().unwrap_or_default();
