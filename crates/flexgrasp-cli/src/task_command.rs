@@ -334,13 +334,13 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
     let mut datasets: Vec<Dataset> = Vec::new();
     let mut dataset_of: Vec<usize> = Vec::new();
     if args.algorithm == "dataset" {
+        let mesh_of = |name: &str| {
+            resolved
+                .scene
+                .object_index(name)
+                .and_then(|i| resolved.object_meshes.get(i))
+        };
         for (k, object) in objects.iter().enumerate() {
-            let mesh_of = |name: &str| {
-                resolved
-                    .scene
-                    .object_index(name)
-                    .and_then(|i| resolved.object_meshes.get(i))
-            };
             let shared = if args.dataset.is_some() && k > 0 {
                 Some(0)
             } else {

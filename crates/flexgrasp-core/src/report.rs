@@ -151,14 +151,20 @@ pub struct PlanReport {
 
 /// Stages with their playback durations at full speed.
 pub fn stage_reports(stages: &[Stage], resolved: &ResolvedScene) -> Vec<StageReport> {
-    let robots = &resolved.scene.robots;
+    // Each robot built once, not once per stage (a URDF robot builds a collision world).
+    let robots: Vec<(&str, Option<CollisionRobot>)> = (0..resolved.scene.robots.len())
+        .map(|i| {
+            let name = resolved.scene.robots[i].name.as_str();
+            (name, CollisionRobot::from_resolved(resolved, i).ok())
+        })
+        .collect();
     stages
         .iter()
         .map(|s| {
             let duration_secs = robots
                 .iter()
-                .position(|r| r.name == s.robot)
-                .and_then(|i| CollisionRobot::from_resolved(resolved, i).ok())
+                .find(|(name, _)| *name == s.robot)
+                .and_then(|(_, robot)| robot.as_ref())
                 .and_then(|r| Trajectory::for_robot(&s.path, &r.model, 1.0).ok())
                 .map_or(0.0, |t| t.duration_secs());
             StageReport {

@@ -358,7 +358,7 @@ pub fn plan_task(
     };
 
     // Candidates, best first, as TCP poses to try.
-    let mut attempts: Vec<(DAffine3, Option<Attempt>)> = Vec::new();
+    let mut attempts: Vec<(DAffine3, Attempt)> = Vec::new();
     let candidates;
     let mut closing = 0usize;
     match algorithm {
@@ -400,7 +400,7 @@ pub fn plan_task(
                             * DAffine3::from_translation(-depth * approach_axis);
                         attempts.push((
                             world_from_object * object_from_tcp,
-                            Some(Attempt {
+                            Attempt {
                                 object_from_tcp,
                                 mode: *mode,
                                 travels: Vec::new(),
@@ -410,7 +410,7 @@ pub fn plan_task(
                                 width_m: candidate.width_m,
                                 quality: candidate.quality,
                                 force_closure: candidate.force_closure,
-                            }),
+                            },
                         ));
                     }
                 }
@@ -465,7 +465,7 @@ pub fn plan_task(
             candidates = grasps.len();
             attempts = grasps
                 .into_iter()
-                .map(|(_, a)| (world_from_object * a.object_from_tcp, Some(a)))
+                .map(|(_, a)| (world_from_object * a.object_from_tcp, a))
                 .collect();
         }
     }
@@ -494,27 +494,24 @@ pub fn plan_task(
     // The same for the placement: the held object must be set down (and carried to above its
     // place) with this grasp, in one of the turns about the vertical the planner may try.
     let reach = Reach::of(&world, &gripper);
-    let placements: Vec<DAffine3> =
-        placement_turns(&world_from_object_place, options.pick_place.place_yaw_steps).collect();
-    let lift = DVec3::new(0.0, 0.0, options.pick_place.lift_m.max(0.0));
+    let placements = Placements::of(&world_from_object_place, &options.pick_place);
     // (at the grasp, at the best placement); the placement only while the grasp is in reach,
     // and only until a turn is within it. The order goes by the grasp's reach alone: putting
     // grasps near the limit at the placement last as well lost 4 of 48 scene × goal × gripper
     // cases of a sweep (they place fine; the grasps left first failed at the grasp's IK).
-    let ratios = |world_from_tcp: &DAffine3, attempt: &Option<Attempt>| -> (f64, f64) {
+    let ratios = |world_from_tcp: &DAffine3, attempt: &Attempt| -> (f64, f64) {
         let pick = reach.ratio(world_from_tcp);
-        let Some(attempt) = attempt else {
-            return (pick, 0.0);
-        };
         if pick > 1.0 {
             return (pick, f64::INFINITY);
         }
-        let place = reach.placement_ratio(&placements, &attempt.object_from_tcp, lift, 1.0);
-        (pick, place)
+        (
+            pick,
+            reach.placement_ratio(&placements, &attempt.object_from_tcp, 1.0),
+        )
     };
     let before_reach = attempts.len();
     let mut beyond_reach_at_placement = 0usize;
-    let mut attempts: Vec<(f64, DAffine3, Option<Attempt>)> = attempts
+    let mut attempts: Vec<(f64, DAffine3, Attempt)> = attempts
         .into_iter()
         .filter_map(|(world_from_tcp, attempt)| {
             let (pick, place) = ratios(&world_from_tcp, &attempt);
@@ -537,8 +534,7 @@ pub fn plan_task(
     let mut per_stage: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut last = String::from("no grasp reached the stage planner");
     let mut failed_secs = 0.0;
-    for (_, world_from_tcp, attempt) in attempts {
-        let Some(mut attempt) = attempt else { continue };
+    for (_, world_from_tcp, mut attempt) in attempts {
         if tried >= options.max_tries {
             break;
         }
@@ -768,6 +764,22 @@ fn meets_mesh(
     })
 }
 
+/// Where `carry` may set an object down: the goal turned about the vertical in its steps, from
+/// the lift height above.
+struct Placements {
+    turns: Vec<DAffine3>,
+    lift: DVec3,
+}
+
+impl Placements {
+    fn of(world_from_object_place: &DAffine3, options: &PickPlaceOptions) -> Self {
+        Self {
+            turns: placement_turns(world_from_object_place, options.place_yaw_steps).collect(),
+            lift: DVec3::new(0.0, 0.0, options.lift_m.max(0.0)),
+        }
+    }
+}
+
 /// The arm's reach, for ordering grasps: shoulder and wrist points at the zero configuration.
 struct Reach {
     shoulder: DVec3,
@@ -813,22 +825,21 @@ impl Reach {
     }
 
     /// The ratio for setting an object held at `object_from_tcp` down at the best of
-    /// `placements` (as `carry` tries them): the worse of the placement and `lift` above it.
-    /// Stops at the first placement within `enough`.
+    /// `placements`: the worse of the placement and the lift height above it. Stops at the
+    /// first placement within `enough`.
     fn placement_ratio(
         &self,
-        placements: &[DAffine3],
+        placements: &Placements,
         object_from_tcp: &DAffine3,
-        lift: DVec3,
         enough: f64,
     ) -> f64 {
         let wrist_in_object = object_from_tcp.transform_point3(self.wrist_in_tcp);
         let mut best = f64::INFINITY;
-        for turned in placements {
+        for turned in &placements.turns {
             let wrist = turned.transform_point3(wrist_in_object);
             let ratio = self
                 .ratio_of_wrist(wrist)
-                .max(self.ratio_of_wrist(wrist + lift));
+                .max(self.ratio_of_wrist(wrist + placements.lift));
             best = best.min(ratio);
             if best <= enough {
                 break;
@@ -1099,12 +1110,10 @@ pub fn plan_handover_task(
     });
     // The taker sets the object down as `carry` does: in any turn about the vertical, from
     // the lift height above.
-    let placements: Vec<DAffine3> =
-        placement_turns(&world_from_object_place, options.pick_place.place_yaw_steps).collect();
-    let lift = DVec3::new(0.0, 0.0, options.pick_place.lift_m.max(0.0));
+    let placements = Placements::of(&world_from_object_place, &options.pick_place);
     taker_poses.retain(|(a, _)| {
         taker_reach.ratio(&(world_from_object_handover * a.object_from_tcp)) <= 0.95
-            && taker_reach.placement_ratio(&placements, &a.object_from_tcp, lift, 0.95) <= 0.95
+            && taker_reach.placement_ratio(&placements, &a.object_from_tcp, 0.95) <= 0.95
     });
     let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
     for (i, (g, gq)) in giver_poses.iter().enumerate() {
