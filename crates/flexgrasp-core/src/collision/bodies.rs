@@ -85,11 +85,19 @@ pub(super) fn mover(
         moves,
     }
 }
-/// The parry shape of a closed convex mesh (its hull), or its triangle mesh.
-pub(super) fn mesh_shape(
-    name: &str,
-    mesh: &TriangleMesh,
-) -> Result<(SharedShape, bool), CollisionError> {
+/// A mesh's parry shapes, see [`mesh_shape`].
+pub(super) struct MeshShapes {
+    /// The hull of a closed convex mesh, else the triangle mesh.
+    pub exact: SharedShape,
+    /// The convex hull, when parry could build one.
+    pub hull: Option<SharedShape>,
+    /// Whether `exact` is the hull.
+    pub convex: bool,
+}
+
+/// The parry shape of a closed convex mesh (its hull), or its triangle mesh; the hull is
+/// computed once for both uses.
+pub(super) fn mesh_shape(name: &str, mesh: &TriangleMesh) -> Result<MeshShapes, CollisionError> {
     let hull = SharedShape::convex_hull(mesh.positions());
     if let Some(hull) = &hull {
         let hull_volume = f64::from(hull.mass_properties(1.0).mass());
@@ -97,7 +105,11 @@ pub(super) fn mesh_shape(
         if hull_volume > 0.0
             && (hull_volume - volume).abs() <= CONVEX_VOLUME_TOLERANCE * hull_volume
         {
-            return Ok((hull.clone(), true));
+            return Ok(MeshShapes {
+                exact: hull.clone(),
+                hull: Some(hull.clone()),
+                convex: true,
+            });
         }
     }
     let trimesh =
@@ -107,7 +119,11 @@ pub(super) fn mesh_shape(
                 detail: error.to_string(),
             }
         })?;
-    Ok((SharedShape::new(trimesh), false))
+    Ok(MeshShapes {
+        exact: SharedShape::new(trimesh),
+        hull,
+        convex: false,
+    })
 }
 
 pub(super) fn bound_of(pose: &ParryPose, shape: &SharedShape) -> Bound {
@@ -137,7 +153,7 @@ pub(super) fn obstacle_body(
                 body: body.name.clone(),
                 detail: "unusable primitive".into(),
             })?,
-        (_, Some(mesh)) => (ParryPose::IDENTITY, mesh_shape(&body.name, mesh)?.0),
+        (_, Some(mesh)) => (ParryPose::IDENTITY, mesh_shape(&body.name, mesh)?.exact),
         (_, None) => {
             return Err(CollisionError::Shape {
                 body: body.name.clone(),
@@ -221,12 +237,12 @@ pub(super) fn object_body(
         body: body.name.clone(),
         detail,
     };
-    let (exact, convex) = mesh_shape(&body.name, mesh)?;
-    let hull = if convex {
-        exact.clone()
-    } else {
-        SharedShape::convex_hull(mesh.positions()).unwrap_or_else(|| exact.clone())
-    };
+    let MeshShapes {
+        exact,
+        hull,
+        convex,
+    } = mesh_shape(&body.name, mesh)?;
+    let hull = hull.unwrap_or_else(|| exact.clone());
     let forbidden_faces: Vec<usize> = (0..mesh.face_count())
         .filter(|&f| mesh.forbidden()[f])
         .collect();
