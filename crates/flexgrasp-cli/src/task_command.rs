@@ -262,8 +262,9 @@ fn print_plan(report: &PlanReport, out: &mut dyn Write) -> anyhow::Result<()> {
     let t = &report.timings_ms;
     writeln!(
         out,
-        "planned in {:.1} ms (candidates {:.1}, IK {:.1}, transit {:.1}, transfer {:.1}, retract {:.1}); {} of {} candidates tried",
+        "planned in {:.1} ms (setup {:.1}, candidates {:.1}, IK {:.1}, transit {:.1}, transfer {:.1}, retract {:.1}); {} of {} candidates tried",
         t.total,
+        t.setup,
         t.candidates,
         t.ik,
         t.transit,
@@ -582,6 +583,9 @@ struct ExperimentRow {
     heap_length: usize,
     /// The task after the heap: IK and paths (s), successful runs only.
     grasp_search_secs: Option<Spread>,
+    /// Setting up the collision world before the heap (s), successful runs only; the thesis
+    /// loaded its world before timing.
+    setup_secs: Option<Spread>,
     runs: usize,
     successes: usize,
     /// The first failure, if any run failed.
@@ -669,6 +673,7 @@ pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyh
             heap_secs: spread(&times),
             heap_length: dataset.grasps.len(),
             grasp_search_secs: None,
+            setup_secs: None,
             runs,
             successes: runs,
             failure: None,
@@ -691,6 +696,7 @@ pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyh
             {
                 let mut heap = Vec::new();
                 let mut search = Vec::new();
+                let mut setup = Vec::new();
                 let mut heap_length = 0;
                 let mut failure = None;
                 for run in 0..runs {
@@ -708,7 +714,9 @@ pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyh
                     match result {
                         Ok(plan) => {
                             heap.push(plan.timings.candidates_secs);
-                            search.push(plan.timings.total_secs - plan.timings.candidates_secs);
+                            let t = &plan.timings;
+                            search.push(t.total_secs - t.candidates_secs - t.setup_secs);
+                            setup.push(t.setup_secs);
                             heap_length = plan.candidates;
                         }
                         Err(e) => {
@@ -730,6 +738,7 @@ pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyh
                     },
                     heap_length,
                     grasp_search_secs: spread(&search),
+                    setup_secs: spread(&setup),
                     runs,
                     successes: search.len(),
                     failure,
@@ -791,13 +800,13 @@ fn write_markdown(rows: &[ExperimentRow], out: &mut dyn Write) -> anyhow::Result
         } else {
             writeln!(
                 out,
-                "| object | gripper | faces | heap min [s] | heap average [s] | heap max [s] | heap length | search min [s] | search average [s] | search max [s] | solved |"
+                "| object | gripper | faces | heap min [s] | heap average [s] | heap max [s] | heap length | search min [s] | search average [s] | search max [s] | solved | setup average [s] |"
             )?;
-            writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|")?;
+            writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|")?;
             for r in &mine {
                 writeln!(
                     out,
-                    "| {} | {} | {} | {} | {} | {} | {}/{} |",
+                    "| {} | {} | {} | {} | {} | {} | {}/{} | {} |",
                     r.object,
                     r.gripper,
                     r.faces,
@@ -805,7 +814,9 @@ fn write_markdown(rows: &[ExperimentRow], out: &mut dyn Write) -> anyhow::Result
                     r.heap_length,
                     cell(r.grasp_search_secs),
                     r.successes,
-                    r.runs
+                    r.runs,
+                    r.setup_secs
+                        .map_or_else(|| "—".to_owned(), |s| format!("{:.4}", s.average))
                 )?;
             }
             for r in mine.iter().filter(|r| r.failure.is_some()) {

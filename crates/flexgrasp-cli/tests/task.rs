@@ -56,6 +56,7 @@ fn plans_the_simple_scene() {
             .is_some_and(|w| (w - 0.05).abs() < 0.002)
     );
     for key in [
+        "setup",
         "candidates",
         "ik",
         "transit",
@@ -68,6 +69,20 @@ fn plans_the_simple_scene() {
             "{key}"
         );
     }
+    // The stages are parts of the whole.
+    let t = |key: &str| plan["timings_ms"][key].as_f64().unwrap_or(f64::NAN);
+    let parts: f64 = [
+        "setup",
+        "candidates",
+        "ik",
+        "transit",
+        "transfer",
+        "retract",
+    ]
+    .iter()
+    .map(|key| t(key))
+    .sum();
+    assert!(parts <= t("total") + 1e-9, "{}", plan["timings_ms"]);
     // The cube ends at goal b (0.75, 0.3, 0.2).
     let placed = &plan["placed"]["position"];
     let error = [0.75, 0.3, 0.2]

@@ -359,6 +359,18 @@ impl GraspObject {
             normals: mesh.normals().to_vec(),
         })
     }
+
+    /// Prepares `mesh` with `trimesh`, its triangles as parry3d already holds them (the
+    /// collision world's exact mesh of the object), so that the hierarchy is not built twice.
+    /// `None` when the two do not have the same faces.
+    pub fn with_trimesh(mesh: &TriangleMesh, trimesh: &TriMesh) -> Option<Self> {
+        (trimesh.indices() == mesh.triangles() && trimesh.vertices() == mesh.positions()).then(
+            || Self {
+                mesh: trimesh.clone(),
+                normals: mesh.normals().to_vec(),
+            },
+        )
+    }
 }
 
 /// What a gripper shape belongs to.
@@ -1249,6 +1261,35 @@ mod tests {
             let expected = Vec3::new(0.025 * side, 0.0, 0.0);
             assert!(contact.point.distance(expected) < 1e-6, "{contact:?}");
         }
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn a_shared_trimesh_closes_like_a_fresh_one_and_must_match() {
+        let gripper = builtin("two_finger_adaptive");
+        let bottle = crate::shapes::BuiltinObject::Bottle.mesh();
+        let fresh = GraspObject::new(&bottle).expect("object");
+        let trimesh = TriMesh::new(bottle.positions().to_vec(), bottle.triangles().to_vec())
+            .expect("trimesh");
+        let shared = GraspObject::with_trimesh(&bottle, &trimesh).expect("same faces");
+        // A top-down grasp across the bottle's body, and one off to the side.
+        let (low, high) = bottle.bounds();
+        let middle = 0.5 * (low + high).as_dvec3();
+        let mut closed = 0;
+        for offset in [0.0, 0.01] {
+            let object_from_tcp = DAffine3::from_rotation_translation(
+                glam::DQuat::from_rotation_x(PI),
+                middle + DVec3::new(offset, 0.0, 0.02),
+            );
+            let a = gripper.close(0, &fresh, &object_from_tcp);
+            let b = gripper.close(0, &shared, &object_from_tcp);
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "offset {offset}");
+            closed += usize::from(a.is_ok());
+        }
+        assert!(closed > 0, "no test pose closed on the bottle");
+        // Another mesh's triangles are refused.
+        let cube = crate::shapes::BuiltinObject::Cube.mesh();
+        assert!(GraspObject::with_trimesh(&cube, &trimesh).is_none());
     }
 
     /// Checks `object`'s closures at a grid of poses against parry3d's box–mesh and box–triangle

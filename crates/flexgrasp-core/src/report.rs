@@ -105,6 +105,8 @@ pub struct StageReport {
 /// Planning times per part of the task (ms).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct TimingsReport {
+    /// Setting up the collision world (the scene's and the arms' shapes).
+    pub setup: f64,
     /// Candidate search.
     pub candidates: f64,
     /// Inverse kinematics.
@@ -229,6 +231,7 @@ impl PlanReport {
             grasp: Some((&plan.grasp).into()),
             stages: stage_reports(&plan.stages, resolved),
             timings_ms: TimingsReport {
+                setup: t.setup_secs * 1e3,
                 candidates: t.candidates_secs * 1e3,
                 ik: t.ik_secs * 1e3,
                 transit: t.transit_secs * 1e3,

@@ -133,7 +133,11 @@ pub struct ChosenGrasp {
 /// Time spent per part of the task (s, by the budget's clock).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TaskTimings {
-    /// Candidate search (analytical) or dataset ordering.
+    /// Setting up: the arms' and the scene's collision shapes (the object's convex hull and
+    /// triangle hierarchy among them).
+    pub setup_secs: f64,
+    /// Candidate search (analytical: the object's grasp hierarchy, the candidates, their TCP
+    /// poses as they are tried) or dataset ordering.
     pub candidates_secs: f64,
     /// Inverse kinematics: failed grasps' attempts and the chosen one's grasp, pre-grasp and
     /// placement configurations.
@@ -277,6 +281,7 @@ impl TaskError {
 }
 
 /// A grasp to try: its TCP pose in the object frame and, once closed, the closure's data.
+#[derive(Clone)]
 struct Attempt {
     object_from_tcp: DAffine3,
     mode: usize,
@@ -345,10 +350,15 @@ pub fn plan_task(
     let robot_name = robots[active].name.clone();
     let home = robots[active].model.home().to_vec();
     let world = CollisionWorld::new(resolved, robots, active, options.collision)?;
+    let setup_secs = budget.elapsed_secs() - started;
     let world_from_object = affine_from_pose(&scene.objects[object].pose);
     let mesh = &resolved.object_meshes[object];
     let grasp_mesh = GraspMesh::new(mesh).map_err(TaskError::NoCandidates)?;
-    let grasp_object = GraspObject::new(mesh)
+    let shared = world
+        .object_trimesh(object)
+        .and_then(|trimesh| GraspObject::with_trimesh(mesh, trimesh));
+    let grasp_object = shared
+        .map_or_else(|| GraspObject::new(mesh), Ok)
         .map_err(|e| TaskError::NoCandidates(GraspError::BadMesh(e.to_string())))?;
     let approach_axis = gripper.approach_axis();
     let forbidden = forbidden_mesh(mesh);
@@ -357,13 +367,14 @@ pub fn plan_task(
         None => (0..gripper.mode_count()).collect(),
     };
 
-    // Candidates, best first, as TCP poses to try.
-    let mut attempts: Vec<(DAffine3, Attempt)> = Vec::new();
+    // Candidates, best first: the analytical candidates (each made into TCP poses when first
+    // needed), or the dataset's grasps.
+    let mut found: Vec<(usize, crate::grasp::GraspCandidate)> = Vec::new();
+    let mut stored: Vec<Option<Attempt>> = Vec::new();
     let candidates;
     let mut closing = 0usize;
     match algorithm {
         Algorithm::Analytical => {
-            let mut found = Vec::new();
             let mut first_error = None;
             for &mode in &modes {
                 let fingers = gripper
@@ -391,30 +402,6 @@ pub fn plan_task(
             }
             found.sort_by(|a, b| b.1.quality.total_cmp(&a.1.quality));
             candidates = found.len();
-            for (mode, candidate) in &found {
-                for pose in tcp_poses(candidate, &gripper, *mode, options.rotation_steps) {
-                    for &depth in &options.depth_offsets_m {
-                        // Pulled back along the approach: the pads still cover the contacts, the
-                        // finger tips stay clear of what lies beyond them.
-                        let object_from_tcp = pose.object_from_tcp
-                            * DAffine3::from_translation(-depth * approach_axis);
-                        attempts.push((
-                            world_from_object * object_from_tcp,
-                            Attempt {
-                                object_from_tcp,
-                                mode: *mode,
-                                travels: Vec::new(),
-                                contacts: candidate.contacts.clone(),
-                                normals: candidate.normals.clone(),
-                                faces: candidate.faces.clone(),
-                                width_m: candidate.width_m,
-                                quality: candidate.quality,
-                                force_closure: candidate.force_closure,
-                            },
-                        ));
-                    }
-                }
-            }
         }
         Algorithm::Dataset(dataset) => {
             dataset
@@ -463,17 +450,14 @@ pub fn plan_task(
                     .then(b.1.quality.total_cmp(&a.1.quality))
             });
             candidates = grasps.len();
-            attempts = grasps
-                .into_iter()
-                .map(|(_, a)| (world_from_object * a.object_from_tcp, a))
-                .collect();
+            stored = grasps.into_iter().map(|(_, a)| Some(a)).collect();
         }
     }
     // Approach classes first (from above within 20°, within 45°, then tilted down, then the
     // rest), the algorithm's order (quality, or clearance) within each: top-down grasps reach
     // the table from the most arm configurations and fit between walls (in a box the last link
     // must be vertical), and an unreachable grasp costs a full IK search.
-    let class_of = |world_from_tcp: &DAffine3| {
+    let class_of = |world_from_tcp: &DAffine3| -> u8 {
         let z = world_from_tcp
             .transform_vector3(approach_axis)
             .normalize_or_zero()
@@ -495,37 +479,66 @@ pub fn plan_task(
     // place) with this grasp, in one of the turns about the vertical the planner may try.
     let reach = Reach::of(&world, &gripper);
     let placements = Placements::of(&world_from_object_place, &options.pick_place);
-    // (at the grasp, at the best placement); the placement only while the grasp is in reach,
-    // and only until a turn is within it. The order goes by the grasp's reach alone: putting
-    // grasps near the limit at the placement last as well lost 4 of 48 scene × goal × gripper
-    // cases of a sweep (they place fine; the grasps left first failed at the grasp's IK).
-    let ratios = |world_from_tcp: &DAffine3, attempt: &Attempt| -> (f64, f64) {
-        let pick = reach.ratio(world_from_tcp);
-        if pick > 1.0 {
-            return (pick, f64::INFINITY);
-        }
-        (
-            pick,
-            reach.placement_ratio(&placements, &attempt.object_from_tcp, 1.0),
-        )
+    // A grasp near the reach limit is tried after the others of every class; one beyond it, or
+    // with which the object cannot be set down in any turn the planner may try, is dropped (the
+    // placement is checked when the grasp's turn comes). The order goes by the grasp's reach
+    // alone: putting grasps near the limit at the placement last as well lost 4 of 48 scene ×
+    // goal × gripper cases of a sweep (they place fine; the grasps left first failed at the
+    // grasp's IK).
+    let placeable = |object_from_tcp: &DAffine3| {
+        reach.placement_ratio(&placements, object_from_tcp, 1.0) <= 1.0
     };
-    let before_reach = attempts.len();
-    let mut beyond_reach_at_placement = 0usize;
-    let mut attempts: Vec<(f64, DAffine3, Attempt)> = attempts
-        .into_iter()
-        .filter_map(|(world_from_tcp, attempt)| {
-            let (pick, place) = ratios(&world_from_tcp, &attempt);
-            if pick <= 1.0 && place > 1.0 {
-                beyond_reach_at_placement += 1;
+    // One source's attempts (a candidate's TCP poses, or one stored grasp) within reach at the
+    // grasp, with their order keys.
+    let mut queue = AttemptQueue::new(found.len().max(stored.len()));
+    let mut make = |source: usize| -> Made {
+        let mut made = Made::default();
+        let add = |object_from_tcp: DAffine3, made: &mut Made| {
+            let world_from_tcp = world_from_object * object_from_tcp;
+            let pick = reach.ratio(&world_from_tcp);
+            if pick > 1.0 {
+                made.beyond_reach += 1;
+            } else {
+                let key = u8::from(pick > 0.9) * CLASSES + class_of(&world_from_tcp);
+                made.poses.push((key, object_from_tcp, true));
             }
-            (pick.max(place) <= 1.0).then_some((pick, world_from_tcp, attempt))
-        })
-        .collect();
-    let beyond_reach = before_reach - attempts.len();
-    attempts.sort_by_key(|(ratio, world_from_tcp, _)| {
-        (usize::from(*ratio > 0.9), class_of(world_from_tcp))
-    });
-    let candidates_secs = budget.elapsed_secs() - started;
+        };
+        if let Some((mode, candidate)) = found.get(source) {
+            for pose in tcp_poses(candidate, &gripper, *mode, options.rotation_steps) {
+                for &depth in &options.depth_offsets_m {
+                    // Pulled back along the approach: the pads still cover the contacts, the
+                    // finger tips stay clear of what lies beyond them.
+                    add(
+                        pose.object_from_tcp * DAffine3::from_translation(-depth * approach_axis),
+                        &mut made,
+                    );
+                }
+            }
+            made.template = Some(Attempt {
+                object_from_tcp: DAffine3::IDENTITY,
+                mode: *mode,
+                travels: Vec::new(),
+                contacts: candidate.contacts.clone(),
+                normals: candidate.normals.clone(),
+                faces: candidate.faces.clone(),
+                width_m: candidate.width_m,
+                quality: candidate.quality,
+                force_closure: candidate.force_closure,
+            });
+        } else if let Some(grasp) = stored.get_mut(source).and_then(Option::take) {
+            add(grasp.object_from_tcp, &mut made);
+            made.template = Some(grasp);
+        }
+        made
+    };
+    // Making attempts counts as candidate time, also when done lazily during the search.
+    let mut candidates_secs = budget.elapsed_secs() - started - setup_secs;
+    let mut next_attempt = |queue: &mut AttemptQueue, candidates_secs: &mut f64| {
+        let making_started = budget.elapsed_secs();
+        let next = queue.next(&mut make, &placeable);
+        *candidates_secs += budget.elapsed_secs() - making_started;
+        next
+    };
 
     // Try them in order.
     let mut tried = 0usize;
@@ -534,7 +547,8 @@ pub fn plan_task(
     let mut per_stage: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut last = String::from("no grasp reached the stage planner");
     let mut failed_secs = 0.0;
-    for (_, world_from_tcp, mut attempt) in attempts {
+    while let Some(mut attempt) = next_attempt(&mut queue, &mut candidates_secs) {
+        let world_from_tcp = world_from_object * attempt.object_from_tcp;
         if tried >= options.max_tries {
             break;
         }
@@ -612,6 +626,7 @@ pub fn plan_task(
                         .sum()
                 };
                 let timings = TaskTimings {
+                    setup_secs,
                     candidates_secs,
                     ik_secs: failed_secs + plan.ik_secs,
                     transit_secs: secs(&["transit", "approach", "close"]),
@@ -654,6 +669,8 @@ pub fn plan_task(
             }
         }
     }
+    // The counts of the error cover every attempt, also those never reached.
+    let (beyond_reach, beyond_reach_at_placement) = queue.finish(&mut make, &placeable);
     let stages: String = per_stage
         .iter()
         .map(|(stage, n)| format!(", {n} failed at {stage}"))
@@ -668,6 +685,106 @@ pub fn plan_task(
         stages,
         last,
     })
+}
+
+/// Approach classes of the planner's order (see [`plan_task`]).
+const CLASSES: u8 = 4;
+
+/// One source's attempts (a candidate's TCP poses, or a stored grasp): the poses within reach at
+/// the grasp, each with its order key (near the reach limit, then approach class) and whether it
+/// is still to be tried, what the attempts share, and how many poses were beyond reach.
+#[derive(Default)]
+struct Made {
+    poses: Vec<(u8, DAffine3, bool)>,
+    template: Option<Attempt>,
+    beyond_reach: usize,
+}
+
+/// The task planner's attempts in their order — by key, then by source (the algorithm's order),
+/// then as the source made them, as a stable sort of all of them by key would give — made
+/// lazily: a source's poses are made when a pass first reaches them, and a pose's placement is
+/// checked when its turn comes. The first grasps usually plan, so most candidates are never
+/// turned into poses.
+struct AttemptQueue {
+    /// Per source, its attempts once made.
+    made: Vec<Option<Made>>,
+    /// The key of the current pass, the source in it and the pose within that.
+    key: u8,
+    source: usize,
+    within: usize,
+    /// Poses dropped so far because the object could not be set down with them.
+    beyond_reach_at_placement: usize,
+}
+
+impl AttemptQueue {
+    fn new(sources: usize) -> Self {
+        Self {
+            made: (0..sources).map(|_| None).collect(),
+            key: 0,
+            source: 0,
+            within: 0,
+            beyond_reach_at_placement: 0,
+        }
+    }
+
+    /// The next attempt, making sources' poses with `make` as needed and dropping those that
+    /// are not `placeable`.
+    fn next(
+        &mut self,
+        make: &mut impl FnMut(usize) -> Made,
+        placeable: &impl Fn(&DAffine3) -> bool,
+    ) -> Option<Attempt> {
+        while self.key < 2 * CLASSES {
+            let Some(slot) = self.made.get_mut(self.source) else {
+                self.key += 1;
+                self.source = 0;
+                self.within = 0;
+                continue;
+            };
+            let made = slot.get_or_insert_with(|| make(self.source));
+            while let Some((key, object_from_tcp, pending)) = made.poses.get_mut(self.within) {
+                self.within += 1;
+                if *key != self.key || !*pending {
+                    continue;
+                }
+                *pending = false;
+                if !placeable(object_from_tcp) {
+                    self.beyond_reach_at_placement += 1;
+                    continue;
+                }
+                if let Some(template) = &made.template {
+                    return Some(Attempt {
+                        object_from_tcp: *object_from_tcp,
+                        ..template.clone()
+                    });
+                }
+            }
+            self.source += 1;
+            self.within = 0;
+        }
+        None
+    }
+
+    /// Makes every source's poses and returns how many were beyond reach (all of them, and
+    /// those only at the placement), tried or not.
+    fn finish(
+        &mut self,
+        make: &mut impl FnMut(usize) -> Made,
+        placeable: &impl Fn(&DAffine3) -> bool,
+    ) -> (usize, usize) {
+        let mut at_grasp = 0;
+        let mut at_placement = self.beyond_reach_at_placement;
+        for (source, slot) in self.made.iter_mut().enumerate() {
+            let made = slot.get_or_insert_with(|| make(source));
+            at_grasp += made.beyond_reach;
+            at_placement += made
+                .poses
+                .iter()
+                .filter(|(_, object_from_tcp, pending)| *pending && !placeable(object_from_tcp))
+                .count();
+        }
+        (at_grasp + at_placement, at_placement)
+    }
 }
 
 /// The object's forbidden faces as one parry3d mesh, if it has any.
@@ -1275,6 +1392,88 @@ mod tests {
         assert_eq!(plan.stages.len(), 9);
         assert!(plan.candidates_tried >= 1);
         assert!(plan.grasp.force_closure);
+    }
+
+    /// An attempt whose pose tells its source and place: x = source, y = index within it.
+    fn marked(source: usize, index: usize) -> DAffine3 {
+        DAffine3::from_translation(DVec3::new(source as f64, index as f64, 0.0))
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn attempt_queue_is_a_stable_sort_by_key_made_lazily() {
+        // Pseudo-random keys; every fifth pose cannot be placed, every seventh source has one
+        // pose beyond reach.
+        let sources = 23;
+        let key_of = |source: usize, index: usize| ((source * 7 + index * 5) % 11 % 8) as u8;
+        let poses = |source: usize| source % 4 + 1;
+        let placeable = |pose: &DAffine3| {
+            let (source, index) = (pose.translation.x as usize, pose.translation.y as usize);
+            (source + index) % 5 != 0
+        };
+        let template = Attempt {
+            object_from_tcp: DAffine3::IDENTITY,
+            mode: 0,
+            travels: Vec::new(),
+            contacts: Vec::new(),
+            normals: Vec::new(),
+            faces: Vec::new(),
+            width_m: 0.0,
+            quality: 0.0,
+            force_closure: true,
+        };
+        let made_count = std::cell::Cell::new(0);
+        let mut make = |source: usize| {
+            made_count.set(made_count.get() + 1);
+            Made {
+                poses: (0..poses(source))
+                    .map(|i| (key_of(source, i), marked(source, i), true))
+                    .collect(),
+                template: Some(template.clone()),
+                beyond_reach: usize::from(source.is_multiple_of(7)),
+            }
+        };
+        // What the planner did before: every attempt made, filtered, stably sorted by key.
+        let mut expected: Vec<(u8, DAffine3)> = (0..sources)
+            .flat_map(|s| (0..poses(s)).map(move |i| (key_of(s, i), marked(s, i))))
+            .filter(|(_, pose)| placeable(pose))
+            .collect();
+        expected.sort_by_key(|(key, _)| *key);
+        let beyond_at_placement = (0..sources)
+            .flat_map(|s| (0..poses(s)).map(move |i| marked(s, i)))
+            .filter(|pose| !placeable(pose))
+            .count();
+        let beyond = beyond_at_placement + (0..sources).filter(|s| s.is_multiple_of(7)).count();
+
+        let mut queue = AttemptQueue::new(sources);
+        let first = queue.next(&mut make, &placeable).expect("an attempt");
+        assert_eq!(first.object_from_tcp, expected[0].1);
+        assert!(
+            made_count.get() < sources,
+            "the first attempt made {} of {sources} sources",
+            made_count.get()
+        );
+        let mut order = vec![first.object_from_tcp];
+        while let Some(attempt) = queue.next(&mut make, &placeable) {
+            order.push(attempt.object_from_tcp);
+        }
+        let expected_order: Vec<DAffine3> = expected.iter().map(|(_, pose)| *pose).collect();
+        assert_eq!(order, expected_order);
+        assert_eq!(made_count.get(), sources, "each source made once");
+        assert_eq!(
+            queue.finish(&mut make, &placeable),
+            (beyond, beyond_at_placement)
+        );
+
+        // Stopped early, `finish` still counts every source's poses.
+        made_count.set(0);
+        let mut queue = AttemptQueue::new(sources);
+        queue.next(&mut make, &placeable).expect("an attempt");
+        assert_eq!(
+            queue.finish(&mut make, &placeable),
+            (beyond, beyond_at_placement)
+        );
+        assert_eq!(made_count.get(), sources);
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

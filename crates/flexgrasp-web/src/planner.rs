@@ -270,6 +270,7 @@ pub fn merge_sequence(tasks: &[PlanOutcome]) -> Option<PlanOutcome> {
     merged.stages = tasks.iter().flat_map(|t| t.stages.clone()).collect();
     let mut timings = TimingsReport::default();
     for t in tasks.iter().map(|t| &t.timings_ms) {
+        timings.setup += t.setup;
         timings.candidates += t.candidates;
         timings.ik += t.ik;
         timings.transit += t.transit;

@@ -1426,6 +1426,7 @@ fn results_html(app: &App) -> String {
     };
     let t = plan.timings_ms;
     let rows = [
+        ("Setup", t.setup),
         ("Candidates", t.candidates),
         ("IK", t.ik),
         ("Transit", t.transit),

@@ -807,6 +807,12 @@ impl CollisionWorld {
         self.robot.mount_link
     }
 
+    /// Object `object`'s exact triangle mesh as the world holds it, when it is not convex (a
+    /// convex object is held as its hull).
+    pub fn object_trimesh(&self, object: usize) -> Option<&parry3d::shape::TriMesh> {
+        self.objects.get(object)?.exact.as_ref()?.as_trimesh()
+    }
+
     /// The active robot's kinematics.
     pub fn robot(&self) -> &RobotModel {
         &self.robot.model
