@@ -59,9 +59,11 @@ pub fn load_obj(
             }),
             None => Err("not supplied (select the MTL file together with the OBJ)".to_owned()),
         };
+        // Warnings name the file that was read (a user's `--mtl` may be another name).
+        let name = found.map_or(wanted, |m| m.name.to_owned());
         requested
             .borrow_mut()
-            .push((wanted, result.as_ref().err().cloned()));
+            .push((name, result.as_ref().err().cloned()));
         result.map_err(|_| tobj::LoadError::OpenFileFailed)
     };
     let tobj_options = tobj::LoadOptions {
@@ -579,6 +581,21 @@ mod tests {
                 .warnings
                 .iter()
                 .any(|w| matches!(w, MeshWarning::MaterialLibraryUnreadable { .. }))
+        );
+        // A user's MTL under another name (the CLI's `--mtl`) is the one the warning names.
+        let other = [MtlFile {
+            name: "/tmp/mine.mtl",
+            bytes: b"newmtl body\nKd 1 zero 0\n",
+        }];
+        let loaded =
+            load_obj(QUADS.as_bytes(), &other, &LoadOptions::default()).expect("geometry loads");
+        assert!(
+            loaded.warnings.iter().any(|w| matches!(
+                w,
+                MeshWarning::MaterialLibraryUnreadable { name, .. } if name == "/tmp/mine.mtl"
+            )),
+            "{:?}",
+            loaded.warnings
         );
     }
 
