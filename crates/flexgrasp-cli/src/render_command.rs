@@ -90,9 +90,22 @@ fn parse_camera(text: &str) -> Result<CameraSpec, String> {
              got '{text}'"
         )
     };
+    // Read as f64 first, so that a value beyond single precision is named as such, not as the
+    // infinity it would round to.
     let numbers = text
         .split(',')
-        .map(|s| s.trim().parse::<f32>().map_err(|_| usage()))
+        .map(|s| {
+            let value = s.trim().parse::<f64>().map_err(|_| usage())?;
+            let single = value as f32;
+            if value.is_finite() && !single.is_finite() {
+                return Err(format!(
+                    "'{}' is too large (the camera takes values up to {:e})",
+                    s.trim(),
+                    f32::MAX
+                ));
+            }
+            Ok(single)
+        })
         .collect::<Result<Vec<f32>, String>>()?;
     let (yaw_deg, pitch_deg, distance_m) = match numbers[..] {
         [yaw, pitch] => (yaw, pitch, None),
@@ -297,6 +310,8 @@ mod tests {
                 .contains("distance")
         );
         assert!(parse_camera("inf,10").expect_err("yaw").contains("yaw"));
+        let error = parse_camera("0,10,1e40").expect_err("overflow");
+        assert!(error.contains("'1e40' is too large"), "{error}");
     }
 
     /// Renders the built-in light bulb through the whole command (needs a Vulkan driver:
