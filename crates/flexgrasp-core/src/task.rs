@@ -209,6 +209,17 @@ pub enum TaskError {
     /// The collision world could not be built.
     #[error(transparent)]
     World(#[from] CollisionError),
+    /// The arm collides with the scene (or itself) at its home configuration, where every
+    /// task starts and ends: a base inside the table, say.
+    #[error(
+        "robot '{robot}' collides at its home configuration ({collision}); move its base or change its home"
+    )]
+    HomeInCollision {
+        /// The robot.
+        robot: String,
+        /// What collides, in words.
+        collision: String,
+    },
     /// The candidate search found nothing.
     #[error(transparent)]
     NoCandidates(GraspError),
@@ -267,6 +278,7 @@ impl TaskError {
             TaskError::UnknownRobot { .. } | TaskError::NoRobots => "unknown_robot",
             TaskError::Gripper(_) => "gripper",
             TaskError::World(_) => "world",
+            TaskError::HomeInCollision { .. } => "home_in_collision",
             TaskError::NoCandidates(GraspError::AllForbidden { .. }) => "all_forbidden",
             TaskError::NoCandidates(GraspError::AllFacesForbidden { .. }) => "all_forbidden",
             TaskError::NoCandidates(GraspError::WiderThanOpening { .. }) => "too_wide",
@@ -350,6 +362,14 @@ pub fn plan_task(
     let robot_name = robots[active].name.clone();
     let home = robots[active].model.home().to_vec();
     let world = CollisionWorld::new(resolved, robots, active, options.collision)?;
+    // Every grasp would fail at IK or at the transit's start otherwise, blamed on the grasp.
+    let at_home = world.check(&home);
+    if !at_home.is_free() {
+        return Err(TaskError::HomeInCollision {
+            robot: robot_name,
+            collision: at_home.to_string(),
+        });
+    }
     let setup_secs = budget.elapsed_secs() - started;
     let world_from_object = affine_from_pose(&scene.objects[object].pose);
     let mesh = &resolved.object_meshes[object];
@@ -1392,6 +1412,26 @@ mod tests {
         assert_eq!(plan.stages.len(), 9);
         assert!(plan.candidates_tried >= 1);
         assert!(plan.grasp.force_closure);
+    }
+
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn a_base_inside_the_table_is_named_not_blamed_on_the_grasps() {
+        let mut scene =
+            Scene::from_json(include_str!("../../../assets/scenes/simple.json")).expect("scene");
+        scene.robots[0].base.position = glam::Vec3::new(0.65, 0.0, 0.05);
+        let resolved = scene.resolve_builtin().expect("resolved");
+        let error = plan_task(
+            &resolved,
+            &request("cube", "a"),
+            Algorithm::Analytical,
+            &TaskOptions::default(),
+            &Budget::iterations(u64::MAX),
+        )
+        .expect_err("the arm starts inside the table");
+        assert_eq!(error.kind(), "home_in_collision", "{error}");
+        let text = error.to_string();
+        assert!(text.contains("'iiwa'") && text.contains("table"), "{text}");
     }
 
     /// An attempt whose pose tells its source and place: x = source, y = index within it.

@@ -181,6 +181,9 @@ pub fn advice(outcome: &PlanOutcome, gripper: GripperKey) -> String {
                         easier goal."
             .to_owned(),
         "stopped" => "Planning was cancelled.".to_owned(),
+        "home_in_collision" => "The arm collides with the scene at its home pose — move the \
+                                robot's base or change its home configuration."
+            .to_owned(),
         "handover_dataset" => "The handover between the two arms plans with analytical grasps \
                                only — choose the Analytical algorithm."
             .to_owned(),
