@@ -584,6 +584,11 @@ pub fn plan_task(
             continue;
         }
         if attempt.travels.is_empty() {
+            if body_inside_object(&gripper, &attempt.object_from_tcp, &grasp_mesh) {
+                closing += 1;
+                last = "closing: the gripper body would be inside the object".to_owned();
+                continue;
+            }
             let pose = TcpPose {
                 object_from_tcp: attempt.object_from_tcp,
                 finger_contacts: Vec::new(),
@@ -822,6 +827,31 @@ pub(crate) fn forbidden_mesh(mesh: &crate::mesh::TriangleMesh) -> Option<parry3d
         return None;
     }
     parry3d::shape::TriMesh::new(vertices, triangles).ok()
+}
+
+/// Whether the gripper's body (fixed to the flange, whatever the fingers do) at `object_from_tcp`
+/// meets the object: the part of [`clear_of_object`] that needs no closing, so that poses failing
+/// it skip the closing model (the flashlight's top-down poses put the palm into its body).
+pub(crate) fn body_inside_object(
+    gripper: &Gripper,
+    object_from_tcp: &DAffine3,
+    mesh: &GraspMesh<'_>,
+) -> bool {
+    gripper
+        .shapes(0, &[])
+        .into_iter()
+        .filter(|shape| shape.part == crate::gripper::GripperPart::Body)
+        .any(|shape| {
+            shape
+                .geometry
+                .parry_shape()
+                .is_some_and(|(shape_from_parry, parry)| {
+                    let pose = crate::robot::geometry::parry_pose(
+                        &(*object_from_tcp * shape.tcp_from_shape),
+                    ) * shape_from_parry;
+                    meets_mesh(&pose, parry.as_ref(), mesh.trimesh())
+                })
+        })
 }
 
 /// Checks the gripper at `object_from_tcp` (fingers at `travels`) against the object alone: no
@@ -1891,5 +1921,39 @@ mod tests {
         let error = check(nearest + 1e-4).expect_err("within the padding");
         assert!(error.ends_with("would touch a red face"), "{error}");
         assert_eq!(check(0.0), Ok(()));
+    }
+
+    /// The early body check agrees with `clear_of_object`'s: lowering the top-down TCP into the
+    /// cube, the first depth where one says the body is inside is the other's too.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_early_body_check_agrees_with_the_full_one() {
+        use crate::shapes::BuiltinObject;
+        let gripper = Gripper::builtin("two_finger_adaptive").expect("gripper");
+        let cube = BuiltinObject::Cube.mesh();
+        let mesh = GraspMesh::new(&cube).expect("mesh");
+        let down = glam::DMat3::from_rotation_x(std::f64::consts::PI);
+        let (mut inside, mut outside) = (0, 0);
+        for step in 0..40 {
+            let object_from_tcp = DAffine3::from_mat3_translation(
+                down,
+                DVec3::new(0.0, 0.0, 0.1 - 0.004 * f64::from(step)),
+            );
+            let early = body_inside_object(&gripper, &object_from_tcp, &mesh);
+            let full = clear_of_object(&gripper, 0, &[], &object_from_tcp, &mesh, None, 0.0);
+            let full_says_body = full
+                .as_ref()
+                .is_err_and(|e| e == "the gripper body would be inside the object");
+            assert_eq!(early, full_says_body, "step {step}: {full:?}");
+            if early {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+        }
+        assert!(
+            inside > 0 && outside > 0,
+            "{inside} inside, {outside} outside"
+        );
     }
 }
