@@ -22,7 +22,10 @@ use thiserror::Error;
 use crate::collision::{CollisionError, CollisionOptions, CollisionRobot, CollisionWorld};
 use crate::dataset::Dataset;
 use crate::grasp::pose::{TcpPose, tcp_poses, verify};
-use crate::grasp::{GraspError, GraspMesh, GraspOptions, find_candidates};
+use crate::grasp::{
+    GraspError, GraspMesh, GraspOptions, LazyRanking, RankedHeap, find_candidates,
+    geometric_candidates,
+};
 use crate::gripper::{GraspObject, Gripper};
 use crate::math::Pose;
 use crate::planning::pick_place::{
@@ -387,29 +390,39 @@ pub fn plan_task(
         None => (0..gripper.mode_count()).collect(),
     };
 
-    // Candidates, best first: the analytical candidates (each made into TCP poses when first
-    // needed), or the dataset's grasps.
+    // Candidates: the analytical ones of every mode (geometric, scored as the search needs
+    // them, see below), or the dataset's grasps in their order.
+    let mode_options = |mode: usize| {
+        let fingers = gripper
+            .spec()
+            .modes
+            .get(mode)
+            .map_or(2, |m| m.fingers.len());
+        options.grasp.unwrap_or_else(|| GraspOptions {
+            // Every candidate: the best by quality are not always the ones the arm can reach
+            // (a sphere's best triples lie in tilted planes).
+            max_candidates: None,
+            ..GraspOptions::for_fingers(fingers)
+        })
+    };
     let mut found: Vec<(usize, crate::grasp::GraspCandidate)> = Vec::new();
     let mut stored: Vec<Option<Attempt>> = Vec::new();
-    let candidates;
+    let mut candidates;
     let mut closing = 0usize;
     match algorithm {
         Algorithm::Analytical => {
             let mut first_error = None;
             for &mode in &modes {
-                let fingers = gripper
-                    .spec()
-                    .modes
-                    .get(mode)
-                    .map_or(2, |m| m.fingers.len());
-                let grasp_options = options.grasp.unwrap_or_else(|| GraspOptions {
-                    // Every candidate: the best by quality are not always the ones the arm
-                    // can reach (a sphere's best triples lie in tilted planes).
-                    max_candidates: None,
-                    ..GraspOptions::for_fingers(fingers)
-                });
-                match find_candidates(&grasp_mesh, &gripper, mode, &grasp_options) {
-                    Ok(c) => found.extend(c.candidates.into_iter().map(|c| (mode, c))),
+                let grasp_options = mode_options(mode);
+                // A limit asks for the best few of each mode: those are scored here.
+                let result = if grasp_options.max_candidates.is_some() {
+                    find_candidates(&grasp_mesh, &gripper, mode, &grasp_options)
+                        .map(|c| c.candidates)
+                } else {
+                    geometric_candidates(&grasp_mesh, &gripper, mode, &grasp_options)
+                };
+                match result {
+                    Ok(c) => found.extend(c.into_iter().map(|c| (mode, c))),
                     Err(e) => {
                         first_error.get_or_insert(e);
                     }
@@ -420,7 +433,6 @@ pub fn plan_task(
                     first_error.unwrap_or(GraspError::BadMesh("the gripper has no modes".into())),
                 ));
             }
-            found.sort_by(|a, b| b.1.quality.total_cmp(&a.1.quality));
             candidates = found.len();
         }
         Algorithm::Dataset(dataset) => {
@@ -510,42 +522,70 @@ pub fn plan_task(
     };
     // One source's attempts (a candidate's TCP poses, or one stored grasp) within reach at the
     // grasp, with their order keys.
-    let mut queue = AttemptQueue::new(found.len().max(stored.len()));
+    let add = |object_from_tcp: DAffine3, made: &mut Made| {
+        let world_from_tcp = world_from_object * object_from_tcp;
+        let pick = reach.ratio(&world_from_tcp);
+        if pick > 1.0 {
+            made.beyond_reach += 1;
+        } else {
+            let key = u8::from(pick > 0.9) * CLASSES + class_of(&world_from_tcp);
+            made.poses.push((key, object_from_tcp, true));
+        }
+    };
+    let make_candidate = |mode: usize, candidate: &crate::grasp::GraspCandidate| -> Made {
+        let mut made = Made::default();
+        for pose in tcp_poses(candidate, &gripper, mode, options.rotation_steps) {
+            for &depth in &options.depth_offsets_m {
+                // Pulled back along the approach: the pads still cover the contacts, the finger
+                // tips stay clear of what lies beyond them.
+                add(
+                    pose.object_from_tcp * DAffine3::from_translation(-depth * approach_axis),
+                    &mut made,
+                );
+            }
+        }
+        made.template = Some(Attempt {
+            object_from_tcp: DAffine3::IDENTITY,
+            mode,
+            travels: Vec::new(),
+            contacts: candidate.contacts.clone(),
+            normals: candidate.normals.clone(),
+            faces: candidate.faces.clone(),
+            width_m: candidate.width_m,
+            quality: candidate.quality,
+            force_closure: candidate.force_closure,
+        });
+        made
+    };
+    // Analytical: every candidate's poses are made first (which approach classes a candidate
+    // serves decides whether a pass needs its score), then the candidates are ranked lazily:
+    // each pass scores only as many of the candidates with poses in its class as it takes to
+    // know the best of them (`LazyRanking`). The dataset's grasps are made one by one, in order.
+    let mut ranking = None;
+    let mut queue = if found.is_empty() {
+        AttemptQueue::new(stored.len())
+    } else {
+        let made = found
+            .iter()
+            .map(|(mode, c)| make_candidate(*mode, c))
+            .collect();
+        let first = found.first().map_or(0, |(mode, _)| *mode);
+        let grasp_options = mode_options(first);
+        let ranked = LazyRanking::new(
+            &grasp_mesh,
+            std::mem::take(&mut found),
+            grasp_options.friction,
+            grasp_options.require_force_closure,
+            grasp_options.max_candidates.is_some(),
+        );
+        // The heap's length: pairs failing the closed-form force-closure test are not in it.
+        candidates -= ranked.not_force_closure();
+        ranking = Some(ranked);
+        AttemptQueue::with(made)
+    };
     let mut make = |source: usize| -> Made {
         let mut made = Made::default();
-        let add = |object_from_tcp: DAffine3, made: &mut Made| {
-            let world_from_tcp = world_from_object * object_from_tcp;
-            let pick = reach.ratio(&world_from_tcp);
-            if pick > 1.0 {
-                made.beyond_reach += 1;
-            } else {
-                let key = u8::from(pick > 0.9) * CLASSES + class_of(&world_from_tcp);
-                made.poses.push((key, object_from_tcp, true));
-            }
-        };
-        if let Some((mode, candidate)) = found.get(source) {
-            for pose in tcp_poses(candidate, &gripper, *mode, options.rotation_steps) {
-                for &depth in &options.depth_offsets_m {
-                    // Pulled back along the approach: the pads still cover the contacts, the
-                    // finger tips stay clear of what lies beyond them.
-                    add(
-                        pose.object_from_tcp * DAffine3::from_translation(-depth * approach_axis),
-                        &mut made,
-                    );
-                }
-            }
-            made.template = Some(Attempt {
-                object_from_tcp: DAffine3::IDENTITY,
-                mode: *mode,
-                travels: Vec::new(),
-                contacts: candidate.contacts.clone(),
-                normals: candidate.normals.clone(),
-                faces: candidate.faces.clone(),
-                width_m: candidate.width_m,
-                quality: candidate.quality,
-                force_closure: candidate.force_closure,
-            });
-        } else if let Some(grasp) = stored.get_mut(source).and_then(Option::take) {
+        if let Some(grasp) = stored.get_mut(source).and_then(Option::take) {
             add(grasp.object_from_tcp, &mut made);
             made.template = Some(grasp);
         }
@@ -553,9 +593,11 @@ pub fn plan_task(
     };
     // Making attempts counts as candidate time, also when done lazily during the search.
     let mut candidates_secs = budget.elapsed_secs() - started - setup_secs;
-    let mut next_attempt = |queue: &mut AttemptQueue, candidates_secs: &mut f64| {
+    let mut next_attempt = |queue: &mut AttemptQueue,
+                            ranking: &mut Option<LazyRanking<'_, '_>>,
+                            candidates_secs: &mut f64| {
         let making_started = budget.elapsed_secs();
-        let next = queue.next(&mut make, &placeable);
+        let next = queue.next(&mut make, &placeable, ranking.as_mut());
         *candidates_secs += budget.elapsed_secs() - making_started;
         next
     };
@@ -567,8 +609,15 @@ pub fn plan_task(
     let mut per_stage: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut last = String::from("no grasp reached the stage planner");
     let mut failed_secs = 0.0;
-    while let Some(mut attempt) = next_attempt(&mut queue, &mut candidates_secs) {
+    while let Some((source, mut attempt)) =
+        next_attempt(&mut queue, &mut ranking, &mut candidates_secs)
+    {
         let world_from_tcp = world_from_object * attempt.object_from_tcp;
+        // Scored after its poses were made.
+        if let Some(candidate) = ranking.as_ref().map(|r| r.candidate(source)) {
+            attempt.quality = candidate.quality;
+            attempt.force_closure = candidate.force_closure;
+        }
         if tried >= options.max_tries {
             break;
         }
@@ -694,8 +743,21 @@ pub fn plan_task(
             }
         }
     }
+    // Every candidate lacks force closure: as the search for them says (scored only now, as
+    // some served no approach class).
+    if let Some(ranking) = ranking.as_mut() {
+        ranking.score_all();
+        if ranking.scored() == 0
+            && let Some(error) = modes.iter().find_map(|&mode| {
+                find_candidates(&grasp_mesh, &gripper, mode, &mode_options(mode)).err()
+            })
+        {
+            return Err(TaskError::NoCandidates(error));
+        }
+    }
     // The counts of the error cover every attempt, also those never reached.
-    let (beyond_reach, beyond_reach_at_placement) = queue.finish(&mut make, &placeable);
+    let (beyond_reach, beyond_reach_at_placement) =
+        queue.finish(&mut make, &placeable, ranking.as_ref());
     let stages: String = per_stage
         .iter()
         .map(|(stage, n)| format!(", {n} failed at {stage}"))
@@ -725,48 +787,97 @@ struct Made {
     beyond_reach: usize,
 }
 
-/// The task planner's attempts in their order — by key, then by source (the algorithm's order),
-/// then as the source made them, as a stable sort of all of them by key would give — made
-/// lazily: a source's poses are made when a pass first reaches them, and a pose's placement is
-/// checked when its turn comes. The first grasps usually plan, so most candidates are never
-/// turned into poses.
+/// The task planner's attempts in their order: by key (reach-limit flag, approach class), then
+/// by source in the algorithm's order, then as the source made them — as a stable sort of all of
+/// them by key would give. The dataset's grasps are made lazily, when a pass first reaches them;
+/// the analytical candidates' poses are all made up front and each pass takes the candidates with
+/// poses of its key best first from a [`LazyRanking`], which scores only what that takes. A
+/// pose's placement is checked when its turn comes.
 struct AttemptQueue {
     /// Per source, its attempts once made.
     made: Vec<Option<Made>>,
-    /// The key of the current pass, the source in it and the pose within that.
+    /// The key of the current pass.
     key: u8,
-    source: usize,
+    /// Ranked sources: the current pass's heap.
+    heap: Option<RankedHeap>,
+    /// The source being taken, the next one in the given order, the pose within the source.
+    source: Option<usize>,
+    next_source: usize,
     within: usize,
     /// Poses dropped so far because the object could not be set down with them.
     beyond_reach_at_placement: usize,
 }
 
 impl AttemptQueue {
+    /// A queue of `sources` sources, made when first reached.
     fn new(sources: usize) -> Self {
+        Self::from_slots((0..sources).map(|_| None).collect())
+    }
+
+    /// A queue of sources made already.
+    fn with(made: Vec<Made>) -> Self {
+        Self::from_slots(made.into_iter().map(Some).collect())
+    }
+
+    fn from_slots(made: Vec<Option<Made>>) -> Self {
         Self {
-            made: (0..sources).map(|_| None).collect(),
+            made,
             key: 0,
-            source: 0,
+            heap: None,
+            source: None,
+            next_source: 0,
             within: 0,
             beyond_reach_at_placement: 0,
         }
     }
 
-    /// The next attempt, making sources' poses with `make` as needed and dropping those that
-    /// are not `placeable`.
+    /// The next attempt and its source, making sources' poses with `make` as needed, dropping
+    /// those that are not `placeable`; sources in `ranking`'s order (best first within each
+    /// pass) when given, else in index order.
     fn next(
         &mut self,
         make: &mut impl FnMut(usize) -> Made,
         placeable: &impl Fn(&DAffine3) -> bool,
-    ) -> Option<Attempt> {
+        mut ranking: Option<&mut LazyRanking<'_, '_>>,
+    ) -> Option<(usize, Attempt)> {
         while self.key < 2 * CLASSES {
-            let Some(slot) = self.made.get_mut(self.source) else {
-                self.key += 1;
-                self.source = 0;
-                self.within = 0;
+            let Some(source) = self.source else {
+                let next = match ranking.as_deref_mut() {
+                    None => (self.next_source < self.made.len()).then(|| {
+                        self.next_source += 1;
+                        self.next_source - 1
+                    }),
+                    Some(ranking) => {
+                        let key = self.key;
+                        let made = &self.made;
+                        let heap = self.heap.get_or_insert_with(|| {
+                            ranking.heap_of((0..made.len()).filter(|&source| {
+                                made[source].as_ref().is_some_and(|m| {
+                                    m.poses.iter().any(|&(k, _, pending)| k == key && pending)
+                                })
+                            }))
+                        });
+                        ranking.next(heap)
+                    }
+                };
+                match next {
+                    Some(source) => {
+                        self.source = Some(source);
+                        self.within = 0;
+                    }
+                    None => {
+                        self.key += 1;
+                        self.heap = None;
+                        self.next_source = 0;
+                    }
+                }
                 continue;
             };
-            let made = slot.get_or_insert_with(|| make(self.source));
+            let Some(slot) = self.made.get_mut(source) else {
+                self.source = None;
+                continue;
+            };
+            let made = slot.get_or_insert_with(|| make(source));
             while let Some((key, object_from_tcp, pending)) = made.poses.get_mut(self.within) {
                 self.within += 1;
                 if *key != self.key || !*pending {
@@ -778,28 +889,35 @@ impl AttemptQueue {
                     continue;
                 }
                 if let Some(template) = &made.template {
-                    return Some(Attempt {
-                        object_from_tcp: *object_from_tcp,
-                        ..template.clone()
-                    });
+                    return Some((
+                        source,
+                        Attempt {
+                            object_from_tcp: *object_from_tcp,
+                            ..template.clone()
+                        },
+                    ));
                 }
             }
-            self.source += 1;
-            self.within = 0;
+            self.source = None;
         }
         None
     }
 
     /// Makes every source's poses and returns how many were beyond reach (all of them, and
-    /// those only at the placement), tried or not.
+    /// those only at the placement), tried or not; of the sources `ranking` keeps, when given
+    /// (scored: see [`LazyRanking::score_all`]).
     fn finish(
         &mut self,
         make: &mut impl FnMut(usize) -> Made,
         placeable: &impl Fn(&DAffine3) -> bool,
+        ranking: Option<&LazyRanking<'_, '_>>,
     ) -> (usize, usize) {
         let mut at_grasp = 0;
         let mut at_placement = self.beyond_reach_at_placement;
         for (source, slot) in self.made.iter_mut().enumerate() {
+            if ranking.is_some_and(|r| !r.kept(source)) {
+                continue;
+            }
             let made = slot.get_or_insert_with(|| make(source));
             at_grasp += made.beyond_reach;
             at_placement += made
@@ -1464,6 +1582,44 @@ mod tests {
         assert!(text.contains("'iiwa'") && text.contains("table"), "{text}");
     }
 
+    /// Candidates are scored as the passes need them; when none is force closure the planner
+    /// still says so (as before any grasp was tried), not that every grasp failed. Two-finger
+    /// (pairs, dropped by the closed-form test) and three-finger (triples, dropped as scored).
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn no_force_closure_anywhere_is_no_candidates() {
+        use crate::grasp::FrictionModel;
+        let resolved = resolved(include_str!("../../../assets/scenes/in_box.json"));
+        for (gripper, fingers) in [("two_finger_adaptive", 2), ("three_finger_parallel", 3)] {
+            let options = TaskOptions {
+                grasp: Some(GraspOptions {
+                    friction: FrictionModel {
+                        coefficient: 0.0,
+                        patch_radius_m: 0.0,
+                        ..FrictionModel::default()
+                    },
+                    max_candidates: None,
+                    ..GraspOptions::for_fingers(fingers)
+                }),
+                ..TaskOptions::default()
+            };
+            let request = TaskRequest {
+                gripper: Some(gripper.into()),
+                ..request("cylinder", "a")
+            };
+            let error = plan_task(
+                &resolved,
+                &request,
+                Algorithm::Analytical,
+                &options,
+                &Budget::iterations(u64::MAX),
+            )
+            .expect_err("frictionless contacts hold nothing");
+            assert_eq!(error.kind(), "no_candidates", "{gripper}: {error}");
+            assert!(error.to_string().contains("force closure"), "{error}");
+        }
+    }
+
     /// An attempt whose pose tells its source and place: x = source, y = index within it.
     fn marked(source: usize, index: usize) -> DAffine3 {
         DAffine3::from_translation(DVec3::new(source as f64, index as f64, 0.0))
@@ -1516,7 +1672,7 @@ mod tests {
         let beyond = beyond_at_placement + (0..sources).filter(|s| s.is_multiple_of(7)).count();
 
         let mut queue = AttemptQueue::new(sources);
-        let first = queue.next(&mut make, &placeable).expect("an attempt");
+        let (_, first) = queue.next(&mut make, &placeable, None).expect("an attempt");
         assert_eq!(first.object_from_tcp, expected[0].1);
         assert!(
             made_count.get() < sources,
@@ -1524,23 +1680,24 @@ mod tests {
             made_count.get()
         );
         let mut order = vec![first.object_from_tcp];
-        while let Some(attempt) = queue.next(&mut make, &placeable) {
+        while let Some((source, attempt)) = queue.next(&mut make, &placeable, None) {
+            assert_eq!(attempt.object_from_tcp.translation.x as usize, source);
             order.push(attempt.object_from_tcp);
         }
         let expected_order: Vec<DAffine3> = expected.iter().map(|(_, pose)| *pose).collect();
         assert_eq!(order, expected_order);
         assert_eq!(made_count.get(), sources, "each source made once");
         assert_eq!(
-            queue.finish(&mut make, &placeable),
+            queue.finish(&mut make, &placeable, None),
             (beyond, beyond_at_placement)
         );
 
         // Stopped early, `finish` still counts every source's poses.
         made_count.set(0);
         let mut queue = AttemptQueue::new(sources);
-        queue.next(&mut make, &placeable).expect("an attempt");
+        queue.next(&mut make, &placeable, None).expect("an attempt");
         assert_eq!(
-            queue.finish(&mut make, &placeable),
+            queue.finish(&mut make, &placeable, None),
             (beyond, beyond_at_placement)
         );
         assert_eq!(made_count.get(), sources);

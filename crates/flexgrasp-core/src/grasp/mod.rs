@@ -505,6 +505,32 @@ pub fn find_candidates(
     }
 }
 
+/// The geometric candidates of `mode` of `gripper` on `mesh`, unscored (quality 0) and unsorted,
+/// for a caller that ranks them itself ([`LazyRanking`]); an empty search is the error
+/// [`find_candidates`] gives for it.
+pub fn geometric_candidates(
+    mesh: &GraspMesh<'_>,
+    gripper: &Gripper,
+    mode: usize,
+    options: &GraspOptions,
+) -> Result<Vec<GraspCandidate>, GraspError> {
+    let fingers = gripper
+        .spec()
+        .modes
+        .get(mode)
+        .ok_or(GraspError::NoSuchMode {
+            mode,
+            modes: gripper.mode_count(),
+        })?
+        .fingers
+        .len();
+    Ok(if fingers == 2 {
+        two_finger::geometric(mesh, gripper, mode, options)?.0
+    } else {
+        three_finger::geometric(mesh, gripper, mode, options)?.0
+    })
+}
+
 /// How far a pending candidate's key is computed: a coarse upper bound of its epsilon, a refined
 /// one, or epsilon itself.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -514,12 +540,14 @@ enum Level {
     Exact,
 }
 
-/// A candidate waiting in the lazy heap: its key (an upper bound of epsilon until `Exact`).
+/// A candidate waiting in a lazy heap: its key (an upper bound of epsilon until `Exact`), and
+/// its place in the tie order.
+#[derive(Debug, Clone, Copy)]
 struct Pending {
     key: f64,
     level: Level,
+    tie: usize,
     index: usize,
-    faces: Vec<usize>,
 }
 
 impl PartialEq for Pending {
@@ -534,12 +562,12 @@ impl PartialOrd for Pending {
     }
 }
 impl Ord for Pending {
-    /// Larger key first; at equal keys the more exact ones, then smaller face indices.
+    /// Larger key first; at equal keys the more exact ones, then the earlier in the tie order.
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.key
             .total_cmp(&other.key)
             .then(self.level.cmp(&other.level))
-            .then_with(|| other.faces.cmp(&self.faces))
+            .then_with(|| other.tie.cmp(&self.tie))
     }
 }
 
@@ -547,162 +575,335 @@ impl Ord for Pending {
 /// puts an exact epsilon above its bound.
 const BOUND_MARGIN: f64 = 1e-6;
 
-/// Scores geometric candidates (force closure, epsilon) and orders them best first, keeping at
-/// most `options.max_candidates`.
+/// Where a candidate of a [`LazyRanking`] stands.
+#[derive(Debug, Clone, Copy)]
+enum Standing {
+    /// Waiting with a bound (or scored: `Level::Exact`).
+    Waiting { key: f64, level: Level },
+    /// Dropped for lack of force closure.
+    Rejected,
+}
+
+/// Candidates ranked by quality lazily, for a consumer that takes them best first, from all of
+/// them or from subsets of its choosing (the task planner: those with a TCP pose in one approach
+/// class).
 ///
-/// The 6-D hull behind epsilon costs tens of microseconds, so candidates are scored lazily, as
-/// the thesis pops its heap. Pairs whose contact line leaves a friction cone are dropped first by
-/// the closed-form test ([`quality::pair_may_be_force_closure`]). Ordered by quality, the heap
-/// holds an upper bound of each candidate's epsilon: first a coarse one (the wrench space's
-/// extent along the 12 coordinate directions and the torques about the contact normals), refined
-/// when it reaches the top (hyperplane hops towards the nearest facet,
-/// [`quality::epsilon_upper_bound`], usually within a few percent), and the candidate is scored
-/// exactly only when its refined bound reaches the top (pairs skip the refinement: their
-/// closed-form epsilon costs less); ordered by the thesis's key, candidates
-/// are scored in key order. Either way only as many are scored as it takes to fill
-/// `max_candidates`; the rest are counted in [`SearchStats::unscored`]. With no limit every
-/// candidate is scored exactly at once (all will be; bounds would only add to the cost).
+/// The 6-D hull behind epsilon costs tens of microseconds, so candidates are scored only when
+/// their turn may have come, as the thesis pops its heap. Pairs whose contact line leaves a
+/// friction cone are dropped first by the closed-form test
+/// ([`quality::pair_may_be_force_closure`]). Each candidate holds an upper bound of its epsilon:
+/// for a pair a cheap bound ([`quality::pair_epsilon_upper_bound`]), scored by its closed form
+/// when the bound reaches the top of a heap; for a triple first a coarse one (the wrench space's
+/// extent along the 12 coordinate directions and the torques about the contact normals),
+/// refined when it reaches the top (hyperplane hops towards the nearest facet,
+/// [`quality::epsilon_upper_bound`], usually within a few percent), and scored exactly only when
+/// the refined bound reaches the top. What a candidate's bound or score is, once known, serves
+/// every later heap. Congruent triples (a symmetric object's) share one exact score and one
+/// bound, see [`Congruent`].
+///
+/// Ties (equal epsilons) go by the candidates' groups (the gripper mode, say), then their faces.
+/// Made `eager`, every candidate is scored at once, without bounds (when all of them will be
+/// taken, the bounds would only add).
+pub struct LazyRanking<'a, 'm> {
+    mesh: &'a GraspMesh<'m>,
+    friction: FrictionModel,
+    require_force_closure: bool,
+    candidates: Vec<GraspCandidate>,
+    standings: Vec<Standing>,
+    ties: Vec<usize>,
+    /// Each triple's congruence shape, computed when first asked for (in the thesis's order
+    /// most candidates are never scored, so never asked).
+    shapes: Vec<std::cell::OnceCell<Option<TripleShape>>>,
+    scores: Congruent<Quality>,
+    coarse_bounds: Congruent<f64>,
+    refined_bounds: Congruent<f64>,
+    not_force_closure: usize,
+}
+
+/// A heap of a [`LazyRanking`]'s candidates (all of them or a subset), taken best first with
+/// [`LazyRanking::next`].
+#[derive(Debug, Default)]
+pub struct RankedHeap {
+    heap: std::collections::BinaryHeap<Pending>,
+}
+
+impl<'a, 'm> LazyRanking<'a, 'm> {
+    /// Ranks `candidates` (each with its group) on `mesh`.
+    pub fn new(
+        mesh: &'a GraspMesh<'m>,
+        candidates: Vec<(usize, GraspCandidate)>,
+        friction: FrictionModel,
+        require_force_closure: bool,
+        eager: bool,
+    ) -> Self {
+        let mut order: Vec<usize> = (0..candidates.len()).collect();
+        order.sort_by(|&a, &b| {
+            (candidates[a].0, &candidates[a].1.faces)
+                .cmp(&(candidates[b].0, &candidates[b].1.faces))
+        });
+        let mut ties = vec![0; candidates.len()];
+        for (tie, &index) in order.iter().enumerate() {
+            ties[index] = tie;
+        }
+        let count = candidates.len();
+        let mut ranking = Self {
+            mesh,
+            friction,
+            require_force_closure,
+            candidates: candidates.into_iter().map(|(_, c)| c).collect(),
+            standings: vec![Standing::Rejected; count],
+            ties,
+            shapes: (0..count).map(|_| Default::default()).collect(),
+            scores: Congruent::default(),
+            coarse_bounds: Congruent::default(),
+            refined_bounds: Congruent::default(),
+            not_force_closure: 0,
+        };
+        for index in 0..count {
+            let candidate = &mut ranking.candidates[index];
+            if !pair_may_be_force_closure(candidate, &ranking.friction) {
+                candidate.quality = 0.0;
+                candidate.force_closure = false;
+                ranking.standings[index] = if require_force_closure {
+                    ranking.not_force_closure += 1;
+                    Standing::Rejected
+                } else {
+                    Standing::Waiting {
+                        key: 0.0,
+                        level: Level::Exact,
+                    }
+                };
+                continue;
+            }
+            let pair = candidate.contacts.len() == 2;
+            let bound = if eager {
+                None
+            } else if pair {
+                pair_bound(mesh, candidate, &ranking.friction).map(|b| b + BOUND_MARGIN)
+            } else {
+                Some(ranking.bound(index, Level::Coarse))
+            };
+            ranking.standings[index] = match bound {
+                Some(key) => Standing::Waiting {
+                    key,
+                    level: Level::Coarse,
+                },
+                None => ranking.score(index),
+            };
+        }
+        ranking
+    }
+
+    /// The candidates, in the order given (scored ones carry their quality).
+    pub fn candidates(&self) -> &[GraspCandidate] {
+        &self.candidates
+    }
+
+    /// Candidate `index`.
+    pub fn candidate(&self, index: usize) -> &GraspCandidate {
+        &self.candidates[index]
+    }
+
+    /// How many were dropped for lack of force closure so far.
+    pub fn not_force_closure(&self) -> usize {
+        self.not_force_closure
+    }
+
+    /// How many wait unscored (with a bound).
+    pub fn unscored(&self) -> usize {
+        self.standings
+            .iter()
+            .filter(|s| matches!(s, Standing::Waiting { level, .. } if *level != Level::Exact))
+            .count()
+    }
+
+    /// Whether candidate `index` is still in (not dropped for lack of force closure so far).
+    pub fn kept(&self, index: usize) -> bool {
+        matches!(self.standings.get(index), Some(Standing::Waiting { .. }))
+    }
+
+    /// How many are scored and kept (force closure, or not required).
+    pub fn scored(&self) -> usize {
+        self.standings
+            .iter()
+            .filter(|s| matches!(s, Standing::Waiting { level, .. } if *level == Level::Exact))
+            .count()
+    }
+
+    /// A heap of candidates `members` (those not dropped).
+    pub fn heap_of(&self, members: impl IntoIterator<Item = usize>) -> RankedHeap {
+        let heap = members
+            .into_iter()
+            .filter_map(|index| match self.standings.get(index)? {
+                Standing::Waiting { key, level } => Some(Pending {
+                    key: *key,
+                    level: *level,
+                    tie: self.ties[index],
+                    index,
+                }),
+                Standing::Rejected => None,
+            })
+            .collect();
+        RankedHeap { heap }
+    }
+
+    /// The best candidate left in `heap` (scored), or `None` when it is empty; candidates found
+    /// without force closure on the way are dropped (when it is required).
+    pub fn next(&mut self, heap: &mut RankedHeap) -> Option<usize> {
+        loop {
+            let mut top = heap.heap.pop()?;
+            // Another heap may have moved this candidate on since it was pushed.
+            match self.standings[top.index] {
+                Standing::Rejected => continue,
+                Standing::Waiting { key, level } if level > top.level => {
+                    top.key = key;
+                    top.level = level;
+                    heap.heap.push(top);
+                    continue;
+                }
+                Standing::Waiting { .. } => {}
+            }
+            let index = top.index;
+            let standing = match top.level {
+                Level::Exact => return Some(index),
+                Level::Coarse
+                    if self.candidates[index].contacts.len() != 2 && !self.known(index) =>
+                {
+                    Standing::Waiting {
+                        key: top.key.min(self.bound(index, Level::Refined)),
+                        level: Level::Refined,
+                    }
+                }
+                Level::Coarse | Level::Refined => self.score(index),
+            };
+            self.standings[index] = standing;
+            if let Standing::Waiting { key, level } = standing {
+                top.key = key;
+                top.level = level;
+                heap.heap.push(top);
+            }
+        }
+    }
+
+    /// Scores every candidate not scored yet.
+    pub fn score_all(&mut self) {
+        for index in 0..self.candidates.len() {
+            if let Standing::Waiting { level, .. } = self.standings[index]
+                && level != Level::Exact
+            {
+                self.standings[index] = self.score(index);
+            }
+        }
+    }
+
+    /// The congruence shape of candidate `index` (triples only).
+    fn shape(&self, index: usize) -> Option<&TripleShape> {
+        let candidate = &self.candidates[index];
+        self.shapes[index]
+            .get_or_init(|| {
+                (candidate.contacts.len() == 3)
+                    .then(|| TripleShape::of(self.mesh, &contacts_of(candidate)))?
+            })
+            .as_ref()
+    }
+
+    /// Whether a congruent candidate has been scored already (then scoring costs nothing).
+    fn known(&self, index: usize) -> bool {
+        self.shape(index)
+            .is_some_and(|s| self.scores.get(s).is_some())
+    }
+
+    /// A bound of candidate `index`'s epsilon at `level` (coarse or refined), shared with the
+    /// congruent triples: a congruent triple's bound, with one more margin for the difference
+    /// the tolerance allows, bounds this one's epsilon too.
+    fn bound(&mut self, index: usize, level: Level) -> f64 {
+        let (compute, cache): (BoundFn, _) = match level {
+            Level::Refined => (refined_bound, &self.refined_bounds),
+            _ => (coarse_bound, &self.coarse_bounds),
+        };
+        let shape = self.shape(index);
+        if let Some(known) = shape.and_then(|s| cache.get(s)) {
+            return known + BOUND_MARGIN;
+        }
+        let value = compute(self.mesh, &self.candidates[index], &self.friction) + BOUND_MARGIN;
+        if let Some(shape) = self.shapes[index].get().and_then(Option::as_ref) {
+            match level {
+                Level::Refined => self.refined_bounds.insert(shape, value),
+                _ => self.coarse_bounds.insert(shape, value),
+            }
+        }
+        value
+    }
+
+    /// Scores candidate `index` (or takes a congruent one's score) and says where it stands.
+    fn score(&mut self, index: usize) -> Standing {
+        let shape = self.shape(index);
+        let cached = shape.and_then(|s| self.scores.get(s));
+        let quality = cached.unwrap_or_else(|| {
+            self.mesh
+                .quality(&contacts_of(&self.candidates[index]), &self.friction)
+        });
+        if cached.is_none()
+            && let Some(shape) = self.shapes[index].get().and_then(Option::as_ref)
+        {
+            self.scores.insert(shape, quality);
+        }
+        let candidate = &mut self.candidates[index];
+        candidate.quality = quality.epsilon;
+        candidate.force_closure = quality.force_closure;
+        if quality.force_closure || !self.require_force_closure {
+            Standing::Waiting {
+                key: quality.epsilon,
+                level: Level::Exact,
+            }
+        } else {
+            self.not_force_closure += 1;
+            Standing::Rejected
+        }
+    }
+}
+
+/// A bound of a candidate's epsilon ([`coarse_bound`], [`refined_bound`]).
+type BoundFn = fn(&GraspMesh<'_>, &GraspCandidate, &FrictionModel) -> f64;
+
+/// Scores geometric candidates (force closure, epsilon) and orders them best first, keeping at
+/// most `options.max_candidates`: by quality lazily ([`LazyRanking`]: only as many are scored as
+/// it takes to fill `max_candidates`, the rest are counted in [`SearchStats::unscored`]; with no
+/// limit every candidate is scored at once), or in the thesis's key order, scoring them in that
+/// order.
 pub(crate) fn rank(
     mesh: &GraspMesh<'_>,
-    mut candidates: Vec<GraspCandidate>,
+    candidates: Vec<GraspCandidate>,
     options: &GraspOptions,
     stats: &mut SearchStats,
 ) -> Vec<GraspCandidate> {
     let limit = options.max_candidates.unwrap_or(usize::MAX);
-    // Congruent triples (a symmetric object's) share one exact score, see [`Congruent`]. Each
-    // candidate's shape is computed once, when first asked for (the heap asks up to four times;
-    // in the thesis's order most candidates are never scored, so never asked).
-    let shapes: Vec<std::cell::OnceCell<Option<TripleShape>>> =
-        (0..candidates.len()).map(|_| Default::default()).collect();
-    let shape_of = |index: usize, candidate: &GraspCandidate| -> Option<&TripleShape> {
-        shapes[index]
-            .get_or_init(|| {
-                (candidate.contacts.len() == 3)
-                    .then(|| TripleShape::of(mesh, &contacts_of(candidate)))?
-            })
-            .as_ref()
-    };
-    let mut scores: Congruent<Quality> = Congruent::default();
-    let score =
-        |index: usize, candidates: &mut [GraspCandidate], scores: &mut Congruent<Quality>| {
-            let candidate = &mut candidates[index];
-            let shape = shape_of(index, candidate);
-            let cached = shape.and_then(|s| scores.get(s));
-            let quality =
-                cached.unwrap_or_else(|| mesh.quality(&contacts_of(candidate), &options.friction));
-            if let (Some(shape), None) = (shape, cached) {
-                scores.insert(shape, quality);
-            }
-            candidate.quality = quality.epsilon;
-            candidate.force_closure = quality.force_closure;
-            quality.force_closure || !options.require_force_closure
-        };
-    // Whether a congruent candidate has been scored already (then scoring costs nothing).
-    let known = |index: usize, candidate: &GraspCandidate, scores: &Congruent<Quality>| {
-        shape_of(index, candidate).is_some_and(|s| scores.get(s).is_some())
-    };
-    // So do their bounds: a congruent triple's bound, with one more margin for the difference
-    // the tolerance allows, bounds this one's epsilon too.
-    let mut coarse_bounds: Congruent<f64> = Congruent::default();
-    let mut refined_bounds: Congruent<f64> = Congruent::default();
-    let bound =
-        |index: usize,
-         candidate: &GraspCandidate,
-         cache: &mut Congruent<f64>,
-         compute: fn(&GraspMesh<'_>, &GraspCandidate, &FrictionModel) -> f64| {
-            let shape = shape_of(index, candidate);
-            if let Some(known) = shape.and_then(|s| cache.get(s)) {
-                return known + BOUND_MARGIN;
-            }
-            let value = compute(mesh, candidate, &options.friction) + BOUND_MARGIN;
-            if let Some(shape) = shape {
-                cache.insert(shape, value);
-            }
-            value
-        };
-    let mut out = Vec::new();
-    match options.order {
+    let out: Vec<usize>;
+    let candidates = match options.order {
         CandidateOrder::Quality => {
-            let mut heap = std::collections::BinaryHeap::with_capacity(candidates.len());
-            for index in 0..candidates.len() {
-                let c = &mut candidates[index];
-                if !pair_may_be_force_closure(c, &options.friction) {
-                    c.quality = 0.0;
-                    c.force_closure = false;
-                    if options.require_force_closure {
-                        stats.not_force_closure += 1;
-                        continue;
-                    }
-                }
-                // Pairs wait with a cheap bound ([`quality::pair_epsilon_upper_bound`]) and are
-                // scored by their closed form ([`quality::grasp_quality`]) when it reaches the
-                // top; without the closed form they are scored at once. With no limit every
-                // candidate is scored at once: all of them will be, and bounds would only add.
-                if c.contacts.len() == 2 || options.max_candidates.is_none() {
-                    let bound = options
-                        .max_candidates
-                        .and_then(|_| pair_bound(mesh, c, &options.friction));
-                    if let Some(bound) = bound {
-                        heap.push(Pending {
-                            key: bound + BOUND_MARGIN,
-                            level: Level::Coarse,
-                            index,
-                            faces: c.faces.clone(),
-                        });
-                        continue;
-                    }
-                    if score(index, &mut candidates, &mut scores) {
-                        let c = &candidates[index];
-                        heap.push(Pending {
-                            key: c.quality,
-                            level: Level::Exact,
-                            index,
-                            faces: c.faces.clone(),
-                        });
-                    } else {
-                        stats.not_force_closure += 1;
-                    }
-                    continue;
-                }
-                heap.push(Pending {
-                    key: bound(index, c, &mut coarse_bounds, coarse_bound),
-                    level: Level::Coarse,
-                    index,
-                    faces: c.faces.clone(),
-                });
+            let count = candidates.len();
+            let mut ranking = LazyRanking::new(
+                mesh,
+                candidates.into_iter().map(|c| (0, c)).collect(),
+                options.friction,
+                options.require_force_closure,
+                options.max_candidates.is_none(),
+            );
+            let mut heap = ranking.heap_of(0..count);
+            let mut best = Vec::new();
+            while best.len() < limit {
+                let Some(index) = ranking.next(&mut heap) else {
+                    break;
+                };
+                best.push(index);
             }
-            while out.len() < limit {
-                let Some(mut top) = heap.pop() else { break };
-                match top.level {
-                    Level::Exact => out.push(top.index),
-                    Level::Coarse
-                        if candidates[top.index].contacts.len() != 2
-                            && !known(top.index, &candidates[top.index], &scores) =>
-                    {
-                        let candidate = &candidates[top.index];
-                        top.key = top.key.min(bound(
-                            top.index,
-                            candidate,
-                            &mut refined_bounds,
-                            refined_bound,
-                        ));
-                        top.level = Level::Refined;
-                        heap.push(top);
-                    }
-                    Level::Coarse | Level::Refined => {
-                        if score(top.index, &mut candidates, &mut scores) {
-                            top.key = candidates[top.index].quality;
-                            top.level = Level::Exact;
-                            heap.push(top);
-                        } else {
-                            stats.not_force_closure += 1;
-                        }
-                    }
-                }
-            }
-            stats.unscored = heap.iter().filter(|p| p.level != Level::Exact).count();
+            stats.not_force_closure += ranking.not_force_closure();
+            stats.unscored = ranking.unscored();
+            out = best;
+            ranking.candidates
         }
         CandidateOrder::Thesis => {
+            let mut candidates = candidates;
             let mut order: Vec<usize> = (0..candidates.len()).collect();
             let key = |c: &GraspCandidate| match c.layout {
                 CandidateLayout::Pair => c.thesis_key,
@@ -713,21 +914,38 @@ pub(crate) fn rank(
                     .total_cmp(&key(&candidates[b]))
                     .then_with(|| candidates[a].faces.cmp(&candidates[b].faces))
             });
+            // Congruent triples share one score here too.
+            let mut scores: Congruent<Quality> = Congruent::default();
+            let mut best = Vec::new();
             let mut scored = 0;
             for &index in &order {
-                if out.len() >= limit {
+                if best.len() >= limit {
                     break;
                 }
                 scored += 1;
-                if score(index, &mut candidates, &mut scores) {
-                    out.push(index);
+                let candidate = &mut candidates[index];
+                let shape = (candidate.contacts.len() == 3)
+                    .then(|| TripleShape::of(mesh, &contacts_of(candidate)))
+                    .flatten();
+                let cached = shape.as_ref().and_then(|s| scores.get(s));
+                let quality = cached
+                    .unwrap_or_else(|| mesh.quality(&contacts_of(candidate), &options.friction));
+                if let (Some(shape), None) = (&shape, cached) {
+                    scores.insert(shape, quality);
+                }
+                candidate.quality = quality.epsilon;
+                candidate.force_closure = quality.force_closure;
+                if quality.force_closure || !options.require_force_closure {
+                    best.push(index);
                 } else {
                     stats.not_force_closure += 1;
                 }
             }
             stats.unscored = order.len() - scored;
+            out = best;
+            candidates
         }
-    }
+    };
     stats.kept = out.len();
     let mut slots: Vec<Option<GraspCandidate>> = candidates.into_iter().map(Some).collect();
     out.into_iter()
@@ -1056,6 +1274,99 @@ pub(crate) fn empty_error(
 mod tests {
     use super::*;
     use crate::shapes::BuiltinObject;
+
+    /// A lazy ranking taken in subsets, one after the other (as the task planner's passes take
+    /// it), gives each subset in the order of scoring everything at once, and scores fewer.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn lazy_subsets_come_in_the_order_of_scoring_everything() {
+        let cases = [
+            (BuiltinObject::Sphere, "three_finger_parallel"),
+            (BuiltinObject::Bottle, "two_finger_adaptive"),
+            (BuiltinObject::Bottle, "robotiq_three_finger"),
+            (BuiltinObject::Flashlight, "two_finger_adaptive"),
+        ];
+        for (object, name) in cases {
+            let gripper = Gripper::builtin(name).expect("gripper");
+            let triangles = object.mesh();
+            let mesh = GraspMesh::new(&triangles).expect("mesh");
+            let mut found = Vec::new();
+            for mode in 0..gripper.mode_count() {
+                let fingers = gripper.spec().modes[mode].fingers.len();
+                let options = GraspOptions::for_fingers(fingers);
+                let geometric =
+                    geometric_candidates(&mesh, &gripper, mode, &options).expect("candidates");
+                found.extend(geometric.into_iter().map(|c| (mode, c)));
+            }
+            let friction = FrictionModel::default();
+            let take_all = |ranking: &mut LazyRanking<'_, '_>, members: Vec<usize>| {
+                let mut heap = ranking.heap_of(members);
+                std::iter::from_fn(|| ranking.next(&mut heap)).collect::<Vec<_>>()
+            };
+            let mut eager = LazyRanking::new(&mesh, found.clone(), friction, true, true);
+            let everything = take_all(&mut eager, (0..found.len()).collect());
+            assert!(everything.len() > 3, "{object:?} {name}");
+            for pair in everything.windows(2) {
+                assert!(
+                    eager.candidate(pair[0]).quality >= eager.candidate(pair[1]).quality,
+                    "{object:?} {name}: best first"
+                );
+            }
+            let mut lazy = LazyRanking::new(&mesh, found.clone(), friction, true, false);
+            for part in 0..3 {
+                let members: Vec<usize> = (0..found.len()).filter(|i| i % 3 == part).collect();
+                // The best two of the subset first, then (in a second heap) all of it.
+                let mut heap = lazy.heap_of(members.clone());
+                let best: Vec<usize> = (0..2).filter_map(|_| lazy.next(&mut heap)).collect();
+                let taken = take_all(&mut lazy, members.clone());
+                let expected: Vec<usize> = everything
+                    .iter()
+                    .copied()
+                    .filter(|i| members.contains(i))
+                    .collect();
+                // The same candidates in the same order, up to near-ties: congruent triples
+                // take the score of the first of them scored, which differs with the order of
+                // scoring by the hull's joggle (1e-7 of the scale).
+                let mut sorted = (taken.clone(), expected.clone());
+                sorted.0.sort_unstable();
+                sorted.1.sort_unstable();
+                assert_eq!(sorted.0, sorted.1, "{object:?} {name}: part {part}");
+                for (&a, &b) in taken.iter().zip(&expected) {
+                    let (a, b) = (eager.candidate(a).quality, eager.candidate(b).quality);
+                    assert!((a - b).abs() < 1e-6, "{object:?} {name}: part {part}");
+                }
+                assert_eq!(best[..], taken[..best.len()], "{object:?} {name}");
+                for pair in taken.windows(2) {
+                    let (a, b) = (lazy.candidate(pair[0]), lazy.candidate(pair[1]));
+                    assert!(a.quality >= b.quality, "{object:?} {name}: best first");
+                }
+                for &i in &taken {
+                    let (a, b) = (lazy.candidate(i), eager.candidate(i));
+                    assert!((a.quality - b.quality).abs() < 1e-6, "{object:?} {name}");
+                    assert_eq!(a.force_closure, b.force_closure);
+                }
+            }
+        }
+        // Taking only the best of a subset scores a part of it.
+        let gripper = Gripper::builtin("three_finger_parallel").expect("gripper");
+        let triangles = BuiltinObject::Sphere.mesh();
+        let mesh = GraspMesh::new(&triangles).expect("mesh");
+        let found: Vec<(usize, GraspCandidate)> =
+            geometric_candidates(&mesh, &gripper, 0, &GraspOptions::three_finger())
+                .expect("candidates")
+                .into_iter()
+                .map(|c| (0, c))
+                .collect();
+        let count = found.len();
+        let mut lazy = LazyRanking::new(&mesh, found, FrictionModel::default(), true, false);
+        let mut heap = lazy.heap_of(0..count);
+        lazy.next(&mut heap).expect("a best one");
+        assert!(
+            lazy.unscored() > count / 2,
+            "{} of {count} unscored",
+            lazy.unscored()
+        );
+    }
 
     /// The narrow cast and the plain one that [`CastChoice`] picks between keep the same hits
     /// (from the surface and from inside), and both are picked on the way.

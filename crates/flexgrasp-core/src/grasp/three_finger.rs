@@ -167,24 +167,44 @@ pub fn candidates(
     mode: usize,
     options: &GraspOptions,
 ) -> Result<Candidates, GraspError> {
+    let (candidates, mut stats, layout) = geometric(mesh, gripper, mode, options)?;
+    let candidates = rank(mesh, candidates, options, &mut stats);
+    if candidates.is_empty() {
+        return Err(no_candidates(&stats, options, &layout));
+    }
+    Ok(Candidates { candidates, stats })
+}
+
+/// The error for `stats` of a search for `layout` that kept nothing.
+fn no_candidates(stats: &SearchStats, options: &GraspOptions, layout: &FingerLayout) -> GraspError {
+    let (words, opening) = match *layout {
+        FingerLayout::Radial { max_radius_m, .. } => ("120° apart", 2.0 * max_radius_m),
+        FingerLayout::Opposed { max_width_m, .. } => {
+            ("facing one finger from the other two", max_width_m)
+        }
+    };
+    empty_error(stats, options, words, opening)
+}
+
+/// The geometric candidates of [`candidates`], unscored, with the search's counts and the finger
+/// layout; an empty search is the error [`candidates`] gives for it.
+pub(crate) fn geometric(
+    mesh: &GraspMesh<'_>,
+    gripper: &Gripper,
+    mode: usize,
+    options: &GraspOptions,
+) -> Result<(Vec<GraspCandidate>, SearchStats, FingerLayout), GraspError> {
     let no_mode = || GraspError::NoSuchMode {
         mode,
         modes: gripper.mode_count(),
     };
     let pad = PadFootprint::for_mode(gripper, mode).ok_or_else(no_mode)?;
     let layout = FingerLayout::for_mode(gripper, mode, options.clearance_m).ok_or_else(no_mode)?;
-    let (candidates, mut stats) = search(mesh, &layout, &pad, options);
-    let candidates = rank(mesh, candidates, options, &mut stats);
+    let (candidates, stats) = search(mesh, &layout, &pad, options);
     if candidates.is_empty() {
-        let (words, opening) = match layout {
-            FingerLayout::Radial { max_radius_m, .. } => ("120° apart", 2.0 * max_radius_m),
-            FingerLayout::Opposed { max_width_m, .. } => {
-                ("facing one finger from the other two", max_width_m)
-            }
-        };
-        return Err(empty_error(&stats, options, words, opening));
+        return Err(no_candidates(&stats, options, &layout));
     }
-    Ok(Candidates { candidates, stats })
+    Ok((candidates, stats, layout))
 }
 
 /// What the rays of one face meet: the contacts' centre and, per plane sample that found two

@@ -103,13 +103,7 @@ pub fn candidates(
     mode: usize,
     options: &GraspOptions,
 ) -> Result<Candidates, GraspError> {
-    let no_mode = || GraspError::NoSuchMode {
-        mode,
-        modes: gripper.mode_count(),
-    };
-    let widths = WidthRange::for_mode(gripper, mode, options.clearance_m).ok_or_else(no_mode)?;
-    let pad = PadFootprint::for_mode(gripper, mode).ok_or_else(no_mode)?;
-    let (candidates, mut stats) = search(mesh, &widths, &pad, options);
+    let (candidates, mut stats, widths) = geometric(mesh, gripper, mode, options)?;
     let candidates = rank(mesh, candidates, options, &mut stats);
     if candidates.is_empty() {
         return Err(empty_error(
@@ -120,6 +114,32 @@ pub fn candidates(
         ));
     }
     Ok(Candidates { candidates, stats })
+}
+
+/// The geometric candidates of [`candidates`], unscored, with the search's counts and the width
+/// range; an empty search is the error [`candidates`] gives for it.
+pub(crate) fn geometric(
+    mesh: &GraspMesh<'_>,
+    gripper: &Gripper,
+    mode: usize,
+    options: &GraspOptions,
+) -> Result<(Vec<GraspCandidate>, SearchStats, WidthRange), GraspError> {
+    let no_mode = || GraspError::NoSuchMode {
+        mode,
+        modes: gripper.mode_count(),
+    };
+    let widths = WidthRange::for_mode(gripper, mode, options.clearance_m).ok_or_else(no_mode)?;
+    let pad = PadFootprint::for_mode(gripper, mode).ok_or_else(no_mode)?;
+    let (candidates, stats) = search(mesh, &widths, &pad, options);
+    if candidates.is_empty() {
+        return Err(empty_error(
+            &stats,
+            options,
+            "opposite and parallel",
+            widths.max_m,
+        ));
+    }
+    Ok((candidates, stats, widths))
 }
 
 /// The geometric search itself, with an explicit width range and pad footprint (for grippers
