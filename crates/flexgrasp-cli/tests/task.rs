@@ -55,33 +55,20 @@ fn plans_the_simple_scene() {
             .as_f64()
             .is_some_and(|w| (w - 0.05).abs() < 0.002)
     );
-    for key in [
+    // Every stage's time is there, and the stages are parts of the whole.
+    let stages = [
         "setup",
         "candidates",
         "ik",
         "transit",
         "transfer",
         "retract",
-        "total",
-    ] {
-        assert!(
-            plan["timings_ms"][key].as_f64().is_some_and(|t| t >= 0.0),
-            "{key}"
-        );
-    }
-    // The stages are parts of the whole.
+    ];
     let t = |key: &str| plan["timings_ms"][key].as_f64().unwrap_or(f64::NAN);
-    let parts: f64 = [
-        "setup",
-        "candidates",
-        "ik",
-        "transit",
-        "transfer",
-        "retract",
-    ]
-    .iter()
-    .map(|key| t(key))
-    .sum();
+    for key in stages.iter().chain(&["total"]) {
+        assert!(t(key) >= 0.0, "{key}: {}", plan["timings_ms"]);
+    }
+    let parts: f64 = stages.iter().map(|key| t(key)).sum();
     assert!(parts <= t("total") + 1e-9, "{}", plan["timings_ms"]);
     // The cube ends at goal b (0.75, 0.3, 0.2).
     let placed = &plan["placed"]["position"];

@@ -488,7 +488,17 @@ pub fn find_candidates(
     mode: usize,
     options: &GraspOptions,
 ) -> Result<Candidates, GraspError> {
-    let fingers = gripper
+    let fingers = mode_fingers(gripper, mode)?;
+    if fingers == 2 {
+        two_finger::candidates(mesh, gripper, mode, options)
+    } else {
+        three_finger::candidates(mesh, gripper, mode, options)
+    }
+}
+
+/// How many fingers `mode` of `gripper` has.
+fn mode_fingers(gripper: &Gripper, mode: usize) -> Result<usize, GraspError> {
+    Ok(gripper
         .spec()
         .modes
         .get(mode)
@@ -497,12 +507,7 @@ pub fn find_candidates(
             modes: gripper.mode_count(),
         })?
         .fingers
-        .len();
-    if fingers == 2 {
-        two_finger::candidates(mesh, gripper, mode, options)
-    } else {
-        three_finger::candidates(mesh, gripper, mode, options)
-    }
+        .len())
 }
 
 /// The geometric candidates of `mode` of `gripper` on `mesh`, unscored (quality 0) and unsorted,
@@ -514,16 +519,7 @@ pub fn geometric_candidates(
     mode: usize,
     options: &GraspOptions,
 ) -> Result<Vec<GraspCandidate>, GraspError> {
-    let fingers = gripper
-        .spec()
-        .modes
-        .get(mode)
-        .ok_or(GraspError::NoSuchMode {
-            mode,
-            modes: gripper.mode_count(),
-        })?
-        .fingers
-        .len();
+    let fingers = mode_fingers(gripper, mode)?;
     Ok(if fingers == 2 {
         two_finger::geometric(mesh, gripper, mode, options)?.0
     } else {

@@ -106,14 +106,14 @@ pub fn candidates(
     let (candidates, mut stats, widths) = geometric(mesh, gripper, mode, options)?;
     let candidates = rank(mesh, candidates, options, &mut stats);
     if candidates.is_empty() {
-        return Err(empty_error(
-            &stats,
-            options,
-            "opposite and parallel",
-            widths.max_m,
-        ));
+        return Err(no_pairs(&stats, options, &widths));
     }
     Ok(Candidates { candidates, stats })
+}
+
+/// The error for `stats` of a search that kept no pair.
+fn no_pairs(stats: &SearchStats, options: &GraspOptions, widths: &WidthRange) -> GraspError {
+    empty_error(stats, options, "opposite and parallel", widths.max_m)
 }
 
 /// The geometric candidates of [`candidates`], unscored, with the search's counts and the width
@@ -132,12 +132,7 @@ pub(crate) fn geometric(
     let pad = PadFootprint::for_mode(gripper, mode).ok_or_else(no_mode)?;
     let (candidates, stats) = search(mesh, &widths, &pad, options);
     if candidates.is_empty() {
-        return Err(empty_error(
-            &stats,
-            options,
-            "opposite and parallel",
-            widths.max_m,
-        ));
+        return Err(no_pairs(&stats, options, &widths));
     }
     Ok((candidates, stats, widths))
 }
