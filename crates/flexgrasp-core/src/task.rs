@@ -565,12 +565,11 @@ pub fn plan_task(
     let mut queue = if found.is_empty() {
         AttemptQueue::new(stored.len())
     } else {
-        let made = found
-            .iter()
-            .map(|(mode, c)| make_candidate(*mode, c))
-            .collect();
         let first = found.first().map_or(0, |(mode, _)| *mode);
         let grasp_options = mode_options(first);
+        let modes_of: Vec<usize> = found.iter().map(|(mode, _)| *mode).collect();
+        // Eager when the candidates were scored already (the best few per mode, asked for by
+        // a limit): there is nothing left to bound.
         let ranked = LazyRanking::new(
             &grasp_mesh,
             std::mem::take(&mut found),
@@ -578,6 +577,19 @@ pub fn plan_task(
             grasp_options.require_force_closure,
             grasp_options.max_candidates.is_some(),
         );
+        // Poses for the candidates still in (pairs failing the closed-form force-closure test
+        // are out already).
+        let made = modes_of
+            .iter()
+            .enumerate()
+            .map(|(i, &mode)| {
+                if ranked.kept(i) {
+                    make_candidate(mode, ranked.candidate(i))
+                } else {
+                    Made::default()
+                }
+            })
+            .collect();
         // The heap's length: pairs failing the closed-form force-closure test are not in it.
         candidates -= ranked.not_force_closure();
         ranking = Some(ranked);

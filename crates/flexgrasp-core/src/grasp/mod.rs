@@ -726,7 +726,8 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
             .count()
     }
 
-    /// A heap of candidates `members` (those not dropped).
+    /// A heap of candidates `members` (those not dropped; each member once, or it is taken as
+    /// many times).
     pub fn heap_of(&self, members: impl IntoIterator<Item = usize>) -> RankedHeap {
         let heap = members
             .into_iter()
