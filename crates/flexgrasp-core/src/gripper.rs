@@ -961,6 +961,16 @@ impl Gripper {
         Some(best)
     }
 
+    /// The body's shapes (fixed to the flange: the same in every mode and at every opening), in
+    /// the TCP frame; the first of [`Gripper::shapes`].
+    pub fn body_shapes(&self) -> impl Iterator<Item = GripperShape> + '_ {
+        self.spec.body.iter().map(|part| GripperShape {
+            part: GripperPart::Body,
+            tcp_from_shape: origin_from_xyz_rpy(part.xyz, part.rpy),
+            geometry: part.shape.geometry(),
+        })
+    }
+
     /// Every shape of the gripper in the TCP frame with the fingers of `mode` at the joint values
     /// `travels` (missing values count as 0, fully open; values are clamped to the strokes).
     /// Empty for an unknown mode.
@@ -969,16 +979,7 @@ impl Gripper {
             return Vec::new();
         };
         let place = |part: &PartSpec| origin_from_xyz_rpy(part.xyz, part.rpy);
-        let mut out: Vec<GripperShape> = self
-            .spec
-            .body
-            .iter()
-            .map(|part| GripperShape {
-                part: GripperPart::Body,
-                tcp_from_shape: place(part),
-                geometry: part.shape.geometry(),
-            })
-            .collect();
+        let mut out: Vec<GripperShape> = self.body_shapes().collect();
         for (i, (finger, spec)) in fingers
             .iter()
             .zip(&self.spec.modes[mode].fingers)

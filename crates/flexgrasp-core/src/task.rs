@@ -562,7 +562,7 @@ pub fn plan_task(
     // each pass scores only as many of the candidates with poses in its class as it takes to
     // know the best of them (`LazyRanking`). The dataset's grasps are made one by one, in order.
     let mut ranking = None;
-    let mut queue = if found.is_empty() {
+    let mut queue = if let Algorithm::Dataset(_) = algorithm {
         AttemptQueue::new(stored.len())
     } else {
         let first = found.first().map_or(0, |(mode, _)| *mode);
@@ -967,21 +967,17 @@ pub(crate) fn body_inside_object(
     object_from_tcp: &DAffine3,
     mesh: &GraspMesh<'_>,
 ) -> bool {
-    gripper
-        .shapes(0, &[])
-        .into_iter()
-        .filter(|shape| shape.part == crate::gripper::GripperPart::Body)
-        .any(|shape| {
-            shape
-                .geometry
-                .parry_shape()
-                .is_some_and(|(shape_from_parry, parry)| {
-                    let pose = crate::robot::geometry::parry_pose(
-                        &(*object_from_tcp * shape.tcp_from_shape),
-                    ) * shape_from_parry;
-                    meets_mesh(&pose, parry.as_ref(), mesh.trimesh())
-                })
-        })
+    gripper.body_shapes().any(|shape| {
+        shape
+            .geometry
+            .parry_shape()
+            .is_some_and(|(shape_from_parry, parry)| {
+                let pose =
+                    crate::robot::geometry::parry_pose(&(*object_from_tcp * shape.tcp_from_shape))
+                        * shape_from_parry;
+                meets_mesh(&pose, parry.as_ref(), mesh.trimesh())
+            })
+    })
 }
 
 /// Checks the gripper at `object_from_tcp` (fingers at `travels`) against the object alone: no

@@ -690,11 +690,6 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
         ranking
     }
 
-    /// The candidates, in the order given (scored ones carry their quality).
-    pub fn candidates(&self) -> &[GraspCandidate] {
-        &self.candidates
-    }
-
     /// Candidate `index`.
     pub fn candidate(&self, index: usize) -> &GraspCandidate {
         &self.candidates[index]
@@ -795,13 +790,7 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
 
     /// The congruence shape of candidate `index` (triples only).
     fn shape(&self, index: usize) -> Option<&TripleShape> {
-        let candidate = &self.candidates[index];
-        self.shapes[index]
-            .get_or_init(|| {
-                (candidate.contacts.len() == 3)
-                    .then(|| TripleShape::of(self.mesh, &contacts_of(candidate)))?
-            })
-            .as_ref()
+        TripleShape::cached(&self.shapes[index], self.mesh, &self.candidates[index])
     }
 
     /// Whether a congruent candidate has been scored already (then scoring costs nothing).
@@ -815,36 +804,24 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
     /// the tolerance allows, bounds this one's epsilon too.
     fn bound(&mut self, index: usize, level: Level) -> f64 {
         let (compute, cache): (BoundFn, _) = match level {
-            Level::Refined => (refined_bound, &self.refined_bounds),
-            _ => (coarse_bound, &self.coarse_bounds),
+            Level::Refined => (refined_bound, &mut self.refined_bounds),
+            _ => (coarse_bound, &mut self.coarse_bounds),
         };
-        let shape = self.shape(index);
-        if let Some(known) = shape.and_then(|s| cache.get(s)) {
-            return known + BOUND_MARGIN;
-        }
-        let value = compute(self.mesh, &self.candidates[index], &self.friction) + BOUND_MARGIN;
-        if let Some(shape) = self.shapes[index].get().and_then(Option::as_ref) {
-            match level {
-                Level::Refined => self.refined_bounds.insert(shape, value),
-                _ => self.coarse_bounds.insert(shape, value),
-            }
-        }
-        value
+        let candidate = &self.candidates[index];
+        let shape = TripleShape::cached(&self.shapes[index], self.mesh, candidate);
+        let (value, known) = cache.get_or_insert_with(shape, || {
+            compute(self.mesh, candidate, &self.friction) + BOUND_MARGIN
+        });
+        if known { value + BOUND_MARGIN } else { value }
     }
 
     /// Scores candidate `index` (or takes a congruent one's score) and says where it stands.
     fn score(&mut self, index: usize) -> Standing {
-        let shape = self.shape(index);
-        let cached = shape.and_then(|s| self.scores.get(s));
-        let quality = cached.unwrap_or_else(|| {
-            self.mesh
-                .quality(&contacts_of(&self.candidates[index]), &self.friction)
+        let candidate = &self.candidates[index];
+        let shape = TripleShape::cached(&self.shapes[index], self.mesh, candidate);
+        let (quality, _) = self.scores.get_or_insert_with(shape, || {
+            self.mesh.quality(&contacts_of(candidate), &self.friction)
         });
-        if cached.is_none()
-            && let Some(shape) = self.shapes[index].get().and_then(Option::as_ref)
-        {
-            self.scores.insert(shape, quality);
-        }
         let candidate = &mut self.candidates[index];
         candidate.quality = quality.epsilon;
         candidate.force_closure = quality.force_closure;
@@ -921,15 +898,10 @@ pub(crate) fn rank(
                 }
                 scored += 1;
                 let candidate = &mut candidates[index];
-                let shape = (candidate.contacts.len() == 3)
-                    .then(|| TripleShape::of(mesh, &contacts_of(candidate)))
-                    .flatten();
-                let cached = shape.as_ref().and_then(|s| scores.get(s));
-                let quality = cached
-                    .unwrap_or_else(|| mesh.quality(&contacts_of(candidate), &options.friction));
-                if let (Some(shape), None) = (&shape, cached) {
-                    scores.insert(shape, quality);
-                }
+                let shape = TripleShape::of_candidate(mesh, candidate);
+                let (quality, _) = scores.get_or_insert_with(shape.as_ref(), || {
+                    mesh.quality(&contacts_of(candidate), &options.friction)
+                });
                 candidate.quality = quality.epsilon;
                 candidate.force_closure = quality.force_closure;
                 if quality.force_closure || !options.require_force_closure {
@@ -1024,6 +996,21 @@ impl TripleShape {
         Some(TripleShape { gram, choices })
     }
 
+    /// The shape of a candidate (`None` unless it is a triple).
+    fn of_candidate(mesh: &GraspMesh<'_>, candidate: &GraspCandidate) -> Option<TripleShape> {
+        (candidate.contacts.len() == 3).then(|| TripleShape::of(mesh, &contacts_of(candidate)))?
+    }
+
+    /// [`TripleShape::of_candidate`], computed once into `cell`.
+    fn cached<'c>(
+        cell: &'c std::cell::OnceCell<Option<TripleShape>>,
+        mesh: &GraspMesh<'_>,
+        candidate: &GraspCandidate,
+    ) -> Option<&'c TripleShape> {
+        cell.get_or_init(|| TripleShape::of_candidate(mesh, candidate))
+            .as_ref()
+    }
+
     fn cell(&self) -> Cell {
         // Finite and below 1e12 (`of`), so below 1e16 cells: the truncating cast is exact and
         // one step up for a negative fraction gives the floor (without a libm call).
@@ -1054,6 +1041,23 @@ impl<T: Copy> Congruent<T> {
             .entry(shape.cell())
             .or_default()
             .push((shape.gram, value));
+    }
+
+    /// The value of a triple congruent to `shape` if one was stored (and `true`), else
+    /// `compute`'s, stored when there is a shape (and `false`).
+    fn get_or_insert_with(
+        &mut self,
+        shape: Option<&TripleShape>,
+        compute: impl FnOnce() -> T,
+    ) -> (T, bool) {
+        if let Some(known) = shape.and_then(|s| self.get(s)) {
+            return (known, true);
+        }
+        let value = compute();
+        if let Some(shape) = shape {
+            self.insert(shape, value);
+        }
+        (value, false)
     }
 }
 
