@@ -16,7 +16,10 @@
 //! Against the binary tree with scalar tests it replaced, the two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
 //! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
 //! same machine, same candidates); casting in [`FlatBvh::faces_in_leaf_order`] then took the
-//! koala to 153 ms.
+//! koala to 153 ms. The build moves each face's box, centroid and normal with the partitions
+//! (every pass over a node reads memory in order) and partitions without branches; the grasp
+//! search reads its rays in leaf order from [`FlatBvh::leaf_rays`]: with both, the koala's
+//! two-finger search spends about a fifth less CPU time (perf samples, same output).
 
 use glam::{BVec4A, DVec3, Vec3, Vec3A, Vec4};
 
@@ -121,6 +124,9 @@ pub(crate) struct FlatBvh {
     /// the cosine and sine of the half angle. Apart from the nodes, as only back-face rays read
     /// them; empty unless built [`FlatBvh::with_normal_cones`].
     cones: Vec<[Vec4; 5]>,
+    /// With the normal cones, every face's [`LeafRay`] in [`FlatBvh::faces_in_leaf_order`]
+    /// (read in that order, the mesh's centroids and normals missed the cache at every face).
+    leaf_rays: Vec<LeafRay>,
     /// Entries a traversal stack needs: each four-wide level pushes at most three more than it
     /// pops, so three per level of the tree, and four to spare for the fixed four-entry pushes.
     stack_entries: usize,
@@ -165,7 +171,7 @@ impl FlatBvh {
     fn build_over(mesh: &TriangleMesh, mut order: Vec<u32>, with_cones: bool) -> Self {
         let faces = mesh.face_count();
         order.retain(|&face| (face as usize) < faces);
-        let centroids = mesh.centroids();
+        let (centroids, normals) = (mesh.centroids(), mesh.normals());
         let mut binary = Vec::with_capacity(2 * order.len() / LEAF + 1);
         // Each face's box, grown by a hair (a millionth of the mesh's size, far below any
         // face's): a ray the triangle test accepts at its rounding limit (through an edge or a
@@ -175,30 +181,53 @@ impl FlatBvh {
             .iter()
             .fold(0.0f32, |m, p| m.max(p.abs().max_element()));
         let hair = Vec3::splat(2e-6 * size + f32::MIN_POSITIVE);
-        let all = (0..faces)
-            .map(|face| {
-                let [a, b, c] = mesh.face_vertices(face);
-                (
-                    Vec3A::from(a.min(b).min(c) - hair),
-                    Vec3A::from(a.max(b).max(c) + hair),
-                )
-            })
-            .collect::<Vec<_>>();
-        let centroids: Vec<Vec3A> = centroids.iter().map(|&c| c.into()).collect();
         if order.is_empty() {
             return Self {
                 nodes: Vec::new(),
                 blocks: Vec::new(),
                 cones: Vec::new(),
+                leaf_rays: Vec::new(),
                 stack_entries: 0,
             };
         }
-        let mut keys = Vec::new();
-        build(&mut binary, &mut order, 0, &all, &centroids, 0, &mut keys);
+        let mut prims: Vec<Prim> = order
+            .iter()
+            .map(|&face| {
+                let [a, b, c] = mesh.face_vertices(face as usize);
+                Prim {
+                    min: Vec3A::from(a.min(b).min(c) - hair),
+                    max: Vec3A::from(a.max(b).max(c) + hair),
+                    centroid: centroids[face as usize].into(),
+                    normal: normals[face as usize],
+                    face,
+                }
+            })
+            .collect();
+        let mut scratch = Scratch::default();
+        build(&mut binary, &mut prims, 0, 0, &mut scratch);
+        drop(scratch);
+        for (slot, prim) in order.iter_mut().zip(&prims) {
+            *slot = prim.face;
+        }
+        // The blocks come in the order of the binary tree's leaves, which is `prims`'s.
+        let leaf_rays = if with_cones {
+            prims
+                .iter()
+                .map(|prim| LeafRay {
+                    face: prim.face,
+                    centroid: prim.centroid.into(),
+                    normal: prim.normal,
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        drop(prims);
         let mut bvh = Self {
             nodes: Vec::with_capacity(binary.len() / 3 + 1),
             blocks: Vec::with_capacity(binary.len() / 2 + 1),
             cones: Vec::with_capacity(if with_cones { binary.len() / 3 + 1 } else { 0 }),
+            leaf_rays,
             stack_entries: 0,
         };
         bvh.collapse(&binary, 0, &order, mesh, with_cones);
@@ -330,6 +359,12 @@ impl FlatBvh {
             .flat_map(|block| block.face)
             .filter(|&face| face != EMPTY)
             .map(|face| face as usize)
+    }
+
+    /// Every face's centroid and normal in [`FlatBvh::faces_in_leaf_order`] (empty unless built
+    /// [`FlatBvh::with_normal_cones`]).
+    pub(crate) fn leaf_rays(&self) -> &[LeafRay] {
+        &self.leaf_rays
     }
 
     /// The nearest face the ray `origin + t direction` (0 ≤ t ≤ `max_t`) hits under `culling`:
@@ -850,53 +885,75 @@ impl Ray {
     }
 }
 
-/// Builds the subtree of `order` (faces) into `nodes`, returning its index.
+/// A face while building: its box (grown by the hair), centroid and index, moved with the
+/// partitions so that every pass over a node's faces reads memory in order (looking them up by
+/// face index took the koala's build most of its time in cache misses).
+#[derive(Debug, Clone, Copy)]
+struct Prim {
+    min: Vec3A,
+    max: Vec3A,
+    centroid: Vec3A,
+    /// The face's unit normal (the mesh's), kept for [`FlatBvh::leaf_rays`].
+    normal: Vec3,
+    face: u32,
+}
+
+/// A face's inward chord: where it starts (the face's centroid) and the face's outward unit
+/// normal (the mesh's values, bit for bit).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LeafRay {
+    /// The face.
+    pub(crate) face: u32,
+    /// Its centroid.
+    pub(crate) centroid: Vec3,
+    /// Its unit normal.
+    pub(crate) normal: Vec3,
+}
+
+/// Buffers the median splits reuse.
+#[derive(Debug, Default)]
+struct Scratch {
+    /// (order key, position in the node).
+    keys: Vec<(u64, u32)>,
+    /// The node's faces in their new order.
+    prims: Vec<Prim>,
+}
+
+/// Builds the subtree of `prims` (faces) into `nodes`, returning its index.
 fn build(
     nodes: &mut Vec<BuildNode>,
-    order: &mut [u32],
+    prims: &mut [Prim],
     offset: usize,
-    bounds: &[(Vec3A, Vec3A)],
-    centroids: &[Vec3A],
     depth: usize,
-    keys: &mut Vec<u64>,
+    scratch: &mut Scratch,
 ) -> usize {
     let (mut min, mut max) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     let (mut cmin, mut cmax) = (min, max);
-    for &face in order.iter() {
-        let (lo, hi) = bounds[face as usize];
-        min = min.min(lo);
-        max = max.max(hi);
-        let c = centroids[face as usize];
-        cmin = cmin.min(c);
-        cmax = cmax.max(c);
+    for prim in prims.iter() {
+        min = min.min(prim.min);
+        max = max.max(prim.max);
+        cmin = cmin.min(prim.centroid);
+        cmax = cmax.max(prim.centroid);
     }
     let index = nodes.len();
     nodes.push(BuildNode {
         min: min.into(),
         max: max.into(),
         start: offset as u32,
-        count: order.len() as u32,
+        count: prims.len() as u32,
     });
-    if order.len() <= LEAF {
+    if prims.len() <= LEAF {
         return index;
     }
-    let middle = if depth < SAH_DEPTH && order.len() >= SAH_MIN_FACES {
-        sah_partition(order, centroids, bounds, cmin, cmax)
+    let middle = if depth < SAH_DEPTH && prims.len() >= SAH_MIN_FACES {
+        sah_partition(prims, cmin, cmax, &mut scratch.prims)
     } else {
         None
     };
-    let middle = middle.unwrap_or_else(|| median_partition(order, centroids, cmin, cmax, keys));
-    let (left, right) = order.split_at_mut(middle);
-    build(nodes, left, offset, bounds, centroids, depth + 1, keys);
-    let right_index = build(
-        nodes,
-        right,
-        offset + middle,
-        bounds,
-        centroids,
-        depth + 1,
-        keys,
-    );
+    let middle = middle.unwrap_or_else(|| median_partition(prims, cmin, cmax, scratch));
+    let (left, right) = prims.split_at_mut(middle);
+    build(nodes, left, offset, depth + 1, scratch);
+    let right_index = build(nodes, right, offset + middle, depth + 1, scratch);
     nodes[index].start = right_index as u32;
     nodes[index].count = 0;
     index
@@ -926,11 +983,10 @@ fn half_area(min: Vec3A, max: Vec3A) -> f32 {
 /// axis, with the least sum of child area times child faces): faces of the lower bins first.
 /// Returns the number of faces on the lower side, or `None` when every face falls in one bin.
 fn sah_partition(
-    order: &mut [u32],
-    centroids: &[Vec3A],
-    bounds: &[(Vec3A, Vec3A)],
+    order: &mut [Prim],
     cmin: Vec3A,
     cmax: Vec3A,
+    spare: &mut Vec<Prim>,
 ) -> Option<usize> {
     let extent = cmax - cmin;
     if !(extent.max_element() > 0.0 && extent.is_finite()) {
@@ -944,10 +1000,8 @@ fn sah_partition(
     );
     // Saturating conversions: below 0 (rounding) gives bin 0.
     let last = glam::UVec3::splat(BINS as u32 - 1);
-    let bins_of = |face: u32| -> [usize; 3] {
-        let at = ((centroids[face as usize] - cmin) * scale)
-            .as_uvec3()
-            .min(last);
+    let bins_of = |centroid: Vec3A| -> [usize; 3] {
+        let at = ((centroid - cmin) * scale).as_uvec3().min(last);
         [at.x as usize, at.y as usize, at.z as usize]
     };
     let empty = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
@@ -957,9 +1011,9 @@ fn sah_partition(
     // (about SAH_SAMPLE faces: where the cost is least moves little, the binning costs far less;
     // the koala's build 46 -> 39 ms with the same rays' cost).
     let stride = (order.len() / SAH_SAMPLE).max(1);
-    for &face in order.iter().step_by(stride) {
-        let (lo, hi) = bounds[face as usize];
-        for (axis, bin) in bins_of(face).into_iter().enumerate() {
+    for prim in order.iter().step_by(stride) {
+        let (lo, hi) = (prim.min, prim.max);
+        for (axis, bin) in bins_of(prim.centroid).into_iter().enumerate() {
             counts[axis][bin] += 1;
             let b = &mut boxes[axis][bin];
             *b = (b.0.min(lo), b.1.max(hi));
@@ -997,32 +1051,36 @@ fn sah_partition(
         }
     }
     let (_, axis, split) = best?;
-    // In-place partition: faces of bins below `split` first.
-    let mut middle = 0;
-    // A face's bin on `axis` is below `split` exactly when its scaled offset is below `split`
-    // (truncation; a NaN offset is bin 0, as in `bins_of`): a float comparison per face.
+    // Partition through `spare`: faces of bins below `split` first, in their order, the others
+    // after them in reverse. A face's bin on `axis` is below `split` exactly when its scaled
+    // offset is below `split` (truncation; a NaN offset is bin 0, as in `bins_of`): one float
+    // comparison per face. Branch-free, as the comparison goes either way about half the time
+    // and mispredictions were most of the cost: each face is written both at the front cursor
+    // and at the back one, and only the cursor its side names moves on (the other write lands in
+    // the gap between them, overwritten later).
     let (low, factor, below) = (cmin[axis], scale[axis], split as f32);
-    for i in 0..order.len() {
-        let at = (centroids[order[i] as usize][axis] - low) * factor;
-        if at < below || at.is_nan() {
-            order.swap(i, middle);
-            middle += 1;
-        }
+    spare.clear();
+    spare.resize(order.len(), order[0]);
+    let (mut front, mut back) = (0usize, order.len());
+    for prim in order.iter() {
+        let at = (prim.centroid[axis] - low) * factor;
+        // A SIMD comparison's mask, as LLVM turns a plain one back into a branch.
+        let above = (Vec4::splat(at).cmpge(Vec4::splat(below)).bitmask() & 1) as usize;
+        spare[front] = *prim;
+        spare[back - 1] = *prim;
+        front += 1 - above;
+        back -= above;
     }
+    order.copy_from_slice(spare);
+    let middle = front;
     (middle > 0 && middle < order.len()).then_some(middle)
 }
 
 /// Splits `order` at its median along the centroids' longest axis; returns the lower half's size.
 /// Faces are ordered by their centroid on that axis, ties by face index, as one integer key (the
 /// f32's bits mapped to an order-preserving u32, above the face): the selection then compares
-/// plain integers in a buffer instead of looking centroids up.
-fn median_partition(
-    order: &mut [u32],
-    centroids: &[Vec3A],
-    cmin: Vec3A,
-    cmax: Vec3A,
-    keys: &mut Vec<u64>,
-) -> usize {
+/// plain integers in a buffer, and the faces are gathered in the keys' order.
+fn median_partition(order: &mut [Prim], cmin: Vec3A, cmax: Vec3A, scratch: &mut Scratch) -> usize {
     let extent = cmax - cmin;
     let axis = if extent.x >= extent.y && extent.x >= extent.z {
         0
@@ -1031,22 +1089,26 @@ fn median_partition(
     } else {
         2
     };
+    let keys = &mut scratch.keys;
     keys.clear();
-    keys.extend(order.iter().map(|&face| {
-        let bits = centroids[face as usize][axis].to_bits();
+    keys.extend(order.iter().enumerate().map(|(at, prim)| {
+        let bits = prim.centroid[axis].to_bits();
         // total_cmp's order: negative values reversed below the positive ones.
         let ordered = if bits >> 31 == 1 {
             !bits
         } else {
             bits | 1 << 31
         };
-        u64::from(ordered) << 32 | u64::from(face)
+        (u64::from(ordered) << 32 | u64::from(prim.face), at as u32)
     }));
     let middle = order.len() / 2;
-    keys.select_nth_unstable(middle);
-    for (slot, key) in order.iter_mut().zip(keys.iter()) {
-        *slot = *key as u32;
-    }
+    // Keys are distinct (faces are), so the positions never decide.
+    keys.select_nth_unstable_by_key(middle, |&(key, _)| key);
+    scratch.prims.clear();
+    scratch
+        .prims
+        .extend(keys.iter().map(|&(_, at)| order[at as usize]));
+    order.copy_from_slice(&scratch.prims);
     middle
 }
 
@@ -1393,6 +1455,34 @@ mod tests {
             NormalCone::merge(&[NormalCone::Empty, NormalCone::Empty]),
             NormalCone::Empty
         ));
+    }
+
+    /// The leaf rays are every face once, in the leaves' order, with the mesh's own centroid and
+    /// normal (bit for bit); a hierarchy without cones keeps none.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn leaf_rays_follow_the_leaves_with_the_mesh_values() {
+        for object in [BuiltinObject::Sphere, BuiltinObject::Flashlight] {
+            let mesh = object.mesh();
+            let bvh = FlatBvh::with_normal_cones(&mesh);
+            let rays: Vec<usize> = bvh.leaf_rays().iter().map(|r| r.face as usize).collect();
+            let leaves: Vec<usize> = bvh.faces_in_leaf_order().collect();
+            assert_eq!(rays, leaves, "{object:?}");
+            let mut sorted = rays.clone();
+            sorted.sort_unstable();
+            assert_eq!(
+                sorted,
+                (0..mesh.face_count()).collect::<Vec<_>>(),
+                "{object:?}"
+            );
+            assert_ne!(rays, sorted, "{object:?}: the leaves reorder the faces");
+            for ray in bvh.leaf_rays() {
+                let face = ray.face as usize;
+                assert_eq!(ray.centroid.to_array(), mesh.centroids()[face].to_array());
+                assert_eq!(ray.normal.to_array(), mesh.normals()[face].to_array());
+            }
+            assert!(FlatBvh::new(&mesh).leaf_rays().is_empty());
+        }
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

@@ -20,6 +20,7 @@ use super::{
     CandidateLayout, Candidates, CastChoice, GraspCandidate, GraspError, GraspMesh, GraspOptions,
     PairSearch, SearchStats, empty_error, rank,
 };
+use crate::bvh::LeafRay;
 use crate::gripper::Gripper;
 use crate::hash::FastHashSet;
 
@@ -49,17 +50,15 @@ impl WidthRange {
     }
 }
 
-/// The first face the inward line of `face` leaves the object through, (face, distance),
+/// The first face the inward line of `ray`'s face leaves the object through, (face, distance),
 /// whenever that face is opposite within `choice`'s angle; otherwise that or `None`
 /// (`GraspMesh::cast_within`).
 fn partner_by_ray(
     mesh: &GraspMesh<'_>,
     choice: &mut CastChoice,
-    face: usize,
+    ray: &LeafRay,
 ) -> Option<(usize, f64)> {
-    let origin = mesh.mesh().centroids()[face];
-    let direction = -mesh.mesh().normals()[face];
-    let (other, t) = mesh.cast_within(choice, origin, direction, true)?;
+    let (other, t) = mesh.cast_within(choice, ray.centroid, -ray.normal, true)?;
     Some((other, f64::from(t)))
 }
 
@@ -160,9 +159,10 @@ pub fn search(
     let mut partners = vec![None; faces];
     let mut choice = CastChoice::new(options.angle_tolerance_rad as f32);
     if options.search == PairSearch::RayCast {
-        for face in mesh.bvh().faces_in_leaf_order() {
+        for ray in mesh.bvh().leaf_rays() {
+            let face = ray.face as usize;
             if !mesh.forbidden(face) {
-                partners[face] = partner_by_ray(mesh, &mut choice, face);
+                partners[face] = partner_by_ray(mesh, &mut choice, ray);
             }
         }
     }
