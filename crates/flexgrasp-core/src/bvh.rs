@@ -195,34 +195,41 @@ impl FlatBvh {
             .map(|&face| {
                 let [a, b, c] = mesh.face_vertices(face as usize);
                 Prim {
-                    min: Vec3A::from(a.min(b).min(c) - hair),
-                    max: Vec3A::from(a.max(b).max(c) + hair),
-                    centroid: centroids[face as usize].into(),
-                    normal: normals[face as usize],
+                    min: a.min(b).min(c) - hair,
+                    max: a.max(b).max(c) + hair,
+                    centroid: centroids[face as usize],
                     face,
                 }
             })
             .collect();
-        let mut scratch = Scratch::default();
-        build(&mut binary, &mut prims, 0, 0, &mut scratch);
-        drop(scratch);
+        let mut spare = prims.clone();
+        build(
+            &mut binary,
+            &mut prims,
+            &mut spare,
+            0,
+            0,
+            true,
+            &mut Vec::new(),
+        );
+        drop(spare);
         for (slot, prim) in order.iter_mut().zip(&prims) {
             *slot = prim.face;
         }
-        // The blocks come in the order of the binary tree's leaves, which is `prims`'s.
+        drop(prims);
+        // The blocks come in the order of the binary tree's leaves, which is `order`'s.
         let leaf_rays = if with_cones {
-            prims
+            order
                 .iter()
-                .map(|prim| LeafRay {
-                    face: prim.face,
-                    centroid: prim.centroid.into(),
-                    normal: prim.normal,
+                .map(|&face| LeafRay {
+                    face,
+                    centroid: centroids[face as usize],
+                    normal: normals[face as usize],
                 })
                 .collect()
         } else {
             Vec::new()
         };
-        drop(prims);
         let mut bvh = Self {
             nodes: Vec::with_capacity(binary.len() / 3 + 1),
             blocks: Vec::with_capacity(binary.len() / 2 + 1),
@@ -887,14 +894,13 @@ impl Ray {
 
 /// A face while building: its box (grown by the hair), centroid and index, moved with the
 /// partitions so that every pass over a node's faces reads memory in order (looking them up by
-/// face index took the koala's build most of its time in cache misses).
+/// face index took the koala's build most of its time in cache misses). Unaligned, 40 bytes: the
+/// top levels stream every face through the cache, twice a level.
 #[derive(Debug, Clone, Copy)]
 struct Prim {
-    min: Vec3A,
-    max: Vec3A,
-    centroid: Vec3A,
-    /// The face's unit normal (the mesh's), kept for [`FlatBvh::leaf_rays`].
-    normal: Vec3,
+    min: Vec3,
+    max: Vec3,
+    centroid: Vec3,
     face: u32,
 }
 
@@ -910,50 +916,67 @@ pub(crate) struct LeafRay {
     pub(crate) normal: Vec3,
 }
 
-/// Buffers the median splits reuse.
-#[derive(Debug, Default)]
-struct Scratch {
-    /// (order key, position in the node).
-    keys: Vec<(u64, u32)>,
-    /// The node's faces in their new order.
-    prims: Vec<Prim>,
-}
-
-/// Builds the subtree of `prims` (faces) into `nodes`, returning its index.
+/// Builds the subtree of the faces `from` into `nodes`, returning its index. Each split moves
+/// the faces from `from` into `to` (the same range of the other buffer), where the children find
+/// them: the buffers take turns, `in_first` saying whether `from` is the first one, into which
+/// every leaf's faces are finally copied (if they are not there): the leaves' order.
 fn build(
     nodes: &mut Vec<BuildNode>,
-    prims: &mut [Prim],
+    from: &mut [Prim],
+    to: &mut [Prim],
     offset: usize,
     depth: usize,
-    scratch: &mut Scratch,
+    in_first: bool,
+    keys: &mut Vec<(u64, u32)>,
 ) -> usize {
     let (mut min, mut max) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     let (mut cmin, mut cmax) = (min, max);
-    for prim in prims.iter() {
-        min = min.min(prim.min);
-        max = max.max(prim.max);
-        cmin = cmin.min(prim.centroid);
-        cmax = cmax.max(prim.centroid);
+    for prim in from.iter() {
+        min = min.min(prim.min.into());
+        max = max.max(prim.max.into());
+        let centroid = Vec3A::from(prim.centroid);
+        cmin = cmin.min(centroid);
+        cmax = cmax.max(centroid);
     }
     let index = nodes.len();
     nodes.push(BuildNode {
         min: min.into(),
         max: max.into(),
         start: offset as u32,
-        count: prims.len() as u32,
+        count: from.len() as u32,
     });
-    if prims.len() <= LEAF {
+    if from.len() <= LEAF {
+        if !in_first {
+            to.copy_from_slice(from);
+        }
         return index;
     }
-    let middle = if depth < SAH_DEPTH && prims.len() >= SAH_MIN_FACES {
-        sah_partition(prims, cmin, cmax, &mut scratch.prims)
+    let middle = if depth < SAH_DEPTH && from.len() >= SAH_MIN_FACES {
+        sah_partition(from, to, cmin, cmax)
     } else {
         None
     };
-    let middle = middle.unwrap_or_else(|| median_partition(prims, cmin, cmax, scratch));
-    let (left, right) = prims.split_at_mut(middle);
-    build(nodes, left, offset, depth + 1, scratch);
-    let right_index = build(nodes, right, offset + middle, depth + 1, scratch);
+    let middle = middle.unwrap_or_else(|| median_partition(from, to, cmin, cmax, keys));
+    let (to_left, to_right) = to.split_at_mut(middle);
+    let (from_left, from_right) = from.split_at_mut(middle);
+    build(
+        nodes,
+        to_left,
+        from_left,
+        offset,
+        depth + 1,
+        !in_first,
+        keys,
+    );
+    let right_index = build(
+        nodes,
+        to_right,
+        from_right,
+        offset + middle,
+        depth + 1,
+        !in_first,
+        keys,
+    );
     nodes[index].start = right_index as u32;
     nodes[index].count = 0;
     index
@@ -982,12 +1005,8 @@ fn half_area(min: Vec3A, max: Vec3A) -> f32 {
 /// Splits `order` by the binned surface area heuristic (the split of the centroids' bins, on any
 /// axis, with the least sum of child area times child faces): faces of the lower bins first.
 /// Returns the number of faces on the lower side, or `None` when every face falls in one bin.
-fn sah_partition(
-    order: &mut [Prim],
-    cmin: Vec3A,
-    cmax: Vec3A,
-    spare: &mut Vec<Prim>,
-) -> Option<usize> {
+/// The faces are copied from `order` to `to` (as long) in their new order.
+fn sah_partition(order: &[Prim], to: &mut [Prim], cmin: Vec3A, cmax: Vec3A) -> Option<usize> {
     let extent = cmax - cmin;
     if !(extent.max_element() > 0.0 && extent.is_finite()) {
         return None;
@@ -1000,8 +1019,10 @@ fn sah_partition(
     );
     // Saturating conversions: below 0 (rounding) gives bin 0.
     let last = glam::UVec3::splat(BINS as u32 - 1);
-    let bins_of = |centroid: Vec3A| -> [usize; 3] {
-        let at = ((centroid - cmin) * scale).as_uvec3().min(last);
+    let bins_of = |centroid: Vec3| -> [usize; 3] {
+        let at = ((Vec3A::from(centroid) - cmin) * scale)
+            .as_uvec3()
+            .min(last);
         [at.x as usize, at.y as usize, at.z as usize]
     };
     let empty = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
@@ -1012,7 +1033,7 @@ fn sah_partition(
     // the koala's build 46 -> 39 ms with the same rays' cost).
     let stride = (order.len() / SAH_SAMPLE).max(1);
     for prim in order.iter().step_by(stride) {
-        let (lo, hi) = (prim.min, prim.max);
+        let (lo, hi) = (Vec3A::from(prim.min), Vec3A::from(prim.max));
         for (axis, bin) in bins_of(prim.centroid).into_iter().enumerate() {
             counts[axis][bin] += 1;
             let b = &mut boxes[axis][bin];
@@ -1051,36 +1072,41 @@ fn sah_partition(
         }
     }
     let (_, axis, split) = best?;
-    // Partition through `spare`: faces of bins below `split` first, in their order, the others
-    // after them in reverse. A face's bin on `axis` is below `split` exactly when its scaled
-    // offset is below `split` (truncation; a NaN offset is bin 0, as in `bins_of`): one float
-    // comparison per face. Branch-free, as the comparison goes either way about half the time
-    // and mispredictions were most of the cost: each face is written both at the front cursor
-    // and at the back one, and only the cursor its side names moves on (the other write lands in
-    // the gap between them, overwritten later).
+    // Partition into `to`: faces of bins below `split` first, in their order, the others after
+    // them in reverse. A face's bin on `axis` is below `split` exactly when its scaled offset is
+    // below `split` (truncation; a NaN offset is bin 0, as in `bins_of`): one float comparison
+    // per face. Branch-free, as the comparison goes either way about half the time and
+    // mispredictions were most of the cost: each face is written both at the front cursor and
+    // at the back one, and only the cursor its side names moves on (the other write lands in the
+    // gap between them, overwritten later; every slot is written last by its own face).
     let (low, factor, below) = (cmin[axis], scale[axis], split as f32);
-    spare.clear();
-    spare.resize(order.len(), order[0]);
     let (mut front, mut back) = (0usize, order.len());
-    for prim in order.iter() {
+    for prim in order {
         let at = (prim.centroid[axis] - low) * factor;
         // A SIMD comparison's mask, as LLVM turns a plain one back into a branch.
         let above = (Vec4::splat(at).cmpge(Vec4::splat(below)).bitmask() & 1) as usize;
-        spare[front] = *prim;
-        spare[back - 1] = *prim;
+        to[front] = *prim;
+        to[back - 1] = *prim;
         front += 1 - above;
         back -= above;
     }
-    order.copy_from_slice(spare);
-    let middle = front;
-    (middle > 0 && middle < order.len()).then_some(middle)
+    // Sampled bins on both sides hold real faces, so neither side is empty; were one, the
+    // median split would overwrite `to` from `order`, which is as it was.
+    (front > 0 && front < order.len()).then_some(front)
 }
 
-/// Splits `order` at its median along the centroids' longest axis; returns the lower half's size.
-/// Faces are ordered by their centroid on that axis, ties by face index, as one integer key (the
-/// f32's bits mapped to an order-preserving u32, above the face): the selection then compares
-/// plain integers in a buffer, and the faces are gathered in the keys' order.
-fn median_partition(order: &mut [Prim], cmin: Vec3A, cmax: Vec3A, scratch: &mut Scratch) -> usize {
+/// Splits `order` at its median along the centroids' longest axis into `to` (as long); returns
+/// the lower half's size. Faces are ordered by their centroid on that axis, ties by face index,
+/// as one integer key (the f32's bits mapped to an order-preserving u32, above the face): the
+/// selection then compares plain integers in a buffer, and the faces are gathered in the keys'
+/// order.
+fn median_partition(
+    order: &[Prim],
+    to: &mut [Prim],
+    cmin: Vec3A,
+    cmax: Vec3A,
+    keys: &mut Vec<(u64, u32)>,
+) -> usize {
     let extent = cmax - cmin;
     let axis = if extent.x >= extent.y && extent.x >= extent.z {
         0
@@ -1089,7 +1115,6 @@ fn median_partition(order: &mut [Prim], cmin: Vec3A, cmax: Vec3A, scratch: &mut 
     } else {
         2
     };
-    let keys = &mut scratch.keys;
     keys.clear();
     keys.extend(order.iter().enumerate().map(|(at, prim)| {
         let bits = prim.centroid[axis].to_bits();
@@ -1104,11 +1129,9 @@ fn median_partition(order: &mut [Prim], cmin: Vec3A, cmax: Vec3A, scratch: &mut 
     let middle = order.len() / 2;
     // Keys are distinct (faces are), so the positions never decide.
     keys.select_nth_unstable_by_key(middle, |&(key, _)| key);
-    scratch.prims.clear();
-    scratch
-        .prims
-        .extend(keys.iter().map(|&(_, at)| order[at as usize]));
-    order.copy_from_slice(&scratch.prims);
+    for (slot, &(_, at)) in to.iter_mut().zip(keys.iter()) {
+        *slot = order[at as usize];
+    }
     middle
 }
 
