@@ -336,11 +336,13 @@ impl<'a> GraspMesh<'a> {
             .filter(|&face| mesh.forbidden().get(face as usize).copied().unwrap_or(true))
             .collect();
         let centre = object_centre(mesh);
+        // The largest squared distance, then its root (the same value: the root is monotone).
         let radius_m = mesh
             .positions()
             .iter()
-            .map(|p| p.as_dvec3().distance(centre))
-            .fold(0.0, f64::max);
+            .map(|p| p.as_dvec3().distance_squared(centre))
+            .fold(0.0, f64::max)
+            .sqrt();
         Ok(Self {
             mesh,
             trimesh: std::sync::OnceLock::new(),
@@ -457,22 +459,26 @@ impl<'a> GraspMesh<'a> {
 fn object_centre(mesh: &TriangleMesh) -> DVec3 {
     let mut volume = 0.0;
     let mut moment = DVec3::ZERO;
-    let mut area = 0.0;
-    let mut area_moment = DVec3::ZERO;
-    for (face, centroid) in mesh.centroids().iter().enumerate() {
+    for face in 0..mesh.face_count() {
         let [a, b, c] = mesh.face_vertices(face).map(|v| v.as_dvec3());
         let v = a.dot(b.cross(c)) / 6.0;
         volume += v;
         moment += v * (a + b + c) / 4.0;
-        let s = f64::from(mesh.areas()[face]);
-        area += s;
-        area_moment += s * centroid.as_dvec3();
     }
     let (min, max) = mesh.bounds();
     let size = (max - min).as_dvec3().length().max(1e-12);
     if volume.abs() > 1e-6 * size * size * size {
-        moment / volume
-    } else if area > 0.0 {
+        return moment / volume;
+    }
+    // An open mesh (or a flat one): the faces' area-weighted centroid.
+    let mut area = 0.0;
+    let mut area_moment = DVec3::ZERO;
+    for (centroid, &s) in mesh.centroids().iter().zip(mesh.areas()) {
+        let s = f64::from(s);
+        area += s;
+        area_moment += s * centroid.as_dvec3();
+    }
+    if area > 0.0 {
         area_moment / area
     } else {
         ((min + max) * 0.5).as_dvec3()
