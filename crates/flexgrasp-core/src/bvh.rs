@@ -51,11 +51,17 @@ const LEAF_BIT: u32 = 1 << 31;
 /// An unused child slot (its box is empty: +∞ on every side, which no ray or box meets).
 const EMPTY: u32 = u32::MAX;
 
-/// A four-wide node: its children's boxes in SIMD lanes.
+/// A four-wide node: its children's boxes and normal cones in SIMD lanes, in three cache lines
+/// (the cones beside the boxes: a visit reads both).
 #[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
 struct Node {
     /// Lanes are children: min x, min y, min z, max x, max y, max z.
     bounds: [Vec4; 6],
+    /// The children's normal cones ([`NormalCone::lanes`]): axis x, y, z and the cosine and sine
+    /// of the half angle; every child's [`NormalCone::All`] unless built
+    /// [`FlatBvh::with_normal_cones`].
+    cones: [Vec4; 5],
     /// Per child: an inner node's index, or [`LEAF_BIT`] | block index, or [`EMPTY`].
     child: [u32; 4],
 }
@@ -120,10 +126,6 @@ pub(crate) struct FlatBvh {
     nodes: Vec<Node>,
     /// Leaf blocks.
     blocks: Vec<Block>,
-    /// Per node, its children's normal cones in lanes ([`NormalCone::lanes`]): axis x, y, z and
-    /// the cosine and sine of the half angle. Apart from the nodes, as only back-face rays read
-    /// them; empty unless built [`FlatBvh::with_normal_cones`].
-    cones: Vec<[Vec4; 5]>,
     /// With the normal cones, every face's [`LeafRay`] in [`FlatBvh::faces_in_leaf_order`]
     /// (read in that order, the mesh's centroids and normals missed the cache at every face).
     leaf_rays: Vec<LeafRay>,
@@ -185,7 +187,6 @@ impl FlatBvh {
             return Self {
                 nodes: Vec::new(),
                 blocks: Vec::new(),
-                cones: Vec::new(),
                 leaf_rays: Vec::new(),
                 stack_entries: 0,
             };
@@ -233,7 +234,6 @@ impl FlatBvh {
         let mut bvh = Self {
             nodes: Vec::with_capacity(binary.len() / 3 + 1),
             blocks: Vec::with_capacity(binary.len() / 2 + 1),
-            cones: Vec::with_capacity(if with_cones { binary.len() / 3 + 1 } else { 0 }),
             leaf_rays,
             stack_entries: 0,
         };
@@ -298,11 +298,9 @@ impl FlatBvh {
         let me = self.nodes.len();
         self.nodes.push(Node {
             bounds: [Vec4::INFINITY; 6],
+            cones: NormalCone::lanes(&[NormalCone::All; 4]),
             child: [EMPTY; 4],
         });
-        if with_cones {
-            self.cones.push(NormalCone::lanes(&[]));
-        }
         let mut cones = [NormalCone::All; 4];
         for (lane, &k) in kids.iter().enumerate() {
             let kid = binary[k];
@@ -330,7 +328,7 @@ impl FlatBvh {
         if !with_cones {
             return (me as u32, NormalCone::All);
         }
-        self.cones[me] = NormalCone::lanes(&cones[..kids.len()]);
+        self.nodes[me].cones = NormalCone::lanes(&cones[..kids.len()]);
         (me as u32, NormalCone::merge(&cones[..kids.len()]))
     }
 
@@ -478,10 +476,21 @@ impl FlatBvh {
                 continue;
             };
             let (near, mut mask) = ray.enter(node, limit);
-            if culling.uses_cones()
-                && let Some(cones) = self.cones.get(child as usize)
-            {
-                mask &= ray.may_face_along(cones);
+            if culling.uses_cones() {
+                mask &= ray.may_face_along(&node.cones);
+            }
+            // A narrow cast mostly meets no face at all (the koala's chords: 93%), and then
+            // visits every child met whatever the order: its children go on the stack unsorted.
+            if culling == Culling::OnlyBackFacesNearlyAlong {
+                if top + 4 <= stack.len() {
+                    for lane in 0..4 {
+                        if mask & (1 << lane) != 0 {
+                            stack[top] = (node.child[lane], near[lane]);
+                            top += 1;
+                        }
+                    }
+                }
+                continue;
             }
             // The children met, farthest first onto the stack so the nearest is visited first.
             let mut met = [(0u32, 0f32); 4];
@@ -806,7 +815,7 @@ impl Ray {
         (near, (near.cmple(exit * SLACK) & inside).bitmask())
     }
 
-    /// The mask of children (lanes of a node's [`FlatBvh::cones`]) that may hold a face whose
+    /// The mask of children (lanes of a node's [`Node::cones`]) that may hold a face whose
     /// normal is along the ray: those whose cone of normals is not entirely turned away from it.
     fn may_face_along(&self, cones: &[Vec4; 5]) -> u32 {
         let [dx, dy, dz] = self.direction;
