@@ -720,6 +720,8 @@ struct Ray {
     /// Per axis, whether the direction's component is (practically) zero: then a box is met on
     /// that axis when the origin lies within its slab, boundary included, whatever t (no 0 × ∞).
     parallel: [bool; 3],
+    /// Whether any axis is `parallel`.
+    any_parallel: bool,
     /// The direction's length in every lane (the cones' limits are for unit directions).
     length: Vec4,
     /// The cosine and sine of the angle from the direction within which a face's normal must
@@ -770,6 +772,7 @@ impl Ray {
             direction: direction.to_array().map(Vec4::splat),
             inverse: inverse.map(Vec4::splat),
             parallel,
+            any_parallel: parallel.contains(&true),
             length: Vec4::splat(direction.length()),
             angle_cos: Vec4::ZERO,
             angle_sin: Vec4::ONE,
@@ -794,6 +797,17 @@ impl Ray {
         let b = &node.bounds;
         let mut near = Vec4::ZERO;
         let mut exit = Vec4::splat(beyond(limit));
+        if !self.any_parallel {
+            // No branch per axis: the nearer of the two slab crossings is the entry (the same
+            // value the direction's sign would pick, rounding being monotone).
+            for axis in 0..3 {
+                let (o, inverse) = (self.origin[axis], self.inverse[axis]);
+                let (t_lo, t_hi) = ((b[axis] - o) * inverse, (b[axis + 3] - o) * inverse);
+                near = near.max(t_lo.min(t_hi));
+                exit = exit.min(t_lo.max(t_hi));
+            }
+            return (near, near.cmple(exit * SLACK).bitmask());
+        }
         let mut inside = BVec4A::splat(true);
         for axis in 0..3 {
             let (lo, hi, o) = (b[axis], b[axis + 3], self.origin[axis]);
