@@ -1014,7 +1014,7 @@ const SAH_DEPTH: usize = 24;
 const SAH_MIN_FACES: usize = 48;
 
 /// Faces binned per split, about, at most: larger nodes bin every k-th face.
-const SAH_SAMPLE: usize = 1024;
+const SAH_SAMPLE: usize = 256;
 
 /// Bins per axis of the surface area heuristic.
 const BINS: usize = 16;
@@ -1053,7 +1053,8 @@ fn sah_partition(order: &[Prim], to: &mut [Prim], cmin: Vec3A, cmax: Vec3A) -> O
     let mut boxes = [[empty; BINS]; 3];
     // One pass over the faces for the three axes; a large node bins an even sample of them
     // (about SAH_SAMPLE faces: where the cost is least moves little, the binning costs far less;
-    // the koala's build 46 -> 39 ms with the same rays' cost).
+    // the koala's build 46 -> 39 ms with the same rays' cost; 1024 -> 256 faces took another 6%
+    // of the koala's build, with the two- and three-finger searches' rays as costly as before).
     let stride = (order.len() / SAH_SAMPLE).max(1);
     for prim in order.iter().step_by(stride) {
         let (lo, hi) = (Vec3A::from(prim.min), Vec3A::from(prim.max));
