@@ -950,7 +950,7 @@ fn build(
     offset: usize,
     depth: usize,
     in_first: bool,
-    keys: &mut Vec<(u64, u32)>,
+    keys: &mut Vec<u64>,
 ) -> usize {
     let (mut min, mut max) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     let (mut cmin, mut cmax) = (min, max);
@@ -970,7 +970,10 @@ fn build(
     });
     if from.len() <= LEAF {
         if !in_first {
-            to.copy_from_slice(from);
+            // At most four: element by element (a memcpy call cost more for so few).
+            for (slot, prim) in to.iter_mut().zip(from.iter()) {
+                *slot = *prim;
+            }
         }
         return index;
     }
@@ -1120,16 +1123,16 @@ fn sah_partition(order: &[Prim], to: &mut [Prim], cmin: Vec3A, cmax: Vec3A) -> O
 }
 
 /// Splits `order` at its median along the centroids' longest axis into `to` (as long); returns
-/// the lower half's size. Faces are ordered by their centroid on that axis, ties by face index,
-/// as one integer key (the f32's bits mapped to an order-preserving u32, above the face): the
-/// selection then compares plain integers in a buffer, and the faces are gathered in the keys'
-/// order.
+/// the lower half's size. Faces are ordered by their centroid on that axis, ties by their place
+/// in `order`, as one integer key (the f32's bits mapped to an order-preserving u32, above the
+/// place): the selection then compares plain integers in a buffer, and the faces are gathered in
+/// the keys' order.
 fn median_partition(
     order: &[Prim],
     to: &mut [Prim],
     cmin: Vec3A,
     cmax: Vec3A,
-    keys: &mut Vec<(u64, u32)>,
+    keys: &mut Vec<u64>,
 ) -> usize {
     let extent = cmax - cmin;
     let axis = if extent.x >= extent.y && extent.x >= extent.z {
@@ -1148,13 +1151,12 @@ fn median_partition(
         } else {
             bits | 1 << 31
         };
-        (u64::from(ordered) << 32 | u64::from(prim.face), at as u32)
+        u64::from(ordered) << 32 | at as u64
     }));
     let middle = order.len() / 2;
-    // Keys are distinct (faces are), so the positions never decide.
-    keys.select_nth_unstable_by_key(middle, |&(key, _)| key);
-    for (slot, &(_, at)) in to.iter_mut().zip(keys.iter()) {
-        *slot = order[at as usize];
+    keys.select_nth_unstable(middle);
+    for (slot, &key) in to.iter_mut().zip(keys.iter()) {
+        *slot = order[key as u32 as usize];
     }
     middle
 }
