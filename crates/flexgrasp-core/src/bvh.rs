@@ -298,7 +298,7 @@ impl FlatBvh {
         let me = self.nodes.len();
         self.nodes.push(Node {
             bounds: [Vec4::INFINITY; 6],
-            cones: NormalCone::lanes(&[NormalCone::All; 4]),
+            cones: NormalCone::ALL_LANES,
             child: [EMPTY; 4],
         });
         let mut cones = [NormalCone::All; 4];
@@ -674,6 +674,15 @@ impl NormalCone {
             NormalCone::All
         }
     }
+
+    /// [`NormalCone::lanes`] of four [`NormalCone::All`] (culling nothing), without computing.
+    const ALL_LANES: [Vec4; 5] = [
+        Vec4::ZERO,
+        Vec4::ZERO,
+        Vec4::ZERO,
+        Vec4::ZERO,
+        Vec4::INFINITY,
+    ];
 
     /// `cones` in lanes (the rest empty): axis x, y, z and the cosine and sine of the half
     /// angle plus the margin. A ray whose faces must be within the angle α of its direction
@@ -1500,6 +1509,10 @@ mod tests {
             sin: 0.0,
         });
         assert!(matches!(NormalCone::merge(&opposite), NormalCone::All));
+        let all = NormalCone::lanes(&[NormalCone::All; 4]);
+        for (computed, constant) in all.iter().zip(NormalCone::ALL_LANES.iter()) {
+            assert_eq!(computed.to_array(), constant.to_array());
+        }
         assert!(matches!(
             NormalCone::merge(&[NormalCone::Empty, NormalCone::Empty]),
             NormalCone::Empty
