@@ -7,8 +7,10 @@
 //! SIMD slab test (glam's `Vec4`) tests all four, and each leaf is one block of up to four
 //! triangles tested together by Möller–Trumbore in the same lanes. The arithmetic per lane is
 //! exactly the scalar test's (same operations in the same order, f32 as parry3d's), so the hits
-//! do not depend on the tree or the lane: the nearest, ties to the smaller face index. Nearer
-//! children are visited first; rays that hit only back faces (the inward chords) also skip the
+//! do not depend on the tree, the lane or the order children are visited in: the nearest, ties
+//! to the smaller face index. Nearer children are visited first (but by narrow casts, which
+//! mostly meet no face and then visit every child met whatever the order); rays that hit only
+//! back faces (the inward chords) also skip the
 //! children whose cone of face normals is turned away from them ([`NormalCone`]), as the faces
 //! around an inward ray's start are; a ray that looks for a face turned along it (an opposite
 //! face, [`FlatBvh::cast_within`]) first skips every child
@@ -16,7 +18,7 @@
 //! Against the binary tree with scalar tests it replaced, the two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
 //! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
 //! same machine, same candidates); casting in [`FlatBvh::faces_in_leaf_order`] then took the
-//! koala to 153 ms. The build moves each face's box, centroid and normal with the partitions
+//! koala to 153 ms. The build moves each face's box, centroid and index with the partitions
 //! (every pass over a node reads memory in order) and partitions without branches; the grasp
 //! search reads its rays in leaf order from [`FlatBvh::leaf_rays`]: with both, the koala's
 //! two-finger search spends about a fifth less CPU time (perf samples, same output).
@@ -51,19 +53,20 @@ const LEAF_BIT: u32 = 1 << 31;
 /// An unused child slot (its box is empty: +∞ on every side, which no ray or box meets).
 const EMPTY: u32 = u32::MAX;
 
-/// A four-wide node: its children's boxes and normal cones in SIMD lanes, in three cache lines
-/// (the cones beside the boxes: a visit reads both).
+/// A four-wide node: its children's boxes and normal cones in SIMD lanes, in three cache lines:
+/// the boxes and the children's indices in the first two (all a cast without cones reads), the
+/// cones after them.
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(64))]
 struct Node {
     /// Lanes are children: min x, min y, min z, max x, max y, max z.
     bounds: [Vec4; 6],
+    /// Per child: an inner node's index, or [`LEAF_BIT`] | block index, or [`EMPTY`].
+    child: [u32; 4],
     /// The children's normal cones ([`NormalCone::lanes`]): axis x, y, z and the cosine and sine
     /// of the half angle; every child's [`NormalCone::All`] unless built
     /// [`FlatBvh::with_normal_cones`].
     cones: [Vec4; 5],
-    /// Per child: an inner node's index, or [`LEAF_BIT`] | block index, or [`EMPTY`].
-    child: [u32; 4],
 }
 
 /// Up to four triangles in SIMD lanes (unused lanes are degenerate: zero edges and normal).
@@ -449,6 +452,8 @@ impl FlatBvh {
     ) -> Option<(usize, f32)> {
         let mut best: Option<(u32, f32)> = None;
         let mut limit = max_t;
+        // How far beyond the nearest hit so far a box may start ([`beyond`]), kept with it.
+        let mut reach = beyond(limit);
         // Nodes (or leaf blocks) to visit with the ray's entry t into their boxes (each box is
         // tested with its siblings, when their parent is visited; an entry is skipped when a hit
         // nearer than it was found meanwhile).
@@ -457,7 +462,7 @@ impl FlatBvh {
         while top > 0 {
             top -= 1;
             let (child, entry) = stack[top];
-            if entry > beyond(limit) {
+            if entry > reach {
                 continue;
             }
             if child & LEAF_BIT != 0 {
@@ -468,6 +473,7 @@ impl FlatBvh {
                             break;
                         }
                         limit = t;
+                        reach = beyond(limit);
                     }
                 }
                 continue;
@@ -475,7 +481,7 @@ impl FlatBvh {
             let Some(node) = self.nodes.get(child as usize) else {
                 continue;
             };
-            let (near, mut mask) = ray.enter(node, limit);
+            let (near, mut mask) = ray.enter(node, reach);
             if culling.uses_cones() {
                 mask &= ray.may_face_along(&node.cones);
             }
@@ -801,14 +807,16 @@ impl Ray {
         }
     }
 
-    /// The entry t into each child's box within `[0, limit]` and the mask of children met.
-    fn enter(&self, node: &Node, limit: f32) -> (Vec4, u32) {
+    /// The entry t into each child's box within `[0, reach]` (`reach` being [`beyond`] the
+    /// nearest hit so far) and the mask of children met.
+    fn enter(&self, node: &Node, reach: f32) -> (Vec4, u32) {
         let b = &node.bounds;
         let mut near = Vec4::ZERO;
-        let mut exit = Vec4::splat(beyond(limit));
+        let mut exit = Vec4::splat(reach);
         if !self.any_parallel {
-            // No branch per axis: the nearer of the two slab crossings is the entry (the same
-            // value the direction's sign would pick, rounding being monotone).
+            // No branch per axis: the nearer of the two slab crossings is the entry (the value
+            // the direction's sign would pick, rounding being monotone, but for the sign of a
+            // zero, which no comparison sees).
             for axis in 0..3 {
                 let (o, inverse) = (self.origin[axis], self.inverse[axis]);
                 let (t_lo, t_hi) = ((b[axis] - o) * inverse, (b[axis + 3] - o) * inverse);
@@ -1291,8 +1299,16 @@ mod tests {
             let all: Vec<u32> = (0..mesh.face_count() as u32).collect();
             // Every other face, so that blocks and boxes differ from the whole mesh's.
             let some: Vec<u32> = all.iter().copied().filter(|f| f % 2 == 0).collect();
+            // Few faces (a root leaf, a root with leaves), and one face a hundred times (every
+            // centroid equal: the surface area split finds no bins and the median splits).
+            let few: Vec<Vec<u32>> = [1, 2, 5, 9].map(|n| (0..n).collect()).into();
+            let same = vec![3u32; 100];
+            let mut sets = vec![(&all, true), (&all, false), (&some, true), (&some, false)];
+            sets.extend(few.iter().map(|f| (f, true)));
+            sets.push((&same, true));
+            sets.push((&same, false));
             // With and without the normal cones (the same hits).
-            for (faces, cones) in [(&all, true), (&all, false), (&some, true), (&some, false)] {
+            for (faces, cones) in sets {
                 let bvh = FlatBvh::build_over(&mesh, faces.clone(), cones);
                 let mut rays = Vec::new();
                 for face in (0..mesh.face_count()).step_by(2) {

@@ -159,6 +159,8 @@ pub fn search(
     let mut partners = vec![None; faces];
     let mut choice = CastChoice::new(options.angle_tolerance_rad as f32);
     if options.search == PairSearch::RayCast {
+        // The grasp hierarchy is built with normal cones, so it has every face's leaf ray.
+        debug_assert_eq!(mesh.bvh().leaf_rays().len(), faces);
         for ray in mesh.bvh().leaf_rays() {
             let face = ray.face as usize;
             if !mesh.forbidden(face) {
