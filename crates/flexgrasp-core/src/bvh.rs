@@ -240,7 +240,12 @@ impl FlatBvh {
             leaf_rays,
             stack_entries: 0,
         };
-        bvh.collapse(&binary, 0, &order, mesh, with_cones);
+        // The faces' vertex indices in `order`, gathered in one tight loop, where the misses of
+        // the random order overlap (looked up block by block, each was a miss of its own: 42 % of
+        // the koala's collapse samples).
+        let triangles = mesh.triangles();
+        let corners: Vec<[u32; 3]> = order.iter().map(|&face| triangles[face as usize]).collect();
+        bvh.collapse(&binary, 0, &order, &corners, mesh.positions(), with_cones);
         // Nodes are numbered in depth-first preorder: a parent before its children.
         let mut levels = vec![1usize; bvh.nodes.len()];
         for (index, node) in bvh.nodes.iter().enumerate() {
@@ -266,7 +271,8 @@ impl FlatBvh {
         binary: &[BuildNode],
         index: usize,
         order: &[u32],
-        mesh: &TriangleMesh,
+        corners: &[[u32; 3]],
+        positions: &[Vec3],
         with_cones: bool,
     ) -> (u32, NormalCone) {
         let node = binary[index];
@@ -309,8 +315,8 @@ impl FlatBvh {
             let kid = binary[k];
             let (child, cone) = if kid.is_leaf() {
                 let first = kid.start as usize;
-                let faces = &order[first..first + kid.count as usize];
-                let block = self.push_block(faces, mesh);
+                let leaf = first..first + kid.count as usize;
+                let block = self.push_block(&order[leaf.clone()], &corners[leaf], positions);
                 let cone = if with_cones {
                     NormalCone::of_block(&self.blocks[block as usize])
                 } else {
@@ -318,7 +324,7 @@ impl FlatBvh {
                 };
                 (LEAF_BIT | block, cone)
             } else {
-                self.collapse(binary, k, order, mesh, with_cones)
+                self.collapse(binary, k, order, corners, positions, with_cones)
             };
             let bounds = &mut self.nodes[me].bounds;
             for axis in 0..3 {
@@ -335,8 +341,9 @@ impl FlatBvh {
         (me as u32, NormalCone::merge(&cones[..kids.len()]))
     }
 
-    /// Adds the block of `faces` (at most four); returns its index.
-    fn push_block(&mut self, faces: &[u32], mesh: &TriangleMesh) -> u32 {
+    /// Adds the block of `faces` (at most four) with their vertex indices `corners` into
+    /// `positions`; returns its index.
+    fn push_block(&mut self, faces: &[u32], corners: &[[u32; 3]], positions: &[Vec3]) -> u32 {
         let mut block = Block {
             v0: [Vec4::ZERO; 3],
             e1: [Vec4::ZERO; 3],
@@ -344,8 +351,8 @@ impl FlatBvh {
             normal: [Vec4::ZERO; 3],
             face: [EMPTY; 4],
         };
-        for (lane, &face) in faces.iter().take(4).enumerate() {
-            let [a, b, c] = mesh.face_vertices(face as usize);
+        for (lane, (&face, corners)) in faces.iter().zip(corners).take(4).enumerate() {
+            let [a, b, c] = corners.map(|i| positions[i as usize]);
             let (e1, e2) = (b - a, c - a);
             let normal = e1.cross(e2);
             for axis in 0..3 {
