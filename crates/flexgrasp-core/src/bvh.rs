@@ -1127,17 +1127,17 @@ fn sah_partition(order: &[Prim], to: &mut [Prim], cmin: Vec3A, cmax: Vec3A) -> O
     // them in reverse. A face's bin on `axis` is below `split` exactly when its scaled offset is
     // below `split` (truncation; a NaN offset is bin 0, as in `bins_of`): one float comparison
     // per face. Branch-free, as the comparison goes either way about half the time and
-    // mispredictions were most of the cost: each face is written both at the front cursor and
-    // at the back one, and only the cursor its side names moves on (the other write lands in the
-    // gap between them, overwritten later; every slot is written last by its own face).
+    // mispredictions were most of the cost: each face goes to the slot its side names (picked
+    // by a mask, not a branch), and only that side's cursor moves on.
     let (low, factor, below) = (cmin[axis], scale[axis], split as f32);
     let (mut front, mut back) = (0usize, order.len());
     for prim in order {
         let at = (prim.centroid[axis] - low) * factor;
         // A SIMD comparison's mask, as LLVM turns a plain one back into a branch.
         let above = (Vec4::splat(at).cmpge(Vec4::splat(below)).bitmask() & 1) as usize;
-        to[front] = *prim;
-        to[back - 1] = *prim;
+        // front < back: the faces placed so far fill front..0 and back..len.
+        let slot = front ^ ((front ^ (back - 1)) & above.wrapping_neg());
+        to[slot] = *prim;
         front += 1 - above;
         back -= above;
     }
