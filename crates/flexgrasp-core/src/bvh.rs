@@ -636,7 +636,48 @@ impl NormalCone {
                 };
             }
         }
-        NormalCone::merge(&cones)
+        NormalCone::merge_directions(&cones)
+    }
+
+    /// [`NormalCone::merge`] of cones that are single directions (half angle 0, as a block's
+    /// faces' normals): the same cone, without a square root per cone (the widest is then the
+    /// direction of least cosine to the axis).
+    fn merge_directions(cones: &[NormalCone; 4]) -> Self {
+        let mut sum = DVec3::ZERO;
+        let mut any = false;
+        for cone in cones {
+            if let NormalCone::Within { axis, .. } = *cone {
+                debug_assert!(matches!(
+                    *cone,
+                    NormalCone::Within {
+                        cos: 1.0,
+                        sin: 0.0,
+                        ..
+                    }
+                ));
+                sum += axis;
+                any = true;
+            }
+        }
+        if !any {
+            return NormalCone::Empty;
+        }
+        let axis = sum.normalize_or_zero();
+        if axis == DVec3::ZERO {
+            return NormalCone::All;
+        }
+        let mut widest: f64 = 1.0;
+        for cone in cones {
+            if let NormalCone::Within { axis: inner, .. } = *cone {
+                let to_axis = axis.dot(inner).clamp(-1.0, 1.0);
+                if to_axis <= 0.0 {
+                    return NormalCone::All;
+                }
+                // cos(a + 0) − sin(a) sin(0) is cos a: to_axis * 1.0 − sine_of(to_axis) * 0.0.
+                widest = widest.min(to_axis);
+            }
+        }
+        NormalCone::within(axis, widest)
     }
 
     /// A cone holding every one of `cones`: about their axes' mean, as wide as the widest of
@@ -678,9 +719,14 @@ impl NormalCone {
                 widest = widest.min(to_axis * cos - sine_of(to_axis) * sin);
             }
         }
+        NormalCone::within(axis, widest)
+    }
+
+    /// The cone about the unit `axis` with half angle of cosine `widest`: [`NormalCone::All`]
+    /// unless the half angle plus the margin stays below 90°.
+    fn within(axis: DVec3, widest: f64) -> Self {
         let (cos, sin) = (widest, sine_of(widest));
         let (margin_cos, margin_sin) = (CONE_MARGIN_RAD.cos(), CONE_MARGIN_RAD.sin());
-        // Within only while the half angle plus the margin stays below 90°.
         if widest > 0.0 && cos * margin_cos - sin * margin_sin > 0.0 {
             NormalCone::Within { axis, cos, sin }
         } else {
@@ -1477,7 +1523,8 @@ mod tests {
     }
 
     /// A merged cone holds every normal it was built from, nested merges too, and a cone whose
-    /// normals span more than a hemisphere culls nothing.
+    /// normals span more than a hemisphere culls nothing; a block's shortcut
+    /// ([`NormalCone::merge_directions`]) gives the same cones, bit for bit.
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn normal_cones_hold_their_normals() {
@@ -1492,6 +1539,22 @@ mod tests {
             NormalCone::Within { axis, cos, .. } => axis.dot(n) >= cos - 1e-12,
             NormalCone::All => true,
             NormalCone::Empty => false,
+        };
+        let same = |a: &NormalCone, b: &NormalCone| match (*a, *b) {
+            (
+                NormalCone::Within { axis, cos, sin },
+                NormalCone::Within {
+                    axis: other_axis,
+                    cos: other_cos,
+                    sin: other_sin,
+                },
+            ) => {
+                axis.to_array().map(f64::to_bits) == other_axis.to_array().map(f64::to_bits)
+                    && cos.to_bits() == other_cos.to_bits()
+                    && sin.to_bits() == other_sin.to_bits()
+            }
+            (NormalCone::All, NormalCone::All) | (NormalCone::Empty, NormalCone::Empty) => true,
+            _ => false,
         };
         let mut within = 0;
         for round in 0..200 {
@@ -1513,6 +1576,16 @@ mod tests {
                     })
                     .collect();
                 let cone = NormalCone::merge(&singles);
+                // The blocks' shortcut gives the same cone, bit for bit, also with empty lanes.
+                let mut four = [NormalCone::Empty; 4];
+                four.copy_from_slice(&singles);
+                assert!(
+                    same(&NormalCone::merge_directions(&four), &cone),
+                    "round {round}"
+                );
+                four[round % 4] = NormalCone::Empty;
+                let short = NormalCone::merge_directions(&four);
+                assert!(same(&short, &NormalCone::merge(&four)), "round {round}");
                 for &n in &group {
                     assert!(holds(&cone, n), "round {round}: {cone:?} misses {n}");
                 }
@@ -1532,6 +1605,16 @@ mod tests {
             sin: 0.0,
         });
         assert!(matches!(NormalCone::merge(&opposite), NormalCone::All));
+        let [x, minus_x] = opposite;
+        let opposite_block = [x, NormalCone::Empty, minus_x, NormalCone::Empty];
+        assert!(matches!(
+            NormalCone::merge_directions(&opposite_block),
+            NormalCone::All
+        ));
+        assert!(matches!(
+            NormalCone::merge_directions(&[NormalCone::Empty; 4]),
+            NormalCone::Empty
+        ));
         let all = NormalCone::lanes(&[NormalCone::All; 4]);
         for (computed, constant) in all.iter().zip(NormalCone::ALL_LANES.iter()) {
             assert_eq!(computed.to_array(), constant.to_array());
