@@ -661,9 +661,10 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
             refined_bounds: Congruent::default(),
             not_force_closure: 0,
         };
+        let sides = quality::ConeSides::new(&ranking.friction);
         for index in 0..count {
             let candidate = &mut ranking.candidates[index];
-            if !pair_may_be_force_closure(candidate, &ranking.friction) {
+            if !pair_may_be_force_closure(candidate, &ranking.friction, &sides) {
                 candidate.quality = 0.0;
                 candidate.force_closure = false;
                 ranking.standings[index] = if require_force_closure {
@@ -1093,10 +1094,21 @@ fn pair_bound(
     quality::pair_epsilon_upper_bound(&a, &b, friction, mesh.centre, mesh.radius_m)
 }
 
-/// The closed-form pair test for a pair candidate (`true` for triples).
-fn pair_may_be_force_closure(candidate: &GraspCandidate, friction: &FrictionModel) -> bool {
-    candidate.contacts.len() != 2
-        || quality::pair_may_be_force_closure(&contacts_of(candidate), friction)
+/// The closed-form pair test for a pair candidate (`true` for triples), with the friction
+/// cones' `sides` of `friction`.
+fn pair_may_be_force_closure(
+    candidate: &GraspCandidate,
+    friction: &FrictionModel,
+    sides: &quality::ConeSides,
+) -> bool {
+    let (&[a, b], &[na, nb]) = (&candidate.contacts[..], &candidate.normals[..]) else {
+        return true;
+    };
+    let contacts = [(a, na), (b, nb)].map(|(point, outward_normal)| Contact {
+        point,
+        outward_normal,
+    });
+    quality::pair_may_be_force_closure_with(&contacts, friction, sides)
 }
 
 /// Directions tried for the bounds: the ± coordinate axes and the ± torques about each contact

@@ -469,24 +469,46 @@ fn invert6(mut m: [[f64; D]; D]) -> Option<[[f64; D]; D]> {
     Some(inverse)
 }
 
+/// The sides of the polyhedral friction cones' section at unit normal force (the regular
+/// polygon with vertices at μ (cos 2πk/m, sin 2πk/m)), for many cone tests: each side's outward
+/// unit normal and their distance from the centre (the apothem μ cos(π/m)).
+#[derive(Debug, Clone)]
+pub struct ConeSides {
+    normals: Vec<(f64, f64)>,
+    apothem: f64,
+}
+
+impl ConeSides {
+    /// The sides of `friction`'s cones (at least three).
+    pub fn new(friction: &FrictionModel) -> Self {
+        let edges = friction.cone_edges.max(3);
+        let normals = (0..edges)
+            .map(|k| {
+                let angle = std::f64::consts::PI * (2 * k + 1) as f64 / edges as f64;
+                let (sin, cos) = angle.sin_cos();
+                (cos, sin)
+            })
+            .collect();
+        Self {
+            normals,
+            apothem: friction.coefficient * (std::f64::consts::PI / edges as f64).cos(),
+        }
+    }
+}
+
 /// Whether `direction` (any length) lies strictly inside the polyhedral friction cone of
-/// [`primitive_wrenches`] about the unit `inward` normal.
-fn inside_cone(direction: DVec3, inward: DVec3, friction: &FrictionModel) -> bool {
-    let edges = friction.cone_edges.max(3);
+/// [`primitive_wrenches`] about the unit `inward` normal, whose section's sides are `sides`.
+fn inside_cone(direction: DVec3, inward: DVec3, sides: &ConeSides) -> bool {
     let (t1, t2) = inward.any_orthonormal_pair();
     let along = direction.dot(inward);
     if along <= 0.0 {
         return false;
     }
-    // The cone's section at unit normal force is the regular polygon with vertices at
-    // μ (cos 2πk/m, sin 2πk/m); its sides are at μ cos(π/m) from the centre.
     let (x, y) = (direction.dot(t1) / along, direction.dot(t2) / along);
-    let apothem = friction.coefficient * (std::f64::consts::PI / edges as f64).cos();
-    (0..edges).all(|k| {
-        let angle = std::f64::consts::PI * (2 * k + 1) as f64 / edges as f64;
-        let (sin, cos) = angle.sin_cos();
-        x * cos + y * sin < apothem
-    })
+    sides
+        .normals
+        .iter()
+        .all(|&(cos, sin)| x * cos + y * sin < sides.apothem)
 }
 
 /// The closed-form force-closure test of two contacts (Nguyen 1988): two soft-finger contacts
@@ -495,6 +517,16 @@ fn inside_cone(direction: DVec3, inward: DVec3, friction: &FrictionModel) -> boo
 /// frictionless ones. `false` means certainly not force closure; `true` that the 6-D test
 /// decides (it agrees but for points within the joggle of a cone's boundary).
 pub fn pair_may_be_force_closure(contacts: &[Contact], friction: &FrictionModel) -> bool {
+    pair_may_be_force_closure_with(contacts, friction, &ConeSides::new(friction))
+}
+
+/// [`pair_may_be_force_closure`] with the cones' sides computed already (`ConeSides::new` of
+/// `friction`: a sine and cosine per side, most of the test's cost).
+pub fn pair_may_be_force_closure_with(
+    contacts: &[Contact],
+    friction: &FrictionModel,
+    sides: &ConeSides,
+) -> bool {
     let [a, b] = contacts else {
         return true;
     };
@@ -506,7 +538,7 @@ pub fn pair_may_be_force_closure(contacts: &[Contact], friction: &FrictionModel)
         return false;
     }
     let inward = |c: &Contact| -c.outward_normal.normalize_or_zero();
-    inside_cone(line, inward(a), friction) && inside_cone(-line, inward(b), friction)
+    inside_cone(line, inward(a), sides) && inside_cone(-line, inward(b), sides)
 }
 
 /// The support `max_i ⟨points_i, u⟩` of the points in direction `u`.
