@@ -594,12 +594,11 @@ enum Standing {
 /// their turn may have come, as the thesis pops its heap. Pairs whose contact line leaves a
 /// friction cone are dropped first by the closed-form test
 /// ([`quality::pair_may_be_force_closure`]). Each candidate holds an upper bound of its epsilon:
-/// for a pair a cheap bound ([`quality::pair_epsilon_upper_bound`]), scored by its closed form
-/// when the bound reaches the top of a heap; for a triple first a coarse one (the wrench space's
-/// extent along the 12 coordinate directions and the torques about the contact normals),
-/// refined when it reaches the top (hyperplane hops towards the nearest facet,
-/// [`quality::epsilon_upper_bound`], usually within a few percent), and scored exactly only when
-/// the refined bound reaches the top. What a candidate's bound or score is, once known, serves
+/// first a coarse one (for a pair [`quality::pair_epsilon_upper_bound`]; for a triple the wrench
+/// space's extent along the 12 coordinate directions and the torques about the contact
+/// normals), refined when it reaches the top of a heap (a climb of the polar polytope towards
+/// its farthest vertex, [`quality::polar_ascent_bound`], often exact), and scored exactly (a
+/// pair by its closed form) only when the refined bound reaches the top. What a candidate's bound or score is, once known, serves
 /// every later heap. Congruent triples (a symmetric object's) share one exact score and one
 /// bound, see [`Congruent`].
 ///
@@ -765,14 +764,10 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
             let index = top.index;
             let standing = match top.level {
                 Level::Exact => return Some(index),
-                Level::Coarse
-                    if self.candidates[index].contacts.len() != 2 && !self.known(index) =>
-                {
-                    Standing::Waiting {
-                        key: top.key.min(self.bound(index, Level::Refined)),
-                        level: Level::Refined,
-                    }
-                }
+                Level::Coarse if !self.known(index) => Standing::Waiting {
+                    key: top.key.min(self.bound(index, Level::Refined)),
+                    level: Level::Refined,
+                },
                 Level::Coarse | Level::Refined => self.score(index),
             };
             self.standings[index] = standing;
@@ -1094,6 +1089,19 @@ fn pair_bound(
     quality::pair_epsilon_upper_bound(&a, &b, friction, mesh.centre, mesh.radius_m)
 }
 
+/// [`quality::pair_epsilon_refined_bound`] for a pair candidate (`None` for triples, and where
+/// pairs are scored by the 6-D hull).
+fn pair_refined_bound(
+    mesh: &GraspMesh<'_>,
+    candidate: &GraspCandidate,
+    friction: &FrictionModel,
+) -> Option<f64> {
+    let [a, b] = contacts_of(candidate)[..] else {
+        return None;
+    };
+    quality::pair_epsilon_refined_bound(&a, &b, friction, mesh.centre, mesh.radius_m)
+}
+
 /// The closed-form pair test for a pair candidate (`true` for triples), with the friction
 /// cones' `sides` of `friction`.
 fn pair_may_be_force_closure(
@@ -1179,14 +1187,20 @@ fn coarse_bound(mesh: &GraspMesh<'_>, candidate: &GraspCandidate, friction: &Fri
         .max(0.0)
 }
 
-/// A tight upper bound of a candidate's epsilon: from the best [`BOUND_STARTS`] of
-/// [`bound_axes`] and 16 fixed quasi-random directions, [`BOUND_HOPS`] hyperplane hops towards
-/// the nearest facet ([`quality::epsilon_upper_bound`]).
+/// A tight upper bound of a candidate's epsilon: for a pair
+/// [`quality::pair_epsilon_refined_bound`]; for a triple [`quality::polar_ascent_bound`] from
+/// the best [`BOUND_STARTS`] (least support) of [`bound_axes`] and 16 fixed quasi-random
+/// directions. Climbing the polar polytope replaced hyperplane hops here: the koala's
+/// three-finger ranking scores 33 triples exactly instead of 1,247, the pepper's 36 instead of
+/// 194 (`flexgrasp bench grasps`, `scored`).
 fn refined_bound(
     mesh: &GraspMesh<'_>,
     candidate: &GraspCandidate,
     friction: &FrictionModel,
 ) -> f64 {
+    if let Some(bound) = pair_refined_bound(mesh, candidate, friction) {
+        return bound;
+    }
     let wrenches = quality::primitive_wrenches(
         &contacts_of(candidate),
         friction,
@@ -1206,18 +1220,18 @@ fn refined_bound(
         if bound <= 0.0 {
             break;
         }
-        bound = bound.min(quality::epsilon_upper_bound(
+        bound = bound.min(quality::polar_ascent_bound(
             &wrenches,
             &directions[i],
-            BOUND_HOPS,
+            quality::D,
         ));
     }
     bound.max(0.0)
 }
 
-/// Directions the refined bound starts from, and hyperplane hops from each.
+/// Directions the refined bound of a triple climbs from (1 or 2 cost the sphere more exact
+/// hulls than they save).
 const BOUND_STARTS: usize = 4;
-const BOUND_HOPS: usize = 6;
 
 /// 64 unit directions in 6-D from a fixed quasi-random sequence (Gaussian by Box–Muller).
 fn bound_directions() -> &'static [[f64; 6]] {

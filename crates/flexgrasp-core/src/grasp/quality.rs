@@ -18,7 +18,7 @@
 use glam::DVec3;
 
 /// The dimension of wrench space (force, torque).
-const D: usize = 6;
+pub(crate) const D: usize = 6;
 
 /// One wrench: force (N) then torque divided by the characteristic length (N).
 pub type Wrench = [f64; D];
@@ -549,47 +549,139 @@ pub fn support(points: &[Wrench], u: &Wrench) -> f64 {
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
-/// An upper bound of [`hull_epsilon`] (0 when the origin is shown outside) by hopping between
-/// hyperplanes: from the unit direction `start`, the plane through the six points of largest
-/// support gives a new direction (its normal), whose support bounds epsilon from above (the
-/// ball of radius epsilon lies inside the hull, so every support is at least epsilon); `hops`
-/// times. Near the nearest facet the six points are that facet's, and the bound is exact.
-pub fn epsilon_upper_bound(points: &[Wrench], start: &Wrench, hops: usize) -> f64 {
-    let mut u = *start;
-    let mut bound = support(points, &u);
-    if points.len() < D {
-        return bound.max(0.0);
+/// An upper bound of [`hull_epsilon`] of `points` (at most 64) by climbing the polar polytope
+/// `{u : p · u ≤ 1 for every point p}`, whose farthest vertex from the origin is at distance
+/// 1 / epsilon: from `start` (any length; its support scales it onto the boundary) along the
+/// boundary, each step moving `u` along its own part orthogonal to the constraints met so far
+/// (which lengthens it) until the next constraint stops it, at most `steps` times or until six
+/// constraints pin `u` to a vertex. The bound is the support in the final direction, an upper
+/// bound whatever the path (the ball of radius epsilon lies inside the hull); at the farthest
+/// vertex it is exact, up to rounding (a few ulps either side).
+pub fn polar_ascent_bound(points: &[Wrench], start: &Wrench, steps: usize) -> f64 {
+    let length = dot(start, start).sqrt();
+    if !(length > 0.0 && length.is_finite()) || points.is_empty() || points.len() > 64 {
+        return f64::INFINITY;
     }
-    let scale = points
-        .iter()
-        .flat_map(|p| p.iter())
-        .fold(0.0_f64, |m, v| m.max(v.abs()));
-    let mut order: Vec<(f64, usize)> = Vec::with_capacity(points.len());
-    for _ in 0..hops {
-        if bound <= 0.0 {
-            break;
+    let direction = start.map(|v| v / length);
+    let (mut first, mut h) = (0, f64::NEG_INFINITY);
+    for (i, p) in points.iter().enumerate() {
+        let along = dot(p, &direction);
+        if along > h {
+            (first, h) = (i, along);
         }
-        order.clear();
-        order.extend(points.iter().enumerate().map(|(i, p)| (dot(p, &u), i)));
-        order.select_nth_unstable_by(D - 1, |a, b| b.0.total_cmp(&a.0));
-        let top: [usize; D] = std::array::from_fn(|k| order[k].1);
-        let origin = points[top[0]];
-        let rows: [Wrench; D - 1] = std::array::from_fn(|k| sub(&points[top[k + 1]], &origin));
-        let Some(mut normal) = null_vector(rows, 1e-12 * scale) else {
-            break;
-        };
-        if dot(&normal, &u) < 0.0 {
-            normal = normal.map(|v| -v);
-        }
-        let h = support(points, &normal);
-        if h >= bound - 1e-12 * scale {
-            bound = bound.min(h);
-            break;
-        }
-        bound = h;
-        u = normal;
     }
-    bound.max(0.0)
+    if !(h > 0.0 && h.is_finite()) {
+        return h.max(0.0);
+    }
+    let mut u = direction.map(|v| v / h);
+    // An orthonormal basis of the constraints met (Gram–Schmidt), and which they are.
+    let mut basis = [[0.0; D]; D];
+    let mut rank = 0;
+    let mut met = 0u64;
+    // Adds constraint i to the basis; false when it is (nearly) dependent on those met.
+    let add = |i: usize, basis: &mut [Wrench; D], rank: &mut usize, met: &mut u64| -> bool {
+        let mut row = points[i];
+        for b in basis.iter().take(*rank) {
+            let along = dot(&row, b);
+            for (r, b) in row.iter_mut().zip(b) {
+                *r -= along * b;
+            }
+        }
+        let norm = dot(&row, &row).sqrt();
+        let size = dot(&points[i], &points[i]).sqrt();
+        if !exceeds(norm, 1e-9 * size) || *rank >= D {
+            return false;
+        }
+        basis[*rank] = row.map(|v| v / norm);
+        *rank += 1;
+        *met |= 1 << i;
+        true
+    };
+    if !add(first, &mut basis, &mut rank, &mut met) {
+        return h;
+    }
+    for _ in 0..steps {
+        if rank == D {
+            break;
+        }
+        let mut g = u;
+        for b in &basis[..rank] {
+            let along = dot(&g, b);
+            for (x, b) in g.iter_mut().zip(b) {
+                *x -= along * b;
+            }
+        }
+        let gg = dot(&g, &g);
+        if !exceeds(gg, 1e-20 * dot(&u, &u)) {
+            break;
+        }
+        // The nearest constraint along g (those not met that g heads towards).
+        let mut step = f64::INFINITY;
+        let mut next = None;
+        for (i, p) in points.iter().enumerate() {
+            if met & (1 << i) != 0 {
+                continue;
+            }
+            let rate = dot(p, &g);
+            if !exceeds(rate, 1e-12 * (gg * dot(p, p)).sqrt()) {
+                continue;
+            }
+            let t = (1.0 - dot(p, &u)).max(0.0) / rate;
+            if t < step {
+                (step, next) = (t, Some(i));
+            }
+        }
+        // None: the polytope is unbounded along g (epsilon 0); the bound stays valid.
+        let Some(i) = next else { break };
+        for (x, g) in u.iter_mut().zip(&g) {
+            *x += step * g;
+        }
+        if !add(i, &mut basis, &mut rank, &mut met) {
+            break;
+        }
+    }
+    let length = dot(&u, &u).sqrt();
+    if !(length > 0.0 && length.is_finite()) {
+        return h;
+    }
+    support(points, &u.map(|v| v / length)).min(h).max(0.0)
+}
+
+/// Whether `x > threshold`, false when either is NaN.
+fn exceeds(x: f64, threshold: f64) -> bool {
+    x.partial_cmp(&threshold) == Some(std::cmp::Ordering::Greater)
+}
+
+/// A tighter upper bound of the epsilon [`grasp_quality`] gives two contacts than
+/// [`pair_epsilon_upper_bound`], about as costly: [`polar_ascent_bound`] on the pair's twelve
+/// primitive wrenches from the weaker of that bound's twists about the contact line. Mostly
+/// exact (the koala's two-finger ranking then scores 133 pairs exactly instead of 4,728), but
+/// not always below the cheap bound: take the smaller. `None` where [`grasp_quality`] does not
+/// use the pair's closed form.
+pub fn pair_epsilon_refined_bound(
+    a: &Contact,
+    b: &Contact,
+    friction: &FrictionModel,
+    centre: DVec3,
+    length_m: f64,
+) -> Option<f64> {
+    if !pair_structure_applies(friction) {
+        return None;
+    }
+    let rows = pair_rows(a, b, friction, centre, length_m);
+    let wrenches: [Wrench; 12] = std::array::from_fn(|n| {
+        let (k, j, sign) = (n / 6, 1 + n % 6 / 2, if n % 2 == 0 { 1.0 } else { -1.0 });
+        std::array::from_fn(|i| rows[4 * k][i] + sign * rows[4 * k + j][i])
+    });
+    let line = (b.point - a.point).normalize_or_zero();
+    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
+    let midpoint = 0.5 * (a.point + b.point);
+    let v = scale * line.cross(centre - midpoint);
+    let screw = [v.x, v.y, v.z, line.x, line.y, line.z];
+    let twists = [screw, screw.map(|x| -x)];
+    let [plus, minus] = twists.map(|twist| support(&wrenches, &twist));
+    let start = if plus <= minus { twists[0] } else { twists[1] };
+    Some(polar_ascent_bound(&wrenches, &start, D))
 }
 
 /// A facet of the 6-D hull: its vertices (sorted point indices) and its outward plane
@@ -1404,6 +1496,89 @@ mod tests {
             ..friction
         };
         assert!(pair_epsilon_upper_bound(&a, &b, &octagonal, DVec3::ZERO, RADIUS).is_none());
+    }
+
+    /// The refined pair bound (climbing the polar polytope) never falls below the exact
+    /// epsilon either (but for rounding), and often reaches it: what lets the ranking skip the
+    /// exact scores of pairs that cannot make the list.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_refined_pair_bound_is_above_the_exact_epsilon_and_often_reaches_it() {
+        let mut state = 31u64;
+        let (mut compared, mut reached, mut tighter, mut close) = (0, 0, 0, 0);
+        for round in 0..600 {
+            let (friction, contacts, length) = random_pair(&mut state, round, 0.06);
+            let [a, b] = [contacts[0], contacts[1]];
+            let quality = grasp_quality(&contacts, &friction, DVec3::ZERO, length);
+            let coarse = pair_epsilon_upper_bound(&a, &b, &friction, DVec3::ZERO, length)
+                .expect("the closed form applies");
+            let refined = pair_epsilon_refined_bound(&a, &b, &friction, DVec3::ZERO, length)
+                .expect("the closed form applies");
+            // Where it reaches epsilon, rounding may put it a few ulps either side (the
+            // ranking adds a margin to every bound).
+            assert!(
+                refined >= quality.epsilon * (1.0 - 1e-9),
+                "{contacts:?}: refined bound {refined} below epsilon {}",
+                quality.epsilon
+            );
+            if quality.force_closure {
+                compared += 1;
+                reached += usize::from(refined <= quality.epsilon * (1.0 + 1e-9));
+                close += usize::from(refined <= quality.epsilon * 1.01);
+                tighter += usize::from(refined < coarse);
+            }
+        }
+        assert!(compared > 300, "{compared}");
+        // On these random pairs (up to 6 cm off the centre, tilted): 210 of 524 exact, 329
+        // within 1 %, 464 below the cheap bound. The koala's pairs are nearer antipodal.
+        assert!(reached * 3 > compared, "{reached} of {compared} exact");
+        assert!(close * 2 > compared, "{close} of {compared} within 1 %");
+        assert!(
+            tighter * 4 > compared * 3,
+            "{tighter} of {compared} tighter"
+        );
+        let [a, b] = antipodal();
+        let friction = FrictionModel::default();
+        let exact = grasp_quality(&[a, b], &friction, DVec3::ZERO, RADIUS).epsilon;
+        let refined =
+            pair_epsilon_refined_bound(&a, &b, &friction, DVec3::ZERO, RADIUS).expect("bound");
+        // Exactly on the centre line the climb stops at a vertex short of the farthest one.
+        assert!(
+            refined >= exact * (1.0 - 1e-9) && refined <= 1.05 * exact,
+            "{refined} vs {exact}"
+        );
+    }
+
+    /// Climbing the polar polytope bounds any point set's epsilon from above (the brute-force
+    /// facets), from any start, and gives 0 when the origin is outside.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn polar_ascent_bounds_epsilon_from_any_start() {
+        let mut state = 11u64;
+        let mut inside = 0;
+        for round in 0..40 {
+            // Centred points (the origin mostly inside), and shifted ones (mostly outside).
+            let shift = if round % 2 == 0 { 0.0 } else { 0.6 };
+            let points: Vec<Wrench> = (0..12)
+                .map(|_| std::array::from_fn(|_| mix(&mut state) + shift))
+                .collect();
+            let exact = brute_force_epsilon(&points);
+            for _ in 0..5 {
+                let start: Wrench = std::array::from_fn(|_| mix(&mut state));
+                let bound = polar_ascent_bound(&points, &start, D);
+                match exact {
+                    Some(epsilon) => assert!(bound >= epsilon - 1e-12, "{bound} < {epsilon}"),
+                    None => assert!(bound >= 0.0, "{bound}"),
+                }
+            }
+            inside += usize::from(exact.is_some());
+        }
+        assert!(inside > 5 && inside < 35, "{inside}");
+        let outside: Vec<Wrench> = (0..8)
+            .map(|_| std::array::from_fn(|_| mix(&mut state).abs() + 0.1))
+            .collect();
+        assert_eq!(polar_ascent_bound(&outside, &[-1.0; D], D), 0.0);
+        assert_eq!(polar_ascent_bound(&outside, &[0.0; D], D), f64::INFINITY);
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
