@@ -13,7 +13,7 @@
 //! back faces (the inward chords) also skip the
 //! children whose cone of face normals is turned away from them ([`NormalCone`]), as the faces
 //! around an inward ray's start are; a ray that looks for a face turned along it (an opposite
-//! face, [`FlatBvh::cast_within`]) first skips every child
+//! face, [`FlatBvh::cast_within_using`]) first skips every child
 //! without a normal near its direction.
 //! Against the binary tree with scalar tests it replaced, the two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
 //! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
@@ -96,9 +96,9 @@ pub(crate) enum Culling {
     /// ([`NormalCone`]), as those around its start do. For rays from deep inside the cones
     /// rarely cull and only cost.
     OnlyBackFacesFromSurface,
-    /// Of those, only faces whose normal is within the ray's angle ([`Ray::within_angle`]) of
+    /// Of those, only faces whose normal is within the ray's angle ([`Ray::narrow_to`]) of
     /// its direction, the cones skipping every child with none (the opposite faces an inward
-    /// chord looks for: [`FlatBvh::cast_within`]).
+    /// chord looks for: [`FlatBvh::cast_within_using`]).
     OnlyBackFacesNearlyAlong,
 }
 
@@ -160,7 +160,7 @@ impl FlatBvh {
     }
 
     /// Builds the hierarchy of `mesh`'s faces with the normal cones that
-    /// [`Culling::OnlyBackFacesFromSurface`] and [`FlatBvh::cast_within`] skip subtrees by
+    /// [`Culling::OnlyBackFacesFromSurface`] and [`FlatBvh::cast_within_using`] skip subtrees by
     /// (the grasp search's; they cost about a tenth of the build).
     pub(crate) fn with_normal_cones(mesh: &TriangleMesh) -> Self {
         Self::build_over(mesh, (0..mesh.face_count() as u32).collect(), true)
@@ -394,12 +394,8 @@ impl FlatBvh {
         self.traverse(&Ray::new(origin, direction), max_t, culling, false)
     }
 
-    /// The hit of [`FlatBvh::cast`] under `nearest` ([`Culling::OnlyBackFacesFromSurface`] for an
-    /// inward chord from the surface, [`Culling::OnlyBackFaces`] for a ray from inside, as the
-    /// three-finger search's from the contacts' centre) whenever its face's normal is within
-    /// `angle` of `direction`. Otherwise that hit or `None`: the ray first looks only for faces
-    /// within the angle, whose normal cones cull far more of the tree, and only when it finds
-    /// one, for the nearest back face up to it.
+    /// [`FlatBvh::cast_within_using`] with a stack of its own (the tests').
+    #[cfg(test)]
     pub(crate) fn cast_within(
         &self,
         origin: Vec3,
@@ -407,11 +403,62 @@ impl FlatBvh {
         angle: NarrowAngle,
         nearest: Culling,
     ) -> Option<(usize, f32)> {
-        let ray = Ray::new(origin, direction);
-        let narrow = ray.within_angle(angle);
+        self.cast_within_using(&mut Vec::new(), origin, direction, angle, nearest)
+    }
+
+    /// [`FlatBvh::cast`] with the caller's traversal stack `stack` (grown as needed and kept
+    /// between casts: a fresh stack is zeroed for every cast).
+    pub(crate) fn cast_using(
+        &self,
+        stack: &mut Vec<(u32, f32)>,
+        origin: Vec3,
+        direction: Vec3,
+        max_t: f32,
+        culling: Culling,
+    ) -> Option<(usize, f32)> {
+        self.traverse_using(stack, &Ray::new(origin, direction), max_t, culling)
+    }
+
+    /// The hit of [`FlatBvh::cast`] under `nearest` ([`Culling::OnlyBackFacesFromSurface`] for an
+    /// inward chord from the surface, [`Culling::OnlyBackFaces`] for a ray from inside, as the
+    /// three-finger search's from the contacts' centre) whenever its face's normal is within
+    /// `angle` of `direction`. Otherwise that hit or `None`: the ray first looks only for faces
+    /// within the angle, whose normal cones cull far more of the tree, and only when it finds
+    /// one, for the nearest back face up to it. With the caller's traversal stack, as
+    /// [`FlatBvh::cast_using`].
+    pub(crate) fn cast_within_using(
+        &self,
+        stack: &mut Vec<(u32, f32)>,
+        origin: Vec3,
+        direction: Vec3,
+        angle: NarrowAngle,
+        nearest: Culling,
+    ) -> Option<(usize, f32)> {
+        // One ray, narrowed for the first pass and widened again for the second (a copy of
+        // the whole ray per cast cost more than the two passes' setup).
+        let mut ray = Ray::new(origin, direction);
+        ray.narrow_to(angle);
         let (_, reach) =
-            self.traverse(&narrow, f32::MAX, Culling::OnlyBackFacesNearlyAlong, false)?;
-        self.traverse(&ray, reach, nearest, false)
+            self.traverse_using(stack, &ray, f32::MAX, Culling::OnlyBackFacesNearlyAlong)?;
+        ray.widen();
+        self.traverse_using(stack, &ray, reach, nearest)
+    }
+
+    /// [`FlatBvh::traverse`] for the nearest hit with the caller's stack.
+    fn traverse_using(
+        &self,
+        stack: &mut Vec<(u32, f32)>,
+        ray: &Ray,
+        max_t: f32,
+        culling: Culling,
+    ) -> Option<(usize, f32)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        if stack.len() < self.stack_entries {
+            stack.resize(self.stack_entries, (0, 0.0));
+        }
+        self.walk(ray, max_t, culling, false, stack)
     }
 
     /// Whether the ray `origin + t direction` (0 ≤ t ≤ `max_t`) hits any face under `culling`
@@ -794,14 +841,14 @@ struct Ray {
     length: Vec4,
     /// The cosine and sine of the angle from the direction within which a face's normal must
     /// lie, for [`Culling::OnlyBackFacesNearlyAlong`]: 90° (every back face) unless
-    /// [`Ray::within_angle`] narrows it.
+    /// [`Ray::narrow_to`] narrows it.
     angle_cos: Vec4,
     angle_sin: Vec4,
     /// For the same culling at the leaves: (cos(angle) · length)², with `angle_cos > 0`.
     leaf_cos_squared: Vec4,
 }
 
-/// The angle of the narrow casts ([`FlatBvh::cast_within`]):
+/// The angle of the narrow casts ([`FlatBvh::cast_within_using`]):
 /// its cosine and sine, computed once for all the rays of a search. Widened by
 /// [`CONE_MARGIN_RAD`] so that rounding never drops a face within the angle, and at most 90°.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -848,16 +895,20 @@ impl Ray {
         }
     }
 
-    /// This ray for [`Culling::OnlyBackFacesNearlyAlong`] with faces within `angle` of its
+    /// Narrows this ray for [`Culling::OnlyBackFacesNearlyAlong`] to faces within `angle` of its
     /// direction.
-    fn within_angle(&self, angle: NarrowAngle) -> Self {
+    fn narrow_to(&mut self, angle: NarrowAngle) {
         let leaf = angle.cos * self.length.x;
-        Self {
-            angle_cos: Vec4::splat(angle.cos),
-            angle_sin: Vec4::splat(angle.sin),
-            leaf_cos_squared: Vec4::splat(leaf * leaf),
-            ..*self
-        }
+        self.angle_cos = Vec4::splat(angle.cos);
+        self.angle_sin = Vec4::splat(angle.sin);
+        self.leaf_cos_squared = Vec4::splat(leaf * leaf);
+    }
+
+    /// Undoes [`Ray::narrow_to`]: every back face (90°), as [`Ray::new`] makes it.
+    fn widen(&mut self) {
+        self.angle_cos = Vec4::ZERO;
+        self.angle_sin = Vec4::ONE;
+        self.leaf_cos_squared = Vec4::ZERO;
     }
 
     /// The entry t into each child's box within `[0, reach]` (`reach` being [`beyond`] the

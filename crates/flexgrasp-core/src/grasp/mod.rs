@@ -166,13 +166,15 @@ pub struct GraspCandidate {
 
 /// A search's rays for [`GraspMesh::cast_within`]: their angle, how many were cast and how many
 /// found a face within the angle.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(crate) struct CastChoice {
     angle: NarrowAngle,
     /// The angle's cosine, unwidened (for counting kept hits).
     cos: f32,
     rays: u32,
     kept: u32,
+    /// The casts' traversal stack, kept from cast to cast.
+    stack: Vec<(u32, f32)>,
 }
 
 impl CastChoice {
@@ -186,6 +188,7 @@ impl CastChoice {
             cos: angle_rad.cos(),
             rays: 0,
             kept: 0,
+            stack: Vec::new(),
         }
     }
 }
@@ -399,7 +402,7 @@ impl<'a> GraspMesh<'a> {
     /// The first back face the ray `origin + t direction` leaves the object through (from the
     /// surface: `from_surface`), (face, t), whenever that face's normal is within `choice`'s
     /// angle of `direction`; otherwise that hit or `None`. `choice` picks the cast: the narrow one
-    /// ([`FlatBvh::cast_within`]) while fewer than half of the
+    /// ([`FlatBvh::cast_within_using`]) while fewer than half of the
     /// rays cast so far found a face within the angle (then it skips most of the tree), the
     /// plain nearest-back-face cast once most do (then the narrow pass would only be repeated).
     /// Either gives the same kept hits.
@@ -416,11 +419,13 @@ impl<'a> GraspMesh<'a> {
         } else {
             crate::bvh::Culling::OnlyBackFaces
         };
+        let stack = &mut choice.stack;
         let hit = if narrow {
             self.bvh
-                .cast_within(origin, direction, choice.angle, culling)
+                .cast_within_using(stack, origin, direction, choice.angle, culling)
         } else {
-            self.bvh.cast(origin, direction, f32::MAX, culling)
+            self.bvh
+                .cast_using(stack, origin, direction, f32::MAX, culling)
         };
         choice.rays += 1;
         if let Some((face, _)) = hit

@@ -57,9 +57,9 @@ fn partner_by_ray(
     mesh: &GraspMesh<'_>,
     choice: &mut CastChoice,
     ray: &LeafRay,
-) -> Option<(usize, f64)> {
+) -> Option<(u32, f32)> {
     let (other, t) = mesh.cast_within(choice, ray.centroid, -ray.normal, true)?;
-    Some((other, f64::from(t)))
+    Some((other as u32, t))
 }
 
 /// The same by testing every face (the thesis's loop).
@@ -156,7 +156,9 @@ pub fn search(
     let mut out = Vec::new();
     // The inward chords, cast in the BVH's leaf order (consecutive rays start, and mostly end,
     // near each other, so they find the same nodes in the cache), then taken in face order.
-    let mut partners = vec![None; faces];
+    // (face, t) per face, 12 bytes (written in leaf order: at random, so a small entry misses
+    // the cache less).
+    let mut partners: Vec<Option<(u32, f32)>> = vec![None; faces];
     let mut choice = CastChoice::new(options.angle_tolerance_rad as f32);
     if options.search == PairSearch::RayCast {
         // The grasp hierarchy is built with normal cones, so it has every face's leaf ray.
@@ -173,7 +175,7 @@ pub fn search(
             continue;
         }
         let partner = match options.search {
-            PairSearch::RayCast => by_ray,
+            PairSearch::RayCast => by_ray.map(|(other, t)| (other as usize, f64::from(t))),
             PairSearch::Exhaustive => partner_by_scan(mesh, face),
         };
         let Some((other, distance)) = partner else {
