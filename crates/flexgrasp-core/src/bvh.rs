@@ -1232,7 +1232,7 @@ fn sah_partition(order: &[Prim], to: &mut [Prim], cmin: Vec3A, cmax: Vec3A) -> O
         let at = (prim.centroid[axis] - low) * factor;
         // A SIMD comparison's mask, as LLVM turns a plain one back into a branch.
         let above = (Vec4::splat(at).cmpge(Vec4::splat(below)).bitmask() & 1) as usize;
-        // front < back: the faces placed so far fill front..0 and back..len.
+        // front < back: the faces placed so far fill 0..front and back..len.
         let slot = front ^ ((front ^ (back - 1)) & above.wrapping_neg());
         to[slot] = *prim;
         front += 1 - above;

@@ -601,10 +601,12 @@ enum Standing {
 /// ([`quality::pair_may_be_force_closure`]). Each candidate holds an upper bound of its epsilon:
 /// first a coarse one (for a pair [`quality::pair_epsilon_upper_bound`]; for a triple the wrench
 /// space's extent along the 12 coordinate directions and the torques about the contact
-/// normals), refined when it reaches the top of a heap (a climb of the polar polytope towards
-/// its farthest vertex, [`quality::polar_ascent_bound`], often exact), and scored exactly (a
-/// pair by its closed form) only when the refined bound reaches the top. What a candidate's bound or score is, once known, serves
-/// every later heap. Congruent triples (a symmetric object's) share one exact score and one
+/// normals, and for radial triples twists about lines through the grasp's centre and forces
+/// along its axis: [`bound_axes`]), refined when it reaches the top of a heap (a climb of the
+/// polar polytope towards its farthest vertex, [`quality::polar_ascent_bound`], often exact;
+/// skipped for a triple whose congruent class is scored already), and scored exactly (a pair by
+/// its closed form) only when the refined bound reaches the top. What a candidate's bound or
+/// score is, once known, serves every later heap. Congruent triples (a symmetric object's) share one exact score and one
 /// bound, see [`Congruent`].
 ///
 /// Ties (equal epsilons) go by the candidates' groups (the gripper mode, say), then their faces.

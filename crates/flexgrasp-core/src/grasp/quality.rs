@@ -39,7 +39,7 @@ pub struct FrictionModel {
 }
 
 impl Default for FrictionModel {
-    /// μ = 0.5 (rubber pads on plastic or metal), 8 cone edges, a 5 mm contact patch.
+    /// μ = 0.5 (rubber pads on plastic or metal), 4 cone edges, a 5 mm contact patch.
     fn default() -> Self {
         Self {
             coefficient: 0.5,
@@ -556,7 +556,9 @@ pub fn support(points: &[Wrench], u: &Wrench) -> f64 {
 /// (which lengthens it) until the next constraint stops it, at most `steps` times or until six
 /// constraints pin `u` to a vertex. The bound is the support in the final direction, an upper
 /// bound whatever the path (the ball of radius epsilon lies inside the hull); at the farthest
-/// vertex it is exact, up to rounding (a few ulps either side).
+/// vertex it is exact, up to rounding (a few ulps either side). +∞ (no bound) for no points,
+/// more than 64, or a zero or non-finite start; 0 when the start's support is not positive
+/// (the origin is then outside the hull).
 pub fn polar_ascent_bound(points: &[Wrench], start: &Wrench, steps: usize) -> f64 {
     let length = dot(start, start).sqrt();
     if !(length > 0.0 && length.is_finite()) || points.is_empty() || points.len() > 64 {
@@ -1550,30 +1552,47 @@ mod tests {
     }
 
     /// Climbing the polar polytope bounds any point set's epsilon from above (the brute-force
-    /// facets), from any start, and gives 0 when the origin is outside.
+    /// facets) from any start, the best of a few climbs comes far closer than the starts' own
+    /// supports, and a start whose support is not positive shows the origin outside (0).
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn polar_ascent_bounds_epsilon_from_any_start() {
         let mut state = 11u64;
-        let mut inside = 0;
-        for round in 0..40 {
+        let (mut inside, mut reached) = (0, 0);
+        let mut plain_reached = 0;
+        for round in 0..80 {
             // Centred points (the origin mostly inside), and shifted ones (mostly outside).
             let shift = if round % 2 == 0 { 0.0 } else { 0.6 };
             let points: Vec<Wrench> = (0..12)
                 .map(|_| std::array::from_fn(|_| mix(&mut state) + shift))
                 .collect();
-            let exact = brute_force_epsilon(&points);
-            for _ in 0..5 {
+            let Some(epsilon) = brute_force_epsilon(&points) else {
+                continue;
+            };
+            inside += 1;
+            let mut best = f64::INFINITY;
+            let mut plain = f64::INFINITY;
+            for _ in 0..8 {
                 let start: Wrench = std::array::from_fn(|_| mix(&mut state));
                 let bound = polar_ascent_bound(&points, &start, D);
-                match exact {
-                    Some(epsilon) => assert!(bound >= epsilon - 1e-12, "{bound} < {epsilon}"),
-                    None => assert!(bound >= 0.0, "{bound}"),
-                }
+                assert!(bound >= epsilon * (1.0 - 1e-9), "{bound} < {epsilon}");
+                best = best.min(bound);
+                plain = plain.min(support(
+                    &points,
+                    &start.map(|v| v / dot(&start, &start).sqrt()),
+                ));
             }
-            inside += usize::from(exact.is_some());
+            plain_reached += usize::from(plain <= epsilon * 1.01);
+            reached += usize::from(best <= epsilon * 1.01);
         }
-        assert!(inside > 5 && inside < 35, "{inside}");
+
+        // Seeded: 16 sets hold the origin; the climbs come within 1 % for 5 of them, the
+        // starts' own supports for none.
+        assert!(inside > 8, "{inside}");
+        assert!(
+            reached >= 4 && reached > plain_reached,
+            "{reached} (plain {plain_reached}) of {inside} within 1 %"
+        );
         let outside: Vec<Wrench> = (0..8)
             .map(|_| std::array::from_fn(|_| mix(&mut state).abs() + 0.1))
             .collect();
