@@ -690,29 +690,19 @@ impl NormalCone {
     /// faces' normals): the same cone, without a square root per cone (the widest is then the
     /// direction of least cosine to the axis).
     fn merge_directions(cones: &[NormalCone; 4]) -> Self {
-        let mut sum = DVec3::ZERO;
-        let mut any = false;
-        for cone in cones {
-            if let NormalCone::Within { axis, .. } = *cone {
-                debug_assert!(matches!(
-                    *cone,
-                    NormalCone::Within {
-                        cos: 1.0,
-                        sin: 0.0,
-                        ..
-                    }
-                ));
-                sum += axis;
-                any = true;
-            }
-        }
-        if !any {
-            return NormalCone::Empty;
-        }
-        let axis = sum.normalize_or_zero();
-        if axis == DVec3::ZERO {
-            return NormalCone::All;
-        }
+        debug_assert!(cones.iter().all(|cone| matches!(
+            *cone,
+            NormalCone::Empty
+                | NormalCone::Within {
+                    cos: 1.0,
+                    sin: 0.0,
+                    ..
+                }
+        )));
+        let axis = match NormalCone::mean_axis(cones) {
+            Ok(axis) => axis,
+            Err(cone) => return cone,
+        };
         let mut widest: f64 = 1.0;
         for cone in cones {
             if let NormalCone::Within { axis: inner, .. } = *cone {
@@ -727,15 +717,15 @@ impl NormalCone {
         NormalCone::within(axis, widest)
     }
 
-    /// A cone holding every one of `cones`: about their axes' mean, as wide as the widest of
-    /// them (its angle from that mean plus its own half angle).
-    fn merge(cones: &[NormalCone]) -> Self {
+    /// The unit mean of `cones`' axes, or the merged cone when there is none: empty for no
+    /// cones (or only empty ones), every direction when one of them is or the axes cancel.
+    fn mean_axis(cones: &[NormalCone]) -> Result<DVec3, NormalCone> {
         let mut sum = DVec3::ZERO;
         let mut any = false;
         for cone in cones {
             match *cone {
                 NormalCone::Empty => {}
-                NormalCone::All => return NormalCone::All,
+                NormalCone::All => return Err(NormalCone::All),
                 NormalCone::Within { axis, .. } => {
                     sum += axis;
                     any = true;
@@ -743,12 +733,22 @@ impl NormalCone {
             }
         }
         if !any {
-            return NormalCone::Empty;
+            return Err(NormalCone::Empty);
         }
         let axis = sum.normalize_or_zero();
         if axis == DVec3::ZERO {
-            return NormalCone::All;
+            return Err(NormalCone::All);
         }
+        Ok(axis)
+    }
+
+    /// A cone holding every one of `cones`: about their axes' mean, as wide as the widest of
+    /// them (its angle from that mean plus its own half angle).
+    fn merge(cones: &[NormalCone]) -> Self {
+        let axis = match NormalCone::mean_axis(cones) {
+            Ok(axis) => axis,
+            Err(cone) => return cone,
+        };
         // The widest: the least cosine of (angle to the axis + half angle); both are below 90°
         // when the sum is within 180°, so cos(a + b) = cos a cos b − sin a sin b.
         let mut widest: f64 = 1.0;

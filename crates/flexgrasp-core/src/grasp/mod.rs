@@ -1090,10 +1090,19 @@ fn pair_bound(
     candidate: &GraspCandidate,
     friction: &FrictionModel,
 ) -> Option<f64> {
-    let [a, b] = contacts_of(candidate)[..] else {
+    let [a, b] = pair_contacts(candidate)?;
+    quality::pair_epsilon_upper_bound(&a, &b, friction, mesh.centre, mesh.radius_m)
+}
+
+/// A pair candidate's two contacts (`None` for triples).
+fn pair_contacts(candidate: &GraspCandidate) -> Option<[Contact; 2]> {
+    let (&[a, b], &[na, nb]) = (&candidate.contacts[..], &candidate.normals[..]) else {
         return None;
     };
-    quality::pair_epsilon_upper_bound(&a, &b, friction, mesh.centre, mesh.radius_m)
+    Some([(a, na), (b, nb)].map(|(point, outward_normal)| Contact {
+        point,
+        outward_normal,
+    }))
 }
 
 /// [`quality::pair_epsilon_refined_bound`] for a pair candidate (`None` for triples, and where
@@ -1103,9 +1112,7 @@ fn pair_refined_bound(
     candidate: &GraspCandidate,
     friction: &FrictionModel,
 ) -> Option<f64> {
-    let [a, b] = contacts_of(candidate)[..] else {
-        return None;
-    };
+    let [a, b] = pair_contacts(candidate)?;
     quality::pair_epsilon_refined_bound(&a, &b, friction, mesh.centre, mesh.radius_m)
 }
 
@@ -1116,14 +1123,8 @@ fn pair_may_be_force_closure(
     friction: &FrictionModel,
     sides: &quality::ConeSides,
 ) -> bool {
-    let (&[a, b], &[na, nb]) = (&candidate.contacts[..], &candidate.normals[..]) else {
-        return true;
-    };
-    let contacts = [(a, na), (b, nb)].map(|(point, outward_normal)| Contact {
-        point,
-        outward_normal,
-    });
-    quality::pair_may_be_force_closure_with(&contacts, friction, sides)
+    pair_contacts(candidate)
+        .is_none_or(|contacts| quality::pair_may_be_force_closure_with(&contacts, friction, sides))
 }
 
 /// Directions tried for the bounds: the ± coordinate axes and the ± torques about each contact

@@ -406,13 +406,7 @@ pub fn pair_epsilon_upper_bound(
             })
             .fold(f64::NEG_INFINITY, f64::max)
     };
-    let line = (b.point - a.point).normalize_or_zero();
-    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
-    // Turning about the contact line itself (not about the parallel axis through the centre):
-    // the twist (v, ω) = (scale ω × (centre − midpoint), ω) with ω along the line, against which
-    // only the pads' torsion works.
-    let midpoint = 0.5 * (a.point + b.point);
-    let v = scale * line.cross(centre - midpoint);
+    let (v, line) = contact_line_twist(a, b, centre, length_m);
     let length = (v.length_squared() + line.length_squared()).sqrt();
     let screw = if length > 0.0 {
         [v.x, v.y, v.z, line.x, line.y, line.z].map(|x| x / length)
@@ -431,6 +425,16 @@ pub fn pair_epsilon_upper_bound(
         }
     }
     bound.is_finite().then_some(bound.max(0.0))
+}
+
+/// Turning about the contact line of `a` and `b` itself (not about the parallel axis through
+/// the centre): the twist (v, ω) = (ω × (centre − midpoint) / `length_m`, ω) with ω the unit
+/// direction from `a` to `b`, against which only the pads' torsion works.
+fn contact_line_twist(a: &Contact, b: &Contact, centre: DVec3, length_m: f64) -> (DVec3, DVec3) {
+    let line = (b.point - a.point).normalize_or_zero();
+    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
+    let midpoint = 0.5 * (a.point + b.point);
+    (scale * line.cross(centre - midpoint), line)
 }
 
 /// The inverse of a 6 × 6 matrix (Gauss–Jordan with partial pivoting), `None` when (nearly)
@@ -675,10 +679,7 @@ pub fn pair_epsilon_refined_bound(
         let (k, j, sign) = (n / 6, 1 + n % 6 / 2, if n % 2 == 0 { 1.0 } else { -1.0 });
         std::array::from_fn(|i| rows[4 * k][i] + sign * rows[4 * k + j][i])
     });
-    let line = (b.point - a.point).normalize_or_zero();
-    let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
-    let midpoint = 0.5 * (a.point + b.point);
-    let v = scale * line.cross(centre - midpoint);
+    let (v, line) = contact_line_twist(a, b, centre, length_m);
     let screw = [v.x, v.y, v.z, line.x, line.y, line.z];
     let twists = [screw, screw.map(|x| -x)];
     let [plus, minus] = twists.map(|twist| support(&wrenches, &twist));
