@@ -485,51 +485,83 @@ pub struct ConeSides {
 impl ConeSides {
     /// The sides of `friction`'s cones (at least three).
     pub fn new(friction: &FrictionModel) -> Self {
-        let edges = friction.cone_edges.max(3);
-        let normals = (0..edges)
-            .map(|k| {
-                let angle = std::f64::consts::PI * (2 * k + 1) as f64 / edges as f64;
-                let (sin, cos) = angle.sin_cos();
-                (cos, sin)
-            })
-            .collect();
         Self {
-            normals,
-            apothem: friction.coefficient * (std::f64::consts::PI / edges as f64).cos(),
+            normals: side_normals(friction).collect(),
+            apothem: apothem(friction),
         }
     }
 }
 
+/// The outward unit normals (cos, sin) of the cones' section's sides, at least three, each
+/// computed as it is taken.
+fn side_normals(friction: &FrictionModel) -> impl Iterator<Item = (f64, f64)> {
+    let edges = friction.cone_edges.max(3);
+    (0..edges).map(move |k| {
+        let angle = std::f64::consts::PI * (2 * k + 1) as f64 / edges as f64;
+        let (sin, cos) = angle.sin_cos();
+        (cos, sin)
+    })
+}
+
+/// The distance of the cones' section's sides from its centre, μ cos(π/m).
+fn apothem(friction: &FrictionModel) -> f64 {
+    let edges = friction.cone_edges.max(3);
+    friction.coefficient * (std::f64::consts::PI / edges as f64).cos()
+}
+
 /// Whether `direction` (any length) lies strictly inside the polyhedral friction cone of
-/// [`primitive_wrenches`] about the unit `inward` normal, whose section's sides are `sides`.
-fn inside_cone(direction: DVec3, inward: DVec3, sides: &ConeSides) -> bool {
+/// [`primitive_wrenches`] about the unit `inward` normal, whose section's sides have the unit
+/// normals `sides` at `apothem` from its centre.
+fn inside_cone(
+    direction: DVec3,
+    inward: DVec3,
+    apothem: f64,
+    mut sides: impl Iterator<Item = (f64, f64)>,
+) -> bool {
     let (t1, t2) = inward.any_orthonormal_pair();
     let along = direction.dot(inward);
     if along <= 0.0 {
         return false;
     }
     let (x, y) = (direction.dot(t1) / along, direction.dot(t2) / along);
-    sides
-        .normals
-        .iter()
-        .all(|&(cos, sin)| x * cos + y * sin < sides.apothem)
+    sides.all(|(cos, sin)| x * cos + y * sin < apothem)
 }
 
 /// The closed-form force-closure test of two contacts (Nguyen 1988): two soft-finger contacts
 /// are force closure if and only if the line joining them lies strictly inside both friction
 /// cones (here the polyhedral ones); two point contacts (no torsional patch) never are, nor are
 /// frictionless ones. `false` means certainly not force closure; `true` that the 6-D test
-/// decides (it agrees but for points within the joggle of a cone's boundary).
+/// decides (it agrees but for points within the joggle of a cone's boundary). Computes the
+/// cones' sides as it tests them, allocating nothing (one grasp's test: the dataset's poses).
 pub fn pair_may_be_force_closure(contacts: &[Contact], friction: &FrictionModel) -> bool {
-    pair_may_be_force_closure_with(contacts, friction, &ConeSides::new(friction))
+    let apothem = apothem(friction);
+    pair_cone_test(contacts, friction, |direction, inward| {
+        inside_cone(direction, inward, apothem, side_normals(friction))
+    })
 }
 
 /// [`pair_may_be_force_closure`] with the cones' sides computed already (`ConeSides::new` of
-/// `friction`: a sine and cosine per side, most of the test's cost).
+/// `friction`: a sine and cosine per side, most of the test's cost, once for many pairs).
 pub fn pair_may_be_force_closure_with(
     contacts: &[Contact],
     friction: &FrictionModel,
     sides: &ConeSides,
+) -> bool {
+    pair_cone_test(contacts, friction, |direction, inward| {
+        inside_cone(
+            direction,
+            inward,
+            sides.apothem,
+            sides.normals.iter().copied(),
+        )
+    })
+}
+
+/// [`pair_may_be_force_closure`] with `inside(direction, inward)` the cone test.
+fn pair_cone_test(
+    contacts: &[Contact],
+    friction: &FrictionModel,
+    inside: impl Fn(DVec3, DVec3) -> bool,
 ) -> bool {
     let [a, b] = contacts else {
         return true;
@@ -542,7 +574,7 @@ pub fn pair_may_be_force_closure_with(
         return false;
     }
     let inward = |c: &Contact| -c.outward_normal.normalize_or_zero();
-    inside_cone(line, inward(a), sides) && inside_cone(-line, inward(b), sides)
+    inside(line, inward(a)) && inside(-line, inward(b))
 }
 
 /// The support `max_i ⟨points_i, u⟩` of the points in direction `u`.
