@@ -26,6 +26,7 @@
 use glam::{BVec4A, DVec3, Vec3, Vec3A, Vec4};
 
 use crate::mesh::TriangleMesh;
+use crate::workers::{OneThread, Workers, fill_pieces, map_pieces};
 
 /// Triangles per leaf of the binary tree at most (one block of the four-wide tree).
 const LEAF: usize = 4;
@@ -156,24 +157,35 @@ impl FlatBvh {
     /// Builds the hierarchy of `mesh`'s faces, without normal cones (the culled casts then
     /// give the same hits, only without skipping subtrees by their normals).
     pub(crate) fn new(mesh: &TriangleMesh) -> Self {
-        Self::build_over(mesh, (0..mesh.face_count() as u32).collect(), false)
+        Self::build_over(
+            mesh,
+            (0..mesh.face_count() as u32).collect(),
+            false,
+            &OneThread,
+        )
     }
 
     /// Builds the hierarchy of `mesh`'s faces with the normal cones that
     /// [`Culling::OnlyBackFacesFromSurface`] and [`FlatBvh::cast_within_using`] skip subtrees by
-    /// (the grasp search's; they cost about a tenth of the build).
-    pub(crate) fn with_normal_cones(mesh: &TriangleMesh) -> Self {
-        Self::build_over(mesh, (0..mesh.face_count() as u32).collect(), true)
+    /// (the grasp search's; they cost about a tenth of the build), its large subtrees built by
+    /// `workers` (the same hierarchy however many threads they have).
+    pub(crate) fn with_normal_cones(mesh: &TriangleMesh, workers: &dyn Workers) -> Self {
+        Self::build_over(mesh, (0..mesh.face_count() as u32).collect(), true, workers)
     }
 
     /// Builds the hierarchy of some of `mesh`'s faces (face indices stay `mesh`'s), without
-    /// normal cones.
-    pub(crate) fn over_faces(mesh: &TriangleMesh, order: Vec<u32>) -> Self {
-        Self::build_over(mesh, order, false)
+    /// normal cones, as [`FlatBvh::with_normal_cones`] with `workers`.
+    pub(crate) fn over_faces(mesh: &TriangleMesh, order: Vec<u32>, workers: &dyn Workers) -> Self {
+        Self::build_over(mesh, order, false, workers)
     }
 
     /// The hierarchy of `order` (faces of `mesh`), with normal cones or not.
-    fn build_over(mesh: &TriangleMesh, mut order: Vec<u32>, with_cones: bool) -> Self {
+    fn build_over(
+        mesh: &TriangleMesh,
+        mut order: Vec<u32>,
+        with_cones: bool,
+        workers: &dyn Workers,
+    ) -> Self {
         let faces = mesh.face_count();
         order.retain(|&face| (face as usize) < faces);
         let (centroids, normals) = (mesh.centroids(), mesh.normals());
@@ -187,27 +199,21 @@ impl FlatBvh {
             .fold(0.0f32, |m, p| m.max(p.abs().max_element()));
         let hair = Vec3::splat(2e-6 * size + f32::MIN_POSITIVE);
         if order.is_empty() {
-            return Self {
-                nodes: Vec::new(),
-                blocks: Vec::new(),
-                leaf_rays: Vec::new(),
-                stack_entries: 0,
-            };
+            return Self::empty();
         }
-        let mut prims: Vec<Prim> = order
-            .iter()
-            .map(|&face| {
-                let [a, b, c] = mesh.face_vertices(face as usize);
-                Prim {
-                    min: a.min(b).min(c) - hair,
-                    max: a.max(b).max(c) + hair,
-                    centroid: centroids[face as usize],
-                    face,
-                }
-            })
-            .collect();
+        let prim = |&face: &u32| {
+            let [a, b, c] = mesh.face_vertices(face as usize);
+            Prim {
+                min: a.min(b).min(c) - hair,
+                max: a.max(b).max(c) + hair,
+                centroid: centroids[face as usize],
+                face,
+            }
+        };
+        let mut prims = map_pieces(workers, &order, GATHER_PIECE, prim(&order[0]), &prim);
         let mut spare = prims.clone();
-        build(
+        build_using(
+            workers,
             &mut binary,
             &mut prims,
             &mut spare,
@@ -223,14 +229,12 @@ impl FlatBvh {
         drop(prims);
         // The blocks come in the order of the binary tree's leaves, which is `order`'s.
         let leaf_rays = if with_cones {
-            order
-                .iter()
-                .map(|&face| LeafRay {
-                    face,
-                    centroid: centroids[face as usize],
-                    normal: normals[face as usize],
-                })
-                .collect()
+            let ray = |&face: &u32| LeafRay {
+                face,
+                centroid: centroids[face as usize],
+                normal: normals[face as usize],
+            };
+            map_pieces(workers, &order, GATHER_PIECE, ray(&order[0]), &ray)
         } else {
             Vec::new()
         };
@@ -244,8 +248,15 @@ impl FlatBvh {
         // the random order overlap (looked up block by block, each was a miss of its own: 42 % of
         // the koala's collapse samples).
         let triangles = mesh.triangles();
-        let corners: Vec<[u32; 3]> = order.iter().map(|&face| triangles[face as usize]).collect();
-        bvh.collapse(&binary, 0, &order, &corners, mesh.positions(), with_cones);
+        let corners = map_pieces(workers, &order, GATHER_PIECE, [0; 3], &|&face| {
+            triangles[face as usize]
+        });
+        let leaves = Leaves {
+            order: &order,
+            corners: &corners,
+            positions: mesh.positions(),
+        };
+        bvh.collapse_using(workers, &binary, 0, &leaves, with_cones, 0);
         // Nodes are numbered in depth-first preorder: a parent before its children.
         let mut levels = vec![1usize; bvh.nodes.len()];
         for (index, node) in bvh.nodes.iter().enumerate() {
@@ -270,11 +281,70 @@ impl FlatBvh {
         &mut self,
         binary: &[BuildNode],
         index: usize,
-        order: &[u32],
-        corners: &[[u32; 3]],
-        positions: &[Vec3],
+        leaves: &Leaves<'_>,
         with_cones: bool,
     ) -> (u32, NormalCone) {
+        let (me, kids, count) = self.open_wide(binary, index);
+        let mut cones = [NormalCone::All; 4];
+        for (lane, &k) in kids[..count].iter().enumerate() {
+            let (child, cone) = if binary[k].is_leaf() {
+                self.leaf_child(binary[k], leaves, with_cones)
+            } else {
+                self.collapse(binary, k, leaves, with_cones)
+            };
+            self.set_lane(me, lane, binary[k], child);
+            cones[lane] = cone;
+        }
+        self.close_wide(me, &cones[..count], with_cones)
+    }
+
+    /// [`FlatBvh::collapse`] with the subtrees of the top [`PARALLEL_LEVELS`] four-wide levels
+    /// collapsed by `workers`, possibly at once, each into a part of its own appended in order
+    /// ([`FlatBvh::append`]): the same nodes and blocks as [`FlatBvh::collapse`].
+    fn collapse_using(
+        &mut self,
+        workers: &dyn Workers,
+        binary: &[BuildNode],
+        index: usize,
+        leaves: &Leaves<'_>,
+        with_cones: bool,
+        level: usize,
+    ) -> (u32, NormalCone) {
+        if workers.threads() <= 1
+            || level >= PARALLEL_LEVELS
+            || subtree_faces(binary, index) < PARALLEL_FACES
+        {
+            return self.collapse(binary, index, leaves, with_cones);
+        }
+        let (me, kids, count) = self.open_wide(binary, index);
+        let mut parts: Vec<Option<(FlatBvh, NormalCone)>> = (0..count).map(|_| None).collect();
+        fill_pieces(workers, &mut parts, 1, &|start, piece| {
+            for (at, part) in piece.iter_mut().enumerate() {
+                let k = kids[start + at];
+                if !binary[k].is_leaf() {
+                    let mut sub = FlatBvh::empty();
+                    let (_, cone) =
+                        sub.collapse_using(workers, binary, k, leaves, with_cones, level + 1);
+                    *part = Some((sub, cone));
+                }
+            }
+        });
+        let mut cones = [NormalCone::All; 4];
+        for (lane, part) in parts.into_iter().enumerate() {
+            let k = kids[lane];
+            let (child, cone) = match part {
+                Some((sub, cone)) => (self.append(sub), cone),
+                None => self.leaf_child(binary[k], leaves, with_cones),
+            };
+            self.set_lane(me, lane, binary[k], child);
+            cones[lane] = cone;
+        }
+        self.close_wide(me, &cones[..count], with_cones)
+    }
+
+    /// Pushes an empty four-wide node for the binary subtree at `index`: (its index, its
+    /// children's binary indices, how many).
+    fn open_wide(&mut self, binary: &[BuildNode], index: usize) -> (usize, [usize; 4], usize) {
         let node = binary[index];
         // The children (binary node indices), at most four, in a fixed array (no allocation).
         let mut kids = [index, node.start as usize, 0, 0];
@@ -303,42 +373,91 @@ impl FlatBvh {
             kids[slot + 1] = binary[k].start as usize;
             count += 1;
         }
-        let kids = &kids[..count];
         let me = self.nodes.len();
         self.nodes.push(Node {
             bounds: [Vec4::INFINITY; 6],
             cones: NormalCone::ALL_LANES,
             child: [EMPTY; 4],
         });
-        let mut cones = [NormalCone::All; 4];
-        for (lane, &k) in kids.iter().enumerate() {
-            let kid = binary[k];
-            let (child, cone) = if kid.is_leaf() {
-                let first = kid.start as usize;
-                let leaf = first..first + kid.count as usize;
-                let block = self.push_block(&order[leaf.clone()], &corners[leaf], positions);
-                let cone = if with_cones {
-                    NormalCone::of_block(&self.blocks[block as usize])
-                } else {
-                    NormalCone::All
-                };
-                (LEAF_BIT | block, cone)
-            } else {
-                self.collapse(binary, k, order, corners, positions, with_cones)
-            };
-            let bounds = &mut self.nodes[me].bounds;
-            for axis in 0..3 {
-                bounds[axis][lane] = kid.min[axis];
-                bounds[axis + 3][lane] = kid.max[axis];
-            }
-            self.nodes[me].child[lane] = child;
-            cones[lane] = cone;
+        (me, kids, count)
+    }
+
+    /// The block of the binary leaf `kid`, pushed: its child slot value and normal cone.
+    fn leaf_child(
+        &mut self,
+        kid: BuildNode,
+        leaves: &Leaves<'_>,
+        with_cones: bool,
+    ) -> (u32, NormalCone) {
+        let first = kid.start as usize;
+        let leaf = first..first + kid.count as usize;
+        let block = self.push_block(
+            &leaves.order[leaf.clone()],
+            &leaves.corners[leaf],
+            leaves.positions,
+        );
+        let cone = if with_cones {
+            NormalCone::of_block(&self.blocks[block as usize])
+        } else {
+            NormalCone::All
+        };
+        (LEAF_BIT | block, cone)
+    }
+
+    /// Sets lane `lane` of node `me` to the child `child` with the box of the binary node `kid`.
+    fn set_lane(&mut self, me: usize, lane: usize, kid: BuildNode, child: u32) {
+        let bounds = &mut self.nodes[me].bounds;
+        for axis in 0..3 {
+            bounds[axis][lane] = kid.min[axis];
+            bounds[axis + 3][lane] = kid.max[axis];
         }
+        self.nodes[me].child[lane] = child;
+    }
+
+    /// Sets node `me`'s children's normal cones `cones` (with `with_cones`): its index and the
+    /// cone of all its faces.
+    fn close_wide(
+        &mut self,
+        me: usize,
+        cones: &[NormalCone],
+        with_cones: bool,
+    ) -> (u32, NormalCone) {
         if !with_cones {
             return (me as u32, NormalCone::All);
         }
-        self.nodes[me].cones = NormalCone::lanes(&cones[..kids.len()]);
-        (me as u32, NormalCone::merge(&cones[..kids.len()]))
+        self.nodes[me].cones = NormalCone::lanes(cones);
+        (me as u32, NormalCone::merge(cones))
+    }
+
+    /// No nodes, no blocks (a part being collapsed).
+    fn empty() -> Self {
+        Self {
+            nodes: Vec::new(),
+            blocks: Vec::new(),
+            leaf_rays: Vec::new(),
+            stack_entries: 0,
+        }
+    }
+
+    /// Appends the nodes and blocks of `part` (collapsed on its own, its root first), their
+    /// indices shifted past this one's: the index of its root here.
+    fn append(&mut self, part: FlatBvh) -> u32 {
+        let (node_base, block_base) = (self.nodes.len() as u32, self.blocks.len() as u32);
+        self.nodes.extend(part.nodes.into_iter().map(|mut node| {
+            for child in &mut node.child {
+                if *child == EMPTY {
+                    continue;
+                }
+                *child += if *child & LEAF_BIT != 0 {
+                    block_base
+                } else {
+                    node_base
+                };
+            }
+            node
+        }));
+        self.blocks.extend(part.blocks);
+        node_base
     }
 
     /// Adds the block of `faces` (at most four) with their vertex indices `corners` into
@@ -1048,6 +1167,24 @@ struct Prim {
     face: u32,
 }
 
+/// The faces of the binary tree's leaves, for the collapse: their indices in the leaves' order,
+/// their vertex indices in the same order, and the mesh's vertices.
+struct Leaves<'a> {
+    order: &'a [u32],
+    corners: &'a [[u32; 3]],
+    positions: &'a [Vec3],
+}
+
+/// Faces gathered per piece of work at least (each a few loads). Smaller in tests, so that
+/// their meshes of a few thousand faces are split as a large one is.
+#[cfg(not(test))]
+const GATHER_PIECE: usize = 8192;
+#[cfg(test)]
+const GATHER_PIECE: usize = 512;
+
+/// Four-wide levels whose subtrees are collapsed at once (up to 4² = 16 pieces, for balance).
+const PARALLEL_LEVELS: usize = 2;
+
 /// A face's inward chord: where it starts (the face's centroid) and the face's outward unit
 /// normal (the mesh's values, bit for bit).
 #[derive(Debug, Clone, Copy)]
@@ -1073,37 +1210,10 @@ fn build(
     in_first: bool,
     keys: &mut Vec<u64>,
 ) -> usize {
-    let (mut min, mut max) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-    let (mut cmin, mut cmax) = (min, max);
-    for prim in from.iter() {
-        min = min.min(prim.min.into());
-        max = max.max(prim.max.into());
-        let centroid = Vec3A::from(prim.centroid);
-        cmin = cmin.min(centroid);
-        cmax = cmax.max(centroid);
-    }
-    let index = nodes.len();
-    nodes.push(BuildNode {
-        min: min.into(),
-        max: max.into(),
-        start: offset as u32,
-        count: from.len() as u32,
-    });
-    if from.len() <= LEAF {
-        if !in_first {
-            // At most four: element by element (a memcpy call cost more for so few).
-            for (slot, prim) in to.iter_mut().zip(from.iter()) {
-                *slot = *prim;
-            }
-        }
+    let (index, middle) = open_node(nodes, from, to, offset, depth, in_first, keys);
+    let Some(middle) = middle else {
         return index;
-    }
-    let middle = if depth < SAH_DEPTH && from.len() >= SAH_MIN_FACES {
-        sah_partition(from, to, cmin, cmax)
-    } else {
-        None
     };
-    let middle = middle.unwrap_or_else(|| median_partition(from, to, cmin, cmax, keys));
     let (to_left, to_right) = to.split_at_mut(middle);
     let (from_left, from_right) = from.split_at_mut(middle);
     build(
@@ -1127,6 +1237,135 @@ fn build(
     nodes[index].start = right_index as u32;
     nodes[index].count = 0;
     index
+}
+
+/// Nodes of fewer faces are built on one thread (their subtrees take too little for a second).
+/// Smaller in tests, as [`GATHER_PIECE`].
+#[cfg(not(test))]
+const PARALLEL_FACES: usize = 8192;
+#[cfg(test)]
+const PARALLEL_FACES: usize = 512;
+
+/// [`build`] with the two subtrees of every node of [`PARALLEL_FACES`] or more built by
+/// `workers`, possibly at once: the right one into a buffer of its own, appended after the
+/// left one (its inner nodes' indices shifted), which gives `nodes` as [`build`] does.
+#[allow(clippy::too_many_arguments)]
+fn build_using(
+    workers: &dyn Workers,
+    nodes: &mut Vec<BuildNode>,
+    from: &mut [Prim],
+    to: &mut [Prim],
+    offset: usize,
+    depth: usize,
+    in_first: bool,
+    keys: &mut Vec<u64>,
+) -> usize {
+    if workers.threads() <= 1 || from.len() < PARALLEL_FACES {
+        return build(nodes, from, to, offset, depth, in_first, keys);
+    }
+    let (index, middle) = open_node(nodes, from, to, offset, depth, in_first, keys);
+    let Some(middle) = middle else {
+        return index;
+    };
+    let (to_left, to_right) = to.split_at_mut(middle);
+    let (from_left, from_right) = from.split_at_mut(middle);
+    let (mut right, mut right_keys) = (Vec::new(), Vec::new());
+    workers.join(
+        &mut || {
+            build_using(
+                workers,
+                nodes,
+                to_left,
+                from_left,
+                offset,
+                depth + 1,
+                !in_first,
+                keys,
+            );
+        },
+        &mut || {
+            build_using(
+                workers,
+                &mut right,
+                to_right,
+                from_right,
+                offset + middle,
+                depth + 1,
+                !in_first,
+                &mut right_keys,
+            );
+        },
+    );
+    let base = nodes.len() as u32;
+    nodes.extend(right.into_iter().map(|mut node| {
+        if !node.is_leaf() {
+            node.start += base;
+        }
+        node
+    }));
+    nodes[index].start = base;
+    nodes[index].count = 0;
+    index
+}
+
+/// How many faces the binary subtree at `index` holds (its leaves' faces are consecutive: from
+/// its leftmost leaf's first to its rightmost leaf's last).
+fn subtree_faces(binary: &[BuildNode], index: usize) -> usize {
+    let (mut first, mut last) = (index, index);
+    while !binary[first].is_leaf() {
+        first += 1;
+    }
+    while !binary[last].is_leaf() {
+        last = binary[last].start as usize;
+    }
+    (binary[last].start + binary[last].count - binary[first].start) as usize
+}
+
+/// Pushes the node of the faces `from` into `nodes` (as a leaf: its first face `offset` and its
+/// count) and, unless it is small enough for a leaf, splits its faces into `to` ([`build`]):
+/// its index, and the size of its lower side (`None` for a leaf, whose faces are then in the
+/// first buffer).
+fn open_node(
+    nodes: &mut Vec<BuildNode>,
+    from: &mut [Prim],
+    to: &mut [Prim],
+    offset: usize,
+    depth: usize,
+    in_first: bool,
+    keys: &mut Vec<u64>,
+) -> (usize, Option<usize>) {
+    let (mut min, mut max) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+    let (mut cmin, mut cmax) = (min, max);
+    for prim in from.iter() {
+        min = min.min(prim.min.into());
+        max = max.max(prim.max.into());
+        let centroid = Vec3A::from(prim.centroid);
+        cmin = cmin.min(centroid);
+        cmax = cmax.max(centroid);
+    }
+    let index = nodes.len();
+    nodes.push(BuildNode {
+        min: min.into(),
+        max: max.into(),
+        start: offset as u32,
+        count: from.len() as u32,
+    });
+    if from.len() <= LEAF {
+        if !in_first {
+            // At most four: element by element (a memcpy call cost more for so few).
+            for (slot, prim) in to.iter_mut().zip(from.iter()) {
+                *slot = *prim;
+            }
+        }
+        return (index, None);
+    }
+    let middle = if depth < SAH_DEPTH && from.len() >= SAH_MIN_FACES {
+        sah_partition(from, to, cmin, cmax)
+    } else {
+        None
+    };
+    let middle = middle.unwrap_or_else(|| median_partition(from, to, cmin, cmax, keys));
+    (index, Some(middle))
 }
 
 /// Levels split by the surface area heuristic; deeper ones by the median, so that the depth
@@ -1153,6 +1392,7 @@ fn half_area(min: Vec3A, max: Vec3A) -> f32 {
 /// axis, with the least sum of child area times child faces): faces of the lower bins first.
 /// Returns the number of faces on the lower side, or `None` when every face falls in one bin.
 /// The faces are copied from `order` to `to` (as long) in their new order.
+#[inline(never)]
 fn sah_partition(order: &[Prim], to: &mut [Prim], cmin: Vec3A, cmax: Vec3A) -> Option<usize> {
     let extent = cmax - cmin;
     if !(extent.max_element() > 0.0 && extent.is_finite()) {
@@ -1283,11 +1523,50 @@ fn median_partition(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::shapes::BuiltinObject;
     use parry3d::query::{Ray, RayCast, RayCullingMode};
     use parry3d::shape::TriMesh;
+
+    /// A mesh large enough for the builds' and the searches' pieces (with the test sizes of
+    /// [`PARALLEL_FACES`] and [`GATHER_PIECE`]): the flashlight (with its red button) subdivided
+    /// once.
+    pub(crate) fn large_mesh() -> TriangleMesh {
+        let mesh = crate::mesh::subdivide::subdivide(&BuiltinObject::Flashlight.mesh(), 1, 1 << 20)
+            .expect("subdivided");
+        assert!(
+            mesh.face_count() > 4 * PARALLEL_FACES,
+            "{}",
+            mesh.face_count()
+        );
+        assert!(
+            mesh.face_count() > 2 * GATHER_PIECE,
+            "{}",
+            mesh.face_count()
+        );
+        assert!(mesh.forbidden_count() > 0);
+        mesh
+    }
+
+    /// Built in pieces (by workers claiming four threads, running the pieces in another order),
+    /// the hierarchy is the one built whole, bit for bit.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn a_hierarchy_built_in_pieces_is_the_one_built_whole() {
+        let mesh = large_mesh();
+        let workers = crate::workers::PretendThreads::default();
+        let whole = FlatBvh::with_normal_cones(&mesh, &OneThread);
+        let pieces = FlatBvh::with_normal_cones(&mesh, &workers);
+        assert!(workers.joins.load(std::sync::atomic::Ordering::Relaxed) > 8);
+        assert!(whole.nodes.len() > 100 && whole.leaf_rays.len() == mesh.face_count());
+        // Debug prints every float in full (round-trip) precision.
+        assert_eq!(format!("{whole:?}"), format!("{pieces:?}"));
+        let some: Vec<u32> = (0..mesh.face_count() as u32).step_by(2).collect();
+        let whole = FlatBvh::over_faces(&mesh, some.clone(), &OneThread);
+        let pieces = FlatBvh::over_faces(&mesh, some, &workers);
+        assert_eq!(format!("{whole:?}"), format!("{pieces:?}"));
+    }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
@@ -1300,7 +1579,7 @@ mod tests {
             BuiltinObject::Sphere,
         ] {
             let mesh = object.mesh();
-            let bvh = FlatBvh::with_normal_cones(&mesh);
+            let bvh = FlatBvh::with_normal_cones(&mesh, &OneThread);
             let trimesh = TriMesh::new(mesh.positions().to_vec(), mesh.triangles().to_vec())
                 .expect("trimesh");
             let mut disagree = 0;
@@ -1413,7 +1692,7 @@ mod tests {
             sets.push((&same, false));
             // With and without the normal cones (the same hits).
             for (faces, cones) in sets {
-                let bvh = FlatBvh::build_over(&mesh, faces.clone(), cones);
+                let bvh = FlatBvh::build_over(&mesh, faces.clone(), cones, &OneThread);
                 let mut rays = Vec::new();
                 for face in (0..mesh.face_count()).step_by(2) {
                     let (centroid, normal) = (mesh.centroids()[face], mesh.normals()[face]);
@@ -1470,7 +1749,7 @@ mod tests {
         let (mut narrowed, mut narrowed_inside) = (0, 0);
         for object in BuiltinObject::THESIS {
             let mesh = object.mesh();
-            let bvh = FlatBvh::with_normal_cones(&mesh);
+            let bvh = FlatBvh::with_normal_cones(&mesh, &OneThread);
             for face in 0..mesh.face_count() {
                 let (origin, normal) = (mesh.centroids()[face], mesh.normals()[face]);
                 // Straight in, and tilted (then fewer faces are within the angle).
@@ -1683,7 +1962,7 @@ mod tests {
     fn leaf_rays_follow_the_leaves_with_the_mesh_values() {
         for object in [BuiltinObject::Sphere, BuiltinObject::Flashlight] {
             let mesh = object.mesh();
-            let bvh = FlatBvh::with_normal_cones(&mesh);
+            let bvh = FlatBvh::with_normal_cones(&mesh, &OneThread);
             let rays: Vec<usize> = bvh.leaf_rays().iter().map(|r| r.face as usize).collect();
             let leaves: Vec<usize> = bvh.faces_in_leaf_order().collect();
             assert_eq!(rays, leaves, "{object:?}");
@@ -1708,11 +1987,11 @@ mod tests {
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn an_empty_hierarchy_meets_nothing() {
         let mesh = BuiltinObject::Cube.mesh();
-        let bvh = FlatBvh::over_faces(&mesh, Vec::new());
+        let bvh = FlatBvh::over_faces(&mesh, Vec::new(), &OneThread);
         assert_eq!(bvh.cast(Vec3::ZERO, Vec3::X, f32::MAX, Culling::None), None);
         assert!(!bvh.any_overlapping(Vec3::splat(-1.0), Vec3::ONE, |_| true));
         // One face: a root with a single leaf.
-        let bvh = FlatBvh::over_faces(&mesh, vec![3]);
+        let bvh = FlatBvh::over_faces(&mesh, vec![3], &OneThread);
         let centroid = mesh.centroids()[3];
         let normal = mesh.normals()[3];
         let hit = bvh.cast(centroid + normal, -normal, f32::MAX, Culling::None);

@@ -19,6 +19,7 @@ pub mod robot;
 pub mod scene;
 pub mod shapes;
 pub mod task;
+pub mod workers;
 
 #[cfg(all(test, target_arch = "wasm32"))]
 wasm_bindgen_test::wasm_bindgen_test_configure!(run_in_browser);

@@ -24,6 +24,7 @@ use crate::bvh::{FlatBvh, NarrowAngle};
 use crate::gripper::Gripper;
 use crate::hash::FastHashMap;
 use crate::mesh::TriangleMesh;
+use crate::workers::{OneThread, Workers, map_pieces};
 
 pub use pose::{TcpPose, tcp_poses};
 pub use quality::{Contact, FrictionModel, Quality, grasp_quality};
@@ -317,6 +318,8 @@ pub struct GraspMesh<'a> {
     /// Whether any face is forbidden (the pad check is skipped otherwise; counting them per
     /// contact was O(n) each).
     any_forbidden: bool,
+    /// Who runs the build's and the searches' pieces ([`GraspMesh::with_workers`]).
+    workers: &'a dyn Workers,
 }
 
 impl std::fmt::Debug for GraspMesh<'_> {
@@ -325,13 +328,23 @@ impl std::fmt::Debug for GraspMesh<'_> {
             .field("faces", &self.mesh.face_count())
             .field("centre", &self.centre)
             .field("radius_m", &self.radius_m)
+            .field("threads", &self.workers.threads())
             .finish()
     }
 }
 
 impl<'a> GraspMesh<'a> {
-    /// Prepares `mesh` (face indices in results are `mesh`'s).
+    /// Prepares `mesh` (face indices in results are `mesh`'s), on this thread alone.
     pub fn new(mesh: &'a TriangleMesh) -> Result<Self, GraspError> {
+        Self::with_workers(mesh, &OneThread)
+    }
+
+    /// [`GraspMesh::new`] with its hierarchy built, and the searches on it run, by `workers`
+    /// (the CLI's threads): the same results as on one thread, bit for bit.
+    pub fn with_workers(
+        mesh: &'a TriangleMesh,
+        workers: &'a dyn Workers,
+    ) -> Result<Self, GraspError> {
         if mesh.face_count() == 0 {
             return Err(GraspError::BadMesh("no faces".into()));
         }
@@ -349,12 +362,19 @@ impl<'a> GraspMesh<'a> {
         Ok(Self {
             mesh,
             trimesh: std::sync::OnceLock::new(),
-            bvh: FlatBvh::with_normal_cones(mesh),
+            bvh: FlatBvh::with_normal_cones(mesh, workers),
             any_forbidden: !forbidden.is_empty(),
-            forbidden_bvh: (!forbidden.is_empty()).then(|| FlatBvh::over_faces(mesh, forbidden)),
+            forbidden_bvh: (!forbidden.is_empty())
+                .then(|| FlatBvh::over_faces(mesh, forbidden, workers)),
             centre,
             radius_m,
+            workers,
         })
+    }
+
+    /// Who runs its searches' pieces.
+    pub fn workers(&self) -> &'a dyn Workers {
+        self.workers
     }
 
     /// The mesh.
@@ -628,6 +648,18 @@ pub struct LazyRanking<'a, 'm> {
     not_force_closure: usize,
 }
 
+/// How a candidate enters a [`LazyRanking`]: rejected by the pair test, with a pair's cheap
+/// bound (`None`: scored at once), or to be bounded (or scored, when eager) in order.
+#[derive(Debug, Clone, Copy)]
+enum Opening {
+    NotForceClosure,
+    Pair(Option<f64>),
+    InOrder,
+}
+
+/// Candidates whose opening tests are run per piece of work at least.
+const BOUNDS_PER_PIECE: usize = 512;
+
 /// A heap of a [`LazyRanking`]'s candidates (all of them or a subset), taken best first with
 /// [`LazyRanking::next`].
 #[derive(Debug, Default)]
@@ -667,30 +699,46 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
             refined_bounds: Congruent::default(),
             not_force_closure: 0,
         };
+        // The pairs' force-closure tests and cheap bounds, in pieces (by the mesh's workers,
+        // possibly at once); a triple's bound is computed in order below, as congruent triples
+        // share theirs.
         let sides = quality::ConeSides::new(&ranking.friction);
-        for index in 0..count {
-            let candidate = &mut ranking.candidates[index];
-            if !pair_may_be_force_closure(candidate, &ranking.friction, &sides) {
-                candidate.quality = 0.0;
-                candidate.force_closure = false;
-                ranking.standings[index] = if require_force_closure {
-                    ranking.not_force_closure += 1;
-                    Standing::Rejected
+        let friction = ranking.friction;
+        let openings = map_pieces(
+            mesh.workers(),
+            &ranking.candidates,
+            BOUNDS_PER_PIECE,
+            Opening::InOrder,
+            &|candidate: &GraspCandidate| {
+                if !pair_may_be_force_closure(candidate, &friction, &sides) {
+                    Opening::NotForceClosure
+                } else if !eager && candidate.contacts.len() == 2 {
+                    Opening::Pair(pair_bound(mesh, candidate, &friction).map(|b| b + BOUND_MARGIN))
                 } else {
-                    Standing::Waiting {
-                        key: 0.0,
-                        level: Level::Exact,
-                    }
-                };
-                continue;
-            }
-            let pair = candidate.contacts.len() == 2;
-            let bound = if eager {
-                None
-            } else if pair {
-                pair_bound(mesh, candidate, &ranking.friction).map(|b| b + BOUND_MARGIN)
-            } else {
-                Some(ranking.bound(index, Level::Coarse))
+                    Opening::InOrder
+                }
+            },
+        );
+        for (index, opening) in openings.into_iter().enumerate() {
+            let bound = match opening {
+                Opening::NotForceClosure => {
+                    let candidate = &mut ranking.candidates[index];
+                    candidate.quality = 0.0;
+                    candidate.force_closure = false;
+                    ranking.standings[index] = if require_force_closure {
+                        ranking.not_force_closure += 1;
+                        Standing::Rejected
+                    } else {
+                        Standing::Waiting {
+                            key: 0.0,
+                            level: Level::Exact,
+                        }
+                    };
+                    continue;
+                }
+                Opening::Pair(bound) => bound,
+                Opening::InOrder if eager => None,
+                Opening::InOrder => Some(ranking.bound(index, Level::Coarse)),
             };
             ranking.standings[index] = match bound {
                 Some(key) => Standing::Waiting {

@@ -28,6 +28,7 @@ use super::{
 use crate::bvh::Culling;
 use crate::gripper::Gripper;
 use crate::hash::FastHashSet;
+use crate::workers::fill_pieces;
 
 /// The largest angle between an opposed finger's contact normal and its pushing direction:
 /// beyond it the pad would graze the surface.
@@ -280,6 +281,10 @@ fn face_hits(
     Some(FaceHits { centre, found })
 }
 
+/// Faces whose rays are cast per piece of work at least (a piece's cast state warms up over its
+/// first few rays).
+const FACES_PER_PIECE: usize = 256;
+
 /// The geometric search for an explicit layout and pad footprint: unscored and unsorted.
 pub fn search(
     mesh: &GraspMesh<'_>,
@@ -298,14 +303,28 @@ pub fn search(
     let mut seen: FastHashSet<[usize; 3]> = FastHashSet::default();
     let mut out = Vec::new();
     // The rays of every face, cast in the BVH's leaf order (consecutive faces are neighbours, so
-    // their rays find the same nodes in the cache), then taken in face order as before.
-    let mut hits: Vec<Option<FaceHits>> = vec![None; faces];
+    // their rays find the same nodes in the cache), in pieces of consecutive leaves each with its
+    // cast state (by the mesh's workers, possibly at once), then taken in face order as before.
     let cos_tolerance = options.angle_tolerance_rad.cos();
-    let mut choice = CastChoice::new(options.angle_tolerance_rad as f32);
-    for face in mesh.bvh().faces_in_leaf_order() {
-        if !mesh.forbidden(face) {
-            hits[face] = face_hits(mesh, layout, face, samples, cos_tolerance, &mut choice);
-        }
+    let angle_rad = options.angle_tolerance_rad as f32;
+    let leaves: Vec<usize> = mesh.bvh().faces_in_leaf_order().collect();
+    let mut by_leaf: Vec<Option<FaceHits>> = vec![None; leaves.len()];
+    fill_pieces(
+        mesh.workers(),
+        &mut by_leaf,
+        FACES_PER_PIECE,
+        &|start, piece| {
+            let mut choice = CastChoice::new(angle_rad);
+            for (slot, &face) in piece.iter_mut().zip(&leaves[start..]) {
+                if !mesh.forbidden(face) {
+                    *slot = face_hits(mesh, layout, face, samples, cos_tolerance, &mut choice);
+                }
+            }
+        },
+    );
+    let mut hits: Vec<Option<FaceHits>> = vec![None; faces];
+    for (face, face_hits) in leaves.into_iter().zip(by_leaf) {
+        hits[face] = face_hits;
     }
     for (face, face_hits) in hits.into_iter().enumerate() {
         let Some(FaceHits { centre, found }) = face_hits else {
@@ -418,6 +437,32 @@ mod tests {
     use super::*;
     use crate::grasp::Contact;
     use crate::shapes::BuiltinObject;
+
+    /// Searched in pieces (workers claiming four threads), the geometric triples and the counts
+    /// are the ones of one thread, for the radial and the opposed layout.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn pieces_find_what_one_thread_finds() {
+        let triangles = crate::bvh::tests::large_mesh();
+        let workers = crate::workers::PretendThreads::default();
+        let one = GraspMesh::new(&triangles).expect("mesh");
+        let pieces = GraspMesh::with_workers(&triangles, &workers).expect("mesh");
+        let options = GraspOptions::three_finger();
+        let mut found_any = 0;
+        for (name, mode) in [("three_finger_parallel", 0), ("robotiq_three_finger", 0)] {
+            let gripper = Gripper::builtin(name).expect("built-in");
+            let layout = FingerLayout::for_mode(&gripper, mode, options.clearance_m).expect("mode");
+            let pad = PadFootprint::for_mode(&gripper, mode).expect("pad");
+            let expected = search(&one, &layout, &pad, &options);
+            let joins = workers.joins.load(std::sync::atomic::Ordering::Relaxed);
+            let found = search(&pieces, &layout, &pad, &options);
+            assert!(workers.joins.load(std::sync::atomic::Ordering::Relaxed) > joins);
+            assert_eq!(found.0, expected.0, "{name}");
+            assert_eq!(found.1, expected.1, "{name}");
+            found_any += found.0.len();
+        }
+        assert!(found_any > 0);
+    }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]

@@ -23,6 +23,7 @@ use super::{
 use crate::bvh::LeafRay;
 use crate::gripper::Gripper;
 use crate::hash::FastHashSet;
+use crate::workers::{fill_pieces, map_pieces};
 
 /// The range of contact separations (m) a two-finger mode can close on: fully closed to fully
 /// open less the clearance.
@@ -94,6 +95,31 @@ fn pair_key(a: DVec3, b: DVec3) -> [i64; 6] {
     ]
 }
 
+/// Chords cast per piece of work at least (a piece's cast state warms up over its first few).
+const RAYS_PER_PIECE: usize = 1024;
+
+/// Pairs whose fingers' ways and pads are checked per piece of work at least.
+const PAIRS_PER_PIECE: usize = 256;
+
+/// A pair that passed the width and face tests, waiting for the checks of its fingers' ways and
+/// pads.
+struct Survivor {
+    faces: [usize; 2],
+    points: [DVec3; 2],
+    normals: [DVec3; 2],
+    width_m: f64,
+    /// How far each finger moves in to close on it, plus the pad's thickness.
+    reach_m: f64,
+}
+
+/// What the checks of a [`Survivor`] found.
+#[derive(Debug, Clone, Copy)]
+enum Verdict {
+    Kept,
+    Blocked,
+    ForbiddenPad,
+}
+
 /// Two-finger candidates for `mode` (its first two fingers) of `gripper` on `mesh`, best first.
 /// An empty result is an error saying why.
 pub fn candidates(
@@ -153,21 +179,35 @@ pub fn search(
     };
     let cos_tolerance = options.angle_tolerance_rad.cos();
     let mut seen = FastHashSet::default();
+    let mut survivors = Vec::new();
     let mut out = Vec::new();
     // The inward chords, cast in the BVH's leaf order (consecutive rays start, and mostly end,
-    // near each other, so they find the same nodes in the cache), then taken in face order.
-    // (face, t) per face, 12 bytes (written in leaf order: at random, so a small entry misses
-    // the cache less).
+    // near each other, so they find the same nodes in the cache), in pieces of consecutive
+    // leaves each with its cast state (by the mesh's workers, possibly at once), then taken in
+    // face order. (face, t) per face, 12 bytes (scattered at random, so a small entry misses the
+    // cache less).
     let mut partners: Vec<Option<(u32, f32)>> = vec![None; faces];
-    let mut choice = CastChoice::new(options.angle_tolerance_rad as f32);
     if options.search == PairSearch::RayCast {
         // The grasp hierarchy is built with normal cones, so it has every face's leaf ray.
-        debug_assert_eq!(mesh.bvh().leaf_rays().len(), faces);
-        for ray in mesh.bvh().leaf_rays() {
-            let face = ray.face as usize;
-            if !mesh.forbidden(face) {
-                partners[face] = partner_by_ray(mesh, &mut choice, ray);
-            }
+        let rays = mesh.bvh().leaf_rays();
+        debug_assert_eq!(rays.len(), faces);
+        let angle_rad = options.angle_tolerance_rad as f32;
+        let mut by_leaf = vec![None; rays.len()];
+        fill_pieces(
+            mesh.workers(),
+            &mut by_leaf,
+            RAYS_PER_PIECE,
+            &|start, piece| {
+                let mut choice = CastChoice::new(angle_rad);
+                for (slot, ray) in piece.iter_mut().zip(&rays[start..]) {
+                    if !mesh.forbidden(ray.face as usize) {
+                        *slot = partner_by_ray(mesh, &mut choice, ray);
+                    }
+                }
+            },
+        );
+        for (ray, partner) in rays.iter().zip(by_leaf) {
+            partners[ray.face as usize] = partner;
         }
     }
     for (face, by_ray) in partners.into_iter().enumerate() {
@@ -205,31 +245,55 @@ pub fn search(
             stats.forbidden_contact += 1;
             continue;
         }
-        let reach = 0.5 * (widths.opening_m - distance) + pad.thickness_m;
-        if approach_blocked(mesh, point, normal, reach)
-            || approach_blocked(mesh, other_point, other_normal, reach)
-        {
-            stats.blocked += 1;
-            continue;
-        }
-        if options.check_pads
-            && (forbidden_under_pad(mesh, point, normal, pad)
-                || forbidden_under_pad(mesh, other_point, other_normal, pad))
-        {
-            stats.forbidden_pad += 1;
-            continue;
-        }
-        stats.geometric += 1;
-        out.push(GraspCandidate {
-            contacts: vec![point, other_point],
-            normals: vec![normal, other_normal],
-            faces: vec![face, other],
+        let reach_m = 0.5 * (widths.opening_m - distance) + pad.thickness_m;
+        survivors.push(Survivor {
+            faces: [face, other],
+            points: [point, other_point],
+            normals: [normal, other_normal],
             width_m: distance,
-            quality: 0.0,
-            force_closure: false,
-            thesis_key: point.distance(mesh.centroid(other)),
-            layout: CandidateLayout::Pair,
+            reach_m,
         });
+    }
+    // The fingers' ways and pads, checked for every surviving pair in pieces (by the mesh's
+    // workers, possibly at once), then counted and kept in face order.
+    let verdicts = map_pieces(
+        mesh.workers(),
+        &survivors,
+        PAIRS_PER_PIECE,
+        Verdict::Kept,
+        &|pair: &Survivor| {
+            let blocked = (0..2)
+                .any(|k| approach_blocked(mesh, pair.points[k], pair.normals[k], pair.reach_m));
+            if blocked {
+                Verdict::Blocked
+            } else if options.check_pads
+                && (0..2).any(|k| forbidden_under_pad(mesh, pair.points[k], pair.normals[k], pad))
+            {
+                Verdict::ForbiddenPad
+            } else {
+                Verdict::Kept
+            }
+        },
+    );
+    for (pair, verdict) in survivors.into_iter().zip(verdicts) {
+        match verdict {
+            Verdict::Blocked => stats.blocked += 1,
+            Verdict::ForbiddenPad => stats.forbidden_pad += 1,
+            Verdict::Kept => {
+                stats.geometric += 1;
+                let [face, other] = pair.faces;
+                out.push(GraspCandidate {
+                    contacts: pair.points.to_vec(),
+                    normals: pair.normals.to_vec(),
+                    faces: vec![face, other],
+                    width_m: pair.width_m,
+                    quality: 0.0,
+                    force_closure: false,
+                    thesis_key: pair.points[0].distance(mesh.centroid(other)),
+                    layout: CandidateLayout::Pair,
+                });
+            }
+        }
     }
     if !stats.narrowest_too_wide_m.is_finite() {
         stats.narrowest_too_wide_m = 0.0;
@@ -281,6 +345,26 @@ mod tests {
                 .windows(2)
                 .all(|w| w[0].thesis_key <= w[1].thesis_key)
         );
+    }
+
+    /// Searched in pieces (workers claiming four threads), the candidates and the counts are the
+    /// ones of one thread.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn pieces_find_what_one_thread_finds() {
+        let triangles = crate::bvh::tests::large_mesh();
+        let workers = crate::workers::PretendThreads::default();
+        let one = GraspMesh::new(&triangles).expect("mesh");
+        let pieces = GraspMesh::with_workers(&triangles, &workers).expect("mesh");
+        let options = GraspOptions::two_finger();
+        let expected = candidates(&one, &two_finger(), 0, &options).expect("found");
+        let joins = workers.joins.load(std::sync::atomic::Ordering::Relaxed);
+        let found = candidates(&pieces, &two_finger(), 0, &options).expect("found");
+        // The search's rays came in pieces too.
+        assert!(workers.joins.load(std::sync::atomic::Ordering::Relaxed) > joins);
+        assert!(expected.candidates.len() >= 8, "{:?}", expected.stats);
+        assert_eq!(found.candidates, expected.candidates);
+        assert_eq!(found.stats, expected.stats);
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
