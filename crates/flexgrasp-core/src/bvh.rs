@@ -17,7 +17,7 @@
 //! without a normal near its direction.
 //! Against the binary tree with scalar tests it replaced, the two-finger heap of the 100k-face koala took 206 ms instead of 258 ms and the 16k-face mustard
 //! bottle's three-finger heap 72 ms instead of 103 ms (`taskset -c 0 flexgrasp bench grasps`,
-//! same machine, same candidates); casting in [`FlatBvh::faces_in_leaf_order`] then took the
+//! same machine, same candidates); casting in the leaves' order ([`FlatBvh::leaf_rays`]) then took the
 //! koala to 153 ms. The build moves each face's box, centroid and index with the partitions
 //! (every pass over a node reads memory in order) and partitions without branches; the grasp
 //! search reads its rays in leaf order from [`FlatBvh::leaf_rays`]: with both, the koala's
@@ -130,7 +130,7 @@ pub(crate) struct FlatBvh {
     nodes: Vec<Node>,
     /// Leaf blocks.
     blocks: Vec<Block>,
-    /// With the normal cones, every face's [`LeafRay`] in [`FlatBvh::faces_in_leaf_order`]
+    /// With the normal cones, every face's [`LeafRay`] in the leaves' order
     /// (read in that order, the mesh's centroids and normals missed the cache at every face).
     leaf_rays: Vec<LeafRay>,
     /// Entries a traversal stack needs: each four-wide level pushes at most three more than it
@@ -486,7 +486,9 @@ impl FlatBvh {
         (self.blocks.len() - 1) as u32
     }
 
-    /// Every face in the hierarchy, in its leaves' order (neighbours in space come together).
+    /// Every face in the hierarchy, in its leaves' order (neighbours in space come together;
+    /// the tests' check of [`FlatBvh::leaf_rays`]).
+    #[cfg(test)]
     pub(crate) fn faces_in_leaf_order(&self) -> impl Iterator<Item = usize> + '_ {
         self.blocks
             .iter()
@@ -495,8 +497,8 @@ impl FlatBvh {
             .map(|face| face as usize)
     }
 
-    /// Every face's centroid and normal in [`FlatBvh::faces_in_leaf_order`] (empty unless built
-    /// [`FlatBvh::with_normal_cones`]).
+    /// Every face's centroid and normal in the leaves' order (neighbours in space come together;
+    /// empty unless built [`FlatBvh::with_normal_cones`]).
     pub(crate) fn leaf_rays(&self) -> &[LeafRay] {
         &self.leaf_rays
     }

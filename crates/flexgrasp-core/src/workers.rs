@@ -69,6 +69,41 @@ pub(crate) fn map_pieces<S: Sync, T: Send + Clone, F: Fn(&S) -> T + Sync>(
     out
 }
 
+/// Sets `out[slot(item)]` to `value(item, state)` for every item of `from`, in pieces as
+/// [`fill_pieces`], each piece with a `state` of its own from `state()` (a search's cast
+/// state). As one piece (one thread, or too few items) the values go straight into `out`; in
+/// pieces they fill a buffer in `from`'s order, scattered into `out` after.
+pub(crate) fn scatter_pieces<S, T, C>(
+    workers: &dyn Workers,
+    from: &[S],
+    min_piece: usize,
+    out: &mut [T],
+    slot: impl Fn(&S) -> usize + Sync,
+    state: impl Fn() -> C + Sync,
+    value: impl Fn(&S, &mut C) -> T + Sync,
+) where
+    S: Sync,
+    T: Send + Clone + Default,
+{
+    if workers.threads() <= 1 || from.len() < 2 * min_piece {
+        let mut state = state();
+        for item in from {
+            out[slot(item)] = value(item, &mut state);
+        }
+        return;
+    }
+    let mut buffer = vec![T::default(); from.len()];
+    fill_pieces(workers, &mut buffer, min_piece, &|start, piece| {
+        let mut state = state();
+        for (entry, item) in piece.iter_mut().zip(&from[start..]) {
+            *entry = value(item, &mut state);
+        }
+    });
+    for (item, entry) in from.iter().zip(buffer) {
+        out[slot(item)] = entry;
+    }
+}
+
 /// [`fill_pieces`] for `out` starting at `start`, halved while at least twice `piece` long.
 fn fill_from<T: Send>(
     workers: &dyn Workers,

@@ -28,7 +28,7 @@ use super::{
 use crate::bvh::Culling;
 use crate::gripper::Gripper;
 use crate::hash::FastHashSet;
-use crate::workers::fill_pieces;
+use crate::workers::scatter_pieces;
 
 /// The largest angle between an opposed finger's contact normal and its pushing direction:
 /// beyond it the pad would graze the surface.
@@ -307,25 +307,26 @@ pub fn search(
     // cast state (by the mesh's workers, possibly at once), then taken in face order as before.
     let cos_tolerance = options.angle_tolerance_rad.cos();
     let angle_rad = options.angle_tolerance_rad as f32;
-    let leaves: Vec<usize> = mesh.bvh().faces_in_leaf_order().collect();
-    let mut by_leaf: Vec<Option<FaceHits>> = vec![None; leaves.len()];
-    fill_pieces(
+    // The grasp hierarchy is built with normal cones, so it has every face's leaf ray.
+    let rays = mesh.bvh().leaf_rays();
+    debug_assert_eq!(rays.len(), faces);
+    let mut hits: Vec<Option<FaceHits>> = vec![None; faces];
+    scatter_pieces(
         mesh.workers(),
-        &mut by_leaf,
+        rays,
         FACES_PER_PIECE,
-        &|start, piece| {
-            let mut choice = CastChoice::new(angle_rad);
-            for (slot, &face) in piece.iter_mut().zip(&leaves[start..]) {
-                if !mesh.forbidden(face) {
-                    *slot = face_hits(mesh, layout, face, samples, cos_tolerance, &mut choice);
-                }
+        &mut hits,
+        |ray| ray.face as usize,
+        || CastChoice::new(angle_rad),
+        |ray, choice| {
+            let face = ray.face as usize;
+            if mesh.forbidden(face) {
+                None
+            } else {
+                face_hits(mesh, layout, face, samples, cos_tolerance, choice)
             }
         },
     );
-    let mut hits: Vec<Option<FaceHits>> = vec![None; faces];
-    for (face, face_hits) in leaves.into_iter().zip(by_leaf) {
-        hits[face] = face_hits;
-    }
     for (face, face_hits) in hits.into_iter().enumerate() {
         let Some(FaceHits { centre, found }) = face_hits else {
             continue;

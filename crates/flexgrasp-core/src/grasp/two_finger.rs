@@ -23,7 +23,7 @@ use super::{
 use crate::bvh::LeafRay;
 use crate::gripper::Gripper;
 use crate::hash::FastHashSet;
-use crate::workers::{fill_pieces, map_pieces};
+use crate::workers::{map_pieces, scatter_pieces};
 
 /// The range of contact separations (m) a two-finger mode can close on: fully closed to fully
 /// open less the clearance.
@@ -192,23 +192,21 @@ pub fn search(
         let rays = mesh.bvh().leaf_rays();
         debug_assert_eq!(rays.len(), faces);
         let angle_rad = options.angle_tolerance_rad as f32;
-        let mut by_leaf = vec![None; rays.len()];
-        fill_pieces(
+        scatter_pieces(
             mesh.workers(),
-            &mut by_leaf,
+            rays,
             RAYS_PER_PIECE,
-            &|start, piece| {
-                let mut choice = CastChoice::new(angle_rad);
-                for (slot, ray) in piece.iter_mut().zip(&rays[start..]) {
-                    if !mesh.forbidden(ray.face as usize) {
-                        *slot = partner_by_ray(mesh, &mut choice, ray);
-                    }
+            &mut partners,
+            |ray| ray.face as usize,
+            || CastChoice::new(angle_rad),
+            |ray, choice| {
+                if mesh.forbidden(ray.face as usize) {
+                    None
+                } else {
+                    partner_by_ray(mesh, choice, ray)
                 }
             },
         );
-        for (ray, partner) in rays.iter().zip(by_leaf) {
-            partners[ray.face as usize] = partner;
-        }
     }
     for (face, by_ray) in partners.into_iter().enumerate() {
         if mesh.forbidden(face) {
