@@ -1,5 +1,5 @@
 //! How the core runs work that splits into independent pieces (the grasp hierarchy's build, the
-//! grasp search's rays). The core starts no threads, as the browser's WebAssembly has none: a
+//! grasp searches' rays and fingers' checks, the ranking's first bounds). The core starts no threads, as the browser's WebAssembly has none: a
 //! caller that has them passes a [`Workers`] that may run two pieces at once (the CLI's rayon
 //! pool), and [`OneThread`] runs them one after the other. Work split this way gives the same
 //! result bit for bit however it is run.
@@ -44,7 +44,9 @@ pub(crate) fn fill_pieces<T: Send>(
         fill(0, out);
         return;
     }
-    let piece = (out.len() / (4 * threads)).max(min_piece).max(1);
+    let piece = (out.len() / threads.saturating_mul(4))
+        .max(min_piece)
+        .max(1);
     fill_from(workers, out, 0, piece, fill);
 }
 
@@ -177,6 +179,28 @@ mod tests {
                 // A quarter of a thread's share is 1000 / 16 = 62: halved while 124 or more.
                 assert_eq!(pieces, 16);
             }
+        }
+        let from: Vec<usize> = (0..1000).rev().collect();
+        let workers = PretendThreads::default();
+        let mapped = map_pieces(&workers, &from, 10, 0, &|&x| 3 * x);
+        assert!(workers.joins.load(Ordering::Relaxed) > 0);
+        assert_eq!(mapped, from.iter().map(|&x| 3 * x).collect::<Vec<_>>());
+        // Scattered by value: out[x] = x + 1, each piece counting its items in its own state.
+        for workers in [&PretendThreads::default() as &dyn Workers, &OneThread] {
+            let mut out = vec![0; 1000];
+            let states = AtomicUsize::new(0);
+            scatter_pieces(
+                workers,
+                &from,
+                10,
+                &mut out,
+                |&x| x,
+                || states.fetch_add(1, Ordering::Relaxed),
+                |&x, _| x + 1,
+            );
+            assert_eq!(out, (1..=1000).collect::<Vec<_>>());
+            let expected = if workers.threads() == 1 { 1 } else { 16 };
+            assert_eq!(states.load(Ordering::Relaxed), expected);
         }
         let mut one = vec![0; 100];
         let calls = AtomicUsize::new(0);

@@ -658,7 +658,11 @@ enum Opening {
 }
 
 /// Candidates whose opening tests are run per piece of work at least.
+#[cfg(not(test))]
 const BOUNDS_PER_PIECE: usize = 512;
+/// Smaller in tests, so that their few hundred are split as many are.
+#[cfg(test)]
+const BOUNDS_PER_PIECE: usize = 32;
 
 /// A heap of a [`LazyRanking`]'s candidates (all of them or a subset), taken best first with
 /// [`LazyRanking::next`].

@@ -99,7 +99,11 @@ fn pair_key(a: DVec3, b: DVec3) -> [i64; 6] {
 const RAYS_PER_PIECE: usize = 1024;
 
 /// Pairs whose fingers' ways and pads are checked per piece of work at least.
+#[cfg(not(test))]
 const PAIRS_PER_PIECE: usize = 256;
+/// Smaller in tests, so that their few hundred are split as many are.
+#[cfg(test)]
+const PAIRS_PER_PIECE: usize = 16;
 
 /// A pair that passed the width and face tests, waiting for the checks of its fingers' ways and
 /// pads.
@@ -361,6 +365,13 @@ mod tests {
         // The search's rays came in pieces too.
         assert!(workers.joins.load(std::sync::atomic::Ordering::Relaxed) > joins);
         assert!(expected.candidates.len() >= 8, "{:?}", expected.stats);
+        // Enough pairs for the fingers' checks and the ranking's bounds to come in pieces too.
+        let stats = &expected.stats;
+        assert!(stats.geometric + stats.blocked + stats.forbidden_pad >= 2 * PAIRS_PER_PIECE);
+        assert!(
+            stats.geometric >= 2 * crate::grasp::BOUNDS_PER_PIECE,
+            "{stats:?}"
+        );
         assert_eq!(found.candidates, expected.candidates);
         assert_eq!(found.stats, expected.stats);
     }
