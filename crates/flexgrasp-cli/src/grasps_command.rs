@@ -14,11 +14,12 @@ use flexgrasp_core::gripper::Gripper;
 use flexgrasp_core::mesh::TriangleMesh;
 use flexgrasp_core::mesh::load::LoadOptions;
 use flexgrasp_core::shapes::BuiltinObject;
+use flexgrasp_core::workers::{OneThread, Workers};
 use serde::Serialize;
 
 use crate::bench::median;
-use crate::elapsed_ms;
 use crate::mesh_command::load_file;
+use crate::{RayonWorkers, elapsed_ms, thread_pool};
 
 /// The grippers by their CLI names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -74,6 +75,10 @@ pub struct GraspsArgs {
     /// Keep candidates without force closure.
     #[arg(long)]
     pub keep_unstable: bool,
+    /// Threads for the hierarchy's build and the search's rays (default: all cores; at most
+    /// 256). The candidates are the same for any number.
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -91,6 +96,11 @@ pub struct BenchGraspsArgs {
     /// Only the cases whose object name contains this text (e.g. `sphere`, `koala`).
     #[arg(long)]
     pub only: Option<String>,
+    /// Threads for the hierarchy's build and the search's rays (default: all cores; at most
+    /// 256). With more than one, each case's default call is also timed on one thread (the
+    /// page's, as the browser runs the core on one).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -124,6 +134,8 @@ struct GraspsReport {
     candidates: Vec<CandidateJson>,
     count: usize,
     time_ms: f64,
+    /// Threads the search ran on.
+    threads: usize,
 }
 
 fn gripper_and_mode(choice: GripperChoice, mode: Option<&str>) -> anyhow::Result<(Gripper, usize)> {
@@ -182,15 +194,17 @@ pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> 
     if args.exhaustive {
         options.search = PairSearch::Exhaustive;
     }
+    let pool = thread_pool(args.threads)?;
     let start = Instant::now();
-    let mesh = GraspMesh::new(&loaded.mesh)?;
-    let found = find_candidates(&mesh, &gripper, mode, &options)
+    let found = GraspMesh::with_workers(&loaded.mesh, &RayonWorkers(&pool))
+        .and_then(|mesh| find_candidates(&mesh, &gripper, mode, &options))
         .with_context(|| format!("{}", args.mesh.display()))?;
     let time_ms = elapsed_ms(start);
     let report = GraspsReport {
         count: found.candidates.len(),
         candidates: found.candidates.iter().map(CandidateJson::from).collect(),
         time_ms,
+        threads: pool.current_num_threads(),
     };
     if args.json {
         serde_json::to_writer(&mut *out, &report)?;
@@ -198,10 +212,11 @@ pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> 
     } else {
         writeln!(
             out,
-            "{} candidates for {} in {:.2} ms ({} faces, {} forbidden)",
+            "{} candidates for {} in {:.2} ms on {} threads ({} faces, {} forbidden)",
             report.count,
             gripper.name(),
             time_ms,
+            report.threads,
             loaded.mesh.face_count(),
             loaded.mesh.forbidden_count()
         )?;
@@ -229,16 +244,21 @@ struct BenchCase {
     /// Candidates scored exactly (6-D hull) for the default result.
     scored: usize,
     /// The default call as the CLI makes it: prepare the BVH + geometric search + the best
-    /// `DEFAULT_MAX_CANDIDATES` scored and ordered.
+    /// `DEFAULT_MAX_CANDIDATES` scored and ordered, on the report's threads.
     heap_ms: f64,
     /// The same with every candidate scored (`--all`).
     heap_all_ms: f64,
+    /// The default call on one thread, as the page makes it (only when `threads` > 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    heap_one_thread_ms: Option<f64>,
 }
 
 #[derive(Debug, Serialize)]
 struct BenchReport {
     benchmark: &'static str,
     repeats: usize,
+    /// Threads of `heap_ms` and `heap_all_ms`.
+    threads: usize,
     cases: Vec<BenchCase>,
 }
 
@@ -257,10 +277,11 @@ fn time_case(
     choice: GripperChoice,
     mode: &str,
     repeats: usize,
+    pool: &rayon::ThreadPool,
 ) -> anyhow::Result<BenchCase> {
     let (gripper, mode_index) = gripper_and_mode(choice, Some(mode))?;
     let fingers = gripper.spec().modes[mode_index].fingers.len();
-    let run = |max: Option<usize>| -> (f64, usize, usize, usize) {
+    let run = |max: Option<usize>, workers: &dyn Workers| -> (f64, usize, usize, usize) {
         let options = GraspOptions {
             max_candidates: max,
             ..GraspOptions::for_fingers(fingers)
@@ -269,7 +290,7 @@ fn time_case(
         let (mut count, mut geometric, mut scored) = (0, 0, 0);
         for _ in 0..repeats {
             let start = Instant::now();
-            let found = GraspMesh::new(mesh)
+            let found = GraspMesh::with_workers(mesh, workers)
                 .and_then(|m| find_candidates(&m, &gripper, mode_index, &options));
             times.push(elapsed_ms(start));
             if let Ok(found) = found {
@@ -282,9 +303,12 @@ fn time_case(
         }
         (median(times), count, geometric, scored)
     };
-    let (heap_ms, candidates, geometric, scored) =
-        run(GraspOptions::for_fingers(fingers).max_candidates);
-    let (heap_all_ms, _, _, _) = run(None);
+    let default_max = GraspOptions::for_fingers(fingers).max_candidates;
+    let workers = RayonWorkers(pool);
+    let (heap_ms, candidates, geometric, scored) = run(default_max, &workers);
+    let (heap_all_ms, _, _, _) = run(None, &workers);
+    let heap_one_thread_ms =
+        (pool.current_num_threads() > 1).then(|| run(default_max, &OneThread).0);
     Ok(BenchCase {
         object: name.to_string(),
         faces: mesh.face_count(),
@@ -295,6 +319,7 @@ fn time_case(
         scored,
         heap_ms,
         heap_all_ms,
+        heap_one_thread_ms,
     })
 }
 
@@ -307,6 +332,7 @@ const MESH_CASES: &[(&str, &str)] = &[
 
 pub(crate) fn run_bench(args: &BenchGraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let repeats = args.repeats.max(1);
+    let pool = thread_pool(args.threads)?;
     let mut cases = Vec::new();
     let builtin: &[(BuiltinObject, GripperChoice, &str)] = &[
         (BuiltinObject::Cube, GripperChoice::TwoFinger, "pinch"),
@@ -336,6 +362,7 @@ pub(crate) fn run_bench(args: &BenchGraspsArgs, out: &mut dyn Write) -> anyhow::
             choice,
             mode,
             repeats,
+            &pool,
         )?);
     }
     let folder = args.meshes.clone().unwrap_or_else(default_meshes_folder);
@@ -360,22 +387,28 @@ pub(crate) fn run_bench(args: &BenchGraspsArgs, out: &mut dyn Write) -> anyhow::
                 choice,
                 mode,
                 repeats,
+                &pool,
             )?);
         }
     }
     let report = BenchReport {
         benchmark: "grasps",
         repeats,
+        threads: pool.current_num_threads(),
         cases,
     };
     if args.json {
         serde_json::to_writer(&mut *out, &report)?;
         writeln!(out)?;
     } else {
+        writeln!(out, "threads: {}", report.threads)?;
         for c in &report.cases {
+            let one_thread = c
+                .heap_one_thread_ms
+                .map_or(String::new(), |ms| format!(" | one thread {ms:8.3} ms"));
             writeln!(
                 out,
-                "{:>50} {:>7} faces {:>22}/{:<9}: {:>3} of {:>5} candidates ({:>4} scored) | default {:8.3} ms | all {:8.3} ms",
+                "{:>50} {:>7} faces {:>22}/{:<9}: {:>3} of {:>5} candidates ({:>4} scored) | default {:8.3} ms | all {:8.3} ms{one_thread}",
                 c.object,
                 c.faces,
                 c.gripper,

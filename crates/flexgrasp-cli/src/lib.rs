@@ -72,6 +72,38 @@ where
     }
 }
 
+/// The most threads a `--threads` option starts (each is an OS thread with its own stack).
+pub(crate) const MAX_THREADS: usize = 256;
+
+/// A rayon pool of `threads` threads (all cores for `None`), refusing 0 and more than
+/// [`MAX_THREADS`].
+pub(crate) fn thread_pool(threads: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
+    if let Some(threads) = threads
+        && !(1..=MAX_THREADS).contains(&threads)
+    {
+        anyhow::bail!("--threads {threads}: must be 1 to {MAX_THREADS}");
+    }
+    Ok(rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()?)
+}
+
+/// The core's pieces of work ([`flexgrasp_core::workers::Workers`]) on a rayon pool's threads.
+/// The caller's thread does the serial work (small meshes never leave it); each split hands its
+/// two pieces to the pool ([`rayon::ThreadPool::join`]), where the pieces' own splits stay.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RayonWorkers<'p>(pub(crate) &'p rayon::ThreadPool);
+
+impl flexgrasp_core::workers::Workers for RayonWorkers<'_> {
+    fn threads(&self) -> usize {
+        self.0.current_num_threads()
+    }
+
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        self.0.join(a, b);
+    }
+}
+
 /// Milliseconds since `start`, for timings in JSON.
 pub(crate) fn elapsed_ms(start: std::time::Instant) -> f64 {
     start.elapsed().as_secs_f64() * 1e3

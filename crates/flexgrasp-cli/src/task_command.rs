@@ -107,9 +107,6 @@ pub struct DatasetArgs {
     pub json: bool,
 }
 
-/// The most threads `dataset --threads` starts (each is an OS thread with its own stack).
-const MAX_THREADS: usize = 256;
-
 /// Whether `path` ends in `.json` (any case).
 fn is_json(path: &std::path::Path) -> bool {
     path.extension()
@@ -492,17 +489,10 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
         max_poses: args.max_poses,
         ..DatasetOptions::default()
     };
-    if let Some(threads) = args.threads
-        && !(1..=MAX_THREADS).contains(&threads)
-    {
-        bail!("--threads {threads}: must be 1 to {MAX_THREADS}");
-    }
+    let pool = crate::thread_pool(args.threads)?;
     let generator = Generator::new(&loaded.mesh, &gripper, options)
         .with_context(|| args.mesh.display().to_string())?;
     let began = Instant::now();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()?;
     let object = args.mesh.display().to_string();
     let quiet = args.json;
     let last_percent = std::sync::atomic::AtomicUsize::new(0);

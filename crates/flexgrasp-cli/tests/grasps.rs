@@ -102,3 +102,62 @@ fn max_zero_is_refused_with_what_to_use_instead() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("--max 0: must be at least 1"), "{stderr}");
 }
+
+/// The hierarchy's build and the search's rays run on `--threads` threads: the candidates are
+/// the same for one and for two (on a 16k-face mesh with red faces, large enough to be split).
+#[test]
+fn threads_do_not_change_the_candidates() {
+    let mesh = asset("meshes/fragile/ycb_006_mustard_bottle_fragile.obj");
+    for gripper in ["two-finger", "three-finger"] {
+        let run = |threads: &str| {
+            json(&flexgrasp(&[
+                "grasps",
+                &mesh,
+                "--gripper",
+                gripper,
+                "--threads",
+                threads,
+                "--json",
+            ]))
+        };
+        let (one, two) = (run("1"), run("2"));
+        assert_eq!(one["threads"], 1);
+        assert_eq!(two["threads"], 2);
+        assert!(one["count"].as_u64().expect("count") > 0, "{gripper}");
+        assert_eq!(one["candidates"], two["candidates"], "{gripper}");
+    }
+    let out = flexgrasp(&["grasps", &mesh, "--threads", "0"]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--threads 0: must be 1 to 256"), "{stderr}");
+}
+
+/// `bench grasps` says how many threads it timed on, and with more than one also times each
+/// case's default call on one thread (the page's).
+#[test]
+fn bench_grasps_reports_its_threads() {
+    let run = |threads: &str| {
+        json(&flexgrasp(&[
+            "bench",
+            "grasps",
+            "--only",
+            "sphere",
+            "--repeats",
+            "1",
+            "--threads",
+            threads,
+            "--json",
+        ]))
+    };
+    let two = run("2");
+    assert_eq!(two["benchmark"], "grasps");
+    assert_eq!(two["threads"], 2);
+    let cases = two["cases"].as_array().expect("cases");
+    assert_eq!(cases.len(), 1);
+    assert!(cases[0]["heap_ms"].as_f64().expect("heap") > 0.0);
+    assert!(cases[0]["heap_one_thread_ms"].as_f64().expect("one thread") > 0.0);
+    let one = run("1");
+    assert_eq!(one["threads"], 1);
+    assert!(one["cases"][0].get("heap_one_thread_ms").is_none());
+    assert_eq!(one["cases"][0]["candidates"], cases[0]["candidates"]);
+}
