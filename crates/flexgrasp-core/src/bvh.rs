@@ -212,8 +212,8 @@ impl FlatBvh {
         };
         let mut prims = map_pieces(workers, &order, GATHER_PIECE, prim(&order[0]), &prim);
         let mut spare = prims.clone();
-        build_using(
-            workers,
+        build(
+            Some(workers),
             &mut binary,
             &mut prims,
             &mut spare,
@@ -1199,48 +1199,6 @@ pub(crate) struct LeafRay {
     pub(crate) normal: Vec3,
 }
 
-/// Builds the subtree of the faces `from` into `nodes`, returning its index. Each split moves
-/// the faces from `from` into `to` (the same range of the other buffer), where the children find
-/// them: the buffers take turns, `in_first` saying whether `from` is the first one, into which
-/// every leaf's faces are finally copied (if they are not there): the leaves' order.
-fn build(
-    nodes: &mut Vec<BuildNode>,
-    from: &mut [Prim],
-    to: &mut [Prim],
-    offset: usize,
-    depth: usize,
-    in_first: bool,
-    keys: &mut Vec<u64>,
-) -> usize {
-    let (index, middle) = open_node(nodes, from, to, offset, depth, in_first, keys);
-    let Some(middle) = middle else {
-        return index;
-    };
-    let (to_left, to_right) = to.split_at_mut(middle);
-    let (from_left, from_right) = from.split_at_mut(middle);
-    build(
-        nodes,
-        to_left,
-        from_left,
-        offset,
-        depth + 1,
-        !in_first,
-        keys,
-    );
-    let right_index = build(
-        nodes,
-        to_right,
-        from_right,
-        offset + middle,
-        depth + 1,
-        !in_first,
-        keys,
-    );
-    nodes[index].start = right_index as u32;
-    nodes[index].count = 0;
-    index
-}
-
 /// Nodes of fewer faces are built on one thread (their subtrees take too little for a second).
 /// Smaller in tests, as [`GATHER_PIECE`].
 #[cfg(not(test))]
@@ -1248,12 +1206,16 @@ const PARALLEL_FACES: usize = 8192;
 #[cfg(test)]
 const PARALLEL_FACES: usize = 512;
 
-/// [`build`] with the two subtrees of every node of [`PARALLEL_FACES`] or more built by
-/// `workers`, possibly at once: the right one into a buffer of its own, appended after the
-/// left one (its inner nodes' indices shifted), which gives `nodes` as [`build`] does.
+/// Builds the subtree of the faces `from` into `nodes`, returning its index. Each split moves
+/// the faces from `from` into `to` (the same range of the other buffer), where the children find
+/// them: the buffers take turns, `in_first` saying whether `from` is the first one, into which
+/// every leaf's faces are finally copied (if they are not there): the leaves' order. With
+/// `workers` of more than one thread, a node of [`PARALLEL_FACES`] or more has its two subtrees
+/// built by them, possibly at once: the right one into a buffer of its own, appended after the
+/// left one (its inner nodes' indices shifted), which gives the same `nodes`.
 #[allow(clippy::too_many_arguments)]
-fn build_using(
-    workers: &dyn Workers,
+fn build(
+    workers: Option<&dyn Workers>,
     nodes: &mut Vec<BuildNode>,
     from: &mut [Prim],
     to: &mut [Prim],
@@ -1262,80 +1224,8 @@ fn build_using(
     in_first: bool,
     keys: &mut Vec<u64>,
 ) -> usize {
-    if workers.threads() <= 1 || from.len() < PARALLEL_FACES {
-        return build(nodes, from, to, offset, depth, in_first, keys);
-    }
-    let (index, middle) = open_node(nodes, from, to, offset, depth, in_first, keys);
-    let Some(middle) = middle else {
-        return index;
-    };
-    let (to_left, to_right) = to.split_at_mut(middle);
-    let (from_left, from_right) = from.split_at_mut(middle);
-    let (mut right, mut right_keys) = (Vec::new(), Vec::new());
-    workers.join(
-        &mut || {
-            build_using(
-                workers,
-                nodes,
-                to_left,
-                from_left,
-                offset,
-                depth + 1,
-                !in_first,
-                keys,
-            );
-        },
-        &mut || {
-            build_using(
-                workers,
-                &mut right,
-                to_right,
-                from_right,
-                offset + middle,
-                depth + 1,
-                !in_first,
-                &mut right_keys,
-            );
-        },
-    );
-    let base = nodes.len() as u32;
-    nodes.extend(right.into_iter().map(|mut node| {
-        if !node.is_leaf() {
-            node.start += base;
-        }
-        node
-    }));
-    nodes[index].start = base;
-    nodes[index].count = 0;
-    index
-}
-
-/// How many faces the binary subtree at `index` holds (its leaves' faces are consecutive: from
-/// its leftmost leaf's first to its rightmost leaf's last).
-fn subtree_faces(binary: &[BuildNode], index: usize) -> usize {
-    let (mut first, mut last) = (index, index);
-    while !binary[first].is_leaf() {
-        first += 1;
-    }
-    while !binary[last].is_leaf() {
-        last = binary[last].start as usize;
-    }
-    (binary[last].start + binary[last].count - binary[first].start) as usize
-}
-
-/// Pushes the node of the faces `from` into `nodes` (as a leaf: its first face `offset` and its
-/// count) and, unless it is small enough for a leaf, splits its faces into `to` ([`build`]):
-/// its index, and the size of its lower side (`None` for a leaf, whose faces are then in the
-/// first buffer).
-fn open_node(
-    nodes: &mut Vec<BuildNode>,
-    from: &mut [Prim],
-    to: &mut [Prim],
-    offset: usize,
-    depth: usize,
-    in_first: bool,
-    keys: &mut Vec<u64>,
-) -> (usize, Option<usize>) {
+    // Once a node is too small to split, so are all below it: they get `None`.
+    let workers = workers.filter(|w| w.threads() > 1 && from.len() >= PARALLEL_FACES);
     let (mut min, mut max) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     let (mut cmin, mut cmax) = (min, max);
     for prim in from.iter() {
@@ -1359,7 +1249,7 @@ fn open_node(
                 *slot = *prim;
             }
         }
-        return (index, None);
+        return index;
     }
     let middle = if depth < SAH_DEPTH && from.len() >= SAH_MIN_FACES {
         sah_partition(from, to, cmin, cmax)
@@ -1367,7 +1257,90 @@ fn open_node(
         None
     };
     let middle = middle.unwrap_or_else(|| median_partition(from, to, cmin, cmax, keys));
-    (index, Some(middle))
+    let (to_left, to_right) = to.split_at_mut(middle);
+    let (from_left, from_right) = from.split_at_mut(middle);
+    let (left_offset, right_offset, depth) = (offset, offset + middle, depth + 1);
+    let right_index = match workers {
+        None => {
+            build(
+                None,
+                nodes,
+                to_left,
+                from_left,
+                left_offset,
+                depth,
+                !in_first,
+                keys,
+            );
+            build(
+                None,
+                nodes,
+                to_right,
+                from_right,
+                right_offset,
+                depth,
+                !in_first,
+                keys,
+            )
+        }
+        Some(workers) => {
+            let (mut right, mut right_keys) = (Vec::new(), Vec::new());
+            workers.join(
+                &mut || {
+                    let (from, to) = (&mut *to_left, &mut *from_left);
+                    build(
+                        Some(workers),
+                        nodes,
+                        from,
+                        to,
+                        left_offset,
+                        depth,
+                        !in_first,
+                        keys,
+                    );
+                },
+                &mut || {
+                    let (from, to) = (&mut *to_right, &mut *from_right);
+                    let right_keys = &mut right_keys;
+                    let (at, flip) = (right_offset, !in_first);
+                    build(
+                        Some(workers),
+                        &mut right,
+                        from,
+                        to,
+                        at,
+                        depth,
+                        flip,
+                        right_keys,
+                    );
+                },
+            );
+            let base = nodes.len();
+            nodes.extend(right.into_iter().map(|mut node| {
+                if !node.is_leaf() {
+                    node.start += base as u32;
+                }
+                node
+            }));
+            base
+        }
+    };
+    nodes[index].start = right_index as u32;
+    nodes[index].count = 0;
+    index
+}
+
+/// How many faces the binary subtree at `index` holds (its leaves' faces are consecutive: from
+/// its leftmost leaf's first to its rightmost leaf's last).
+fn subtree_faces(binary: &[BuildNode], index: usize) -> usize {
+    let (mut first, mut last) = (index, index);
+    while !binary[first].is_leaf() {
+        first += 1;
+    }
+    while !binary[last].is_leaf() {
+        last = binary[last].start as usize;
+    }
+    (binary[last].start + binary[last].count - binary[first].start) as usize
 }
 
 /// Levels split by the surface area heuristic; deeper ones by the median, so that the depth

@@ -1364,9 +1364,27 @@ pub(crate) fn empty_error(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::shapes::BuiltinObject;
+
+    /// Runs `search` on [`crate::bvh::tests::large_mesh`] prepared on one thread and in pieces
+    /// (workers claiming four threads, running each split's halves in reverse): the pieces must
+    /// have been used by the search itself and give the same result, which is returned.
+    pub(crate) fn same_in_pieces<T: PartialEq + std::fmt::Debug>(
+        search: impl Fn(&GraspMesh<'_>) -> T,
+    ) -> T {
+        let triangles = crate::bvh::tests::large_mesh();
+        let workers = crate::workers::PretendThreads::default();
+        let joins = || workers.joins.load(std::sync::atomic::Ordering::Relaxed);
+        let one = GraspMesh::new(&triangles).expect("mesh");
+        let pieces = GraspMesh::with_workers(&triangles, &workers).expect("mesh");
+        let expected = search(&one);
+        let before = joins();
+        assert_eq!(search(&pieces), expected);
+        assert!(joins() > before, "the search did not split");
+        expected
+    }
 
     /// A lazy ranking taken in subsets, one after the other (as the task planner's passes take
     /// it), gives each subset in the order of scoring everything at once, and scores fewer.

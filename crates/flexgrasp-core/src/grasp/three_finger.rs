@@ -444,23 +444,15 @@ mod tests {
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn pieces_find_what_one_thread_finds() {
-        let triangles = crate::bvh::tests::large_mesh();
-        let workers = crate::workers::PretendThreads::default();
-        let one = GraspMesh::new(&triangles).expect("mesh");
-        let pieces = GraspMesh::with_workers(&triangles, &workers).expect("mesh");
         let options = GraspOptions::three_finger();
         let mut found_any = 0;
-        for (name, mode) in [("three_finger_parallel", 0), ("robotiq_three_finger", 0)] {
+        for name in ["three_finger_parallel", "robotiq_three_finger"] {
             let gripper = Gripper::builtin(name).expect("built-in");
-            let layout = FingerLayout::for_mode(&gripper, mode, options.clearance_m).expect("mode");
-            let pad = PadFootprint::for_mode(&gripper, mode).expect("pad");
-            let expected = search(&one, &layout, &pad, &options);
-            let joins = workers.joins.load(std::sync::atomic::Ordering::Relaxed);
-            let found = search(&pieces, &layout, &pad, &options);
-            assert!(workers.joins.load(std::sync::atomic::Ordering::Relaxed) > joins);
-            assert_eq!(found.0, expected.0, "{name}");
-            assert_eq!(found.1, expected.1, "{name}");
-            found_any += found.0.len();
+            let layout = FingerLayout::for_mode(&gripper, 0, options.clearance_m).expect("mode");
+            let pad = PadFootprint::for_mode(&gripper, 0).expect("pad");
+            let (found, _) =
+                crate::grasp::tests::same_in_pieces(|mesh| search(mesh, &layout, &pad, &options));
+            found_any += found.len();
         }
         assert!(found_any > 0);
     }

@@ -354,26 +354,18 @@ mod tests {
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn pieces_find_what_one_thread_finds() {
-        let triangles = crate::bvh::tests::large_mesh();
-        let workers = crate::workers::PretendThreads::default();
-        let one = GraspMesh::new(&triangles).expect("mesh");
-        let pieces = GraspMesh::with_workers(&triangles, &workers).expect("mesh");
         let options = GraspOptions::two_finger();
-        let expected = candidates(&one, &two_finger(), 0, &options).expect("found");
-        let joins = workers.joins.load(std::sync::atomic::Ordering::Relaxed);
-        let found = candidates(&pieces, &two_finger(), 0, &options).expect("found");
-        // The search's rays came in pieces too.
-        assert!(workers.joins.load(std::sync::atomic::Ordering::Relaxed) > joins);
-        assert!(expected.candidates.len() >= 8, "{:?}", expected.stats);
+        let (found, stats) = crate::grasp::tests::same_in_pieces(|mesh| {
+            let found = candidates(mesh, &two_finger(), 0, &options).expect("found");
+            (found.candidates, found.stats)
+        });
+        assert!(found.len() >= 8, "{stats:?}");
         // Enough pairs for the fingers' checks and the ranking's bounds to come in pieces too.
-        let stats = &expected.stats;
         assert!(stats.geometric + stats.blocked + stats.forbidden_pad >= 2 * PAIRS_PER_PIECE);
         assert!(
             stats.geometric >= 2 * crate::grasp::BOUNDS_PER_PIECE,
             "{stats:?}"
         );
-        assert_eq!(found.candidates, expected.candidates);
-        assert_eq!(found.stats, expected.stats);
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
