@@ -210,7 +210,7 @@ impl FlatBvh {
                 face,
             }
         };
-        let mut prims = map_pieces(workers, &order, GATHER_PIECE, prim(&order[0]), &prim);
+        let mut prims = map_pieces(workers, &order, GATHER_PIECE, &prim);
         let mut spare = prims.clone();
         build(
             Some(workers),
@@ -234,7 +234,7 @@ impl FlatBvh {
                 centroid: centroids[face as usize],
                 normal: normals[face as usize],
             };
-            map_pieces(workers, &order, GATHER_PIECE, ray(&order[0]), &ray)
+            map_pieces(workers, &order, GATHER_PIECE, &ray)
         } else {
             Vec::new()
         };
@@ -248,7 +248,7 @@ impl FlatBvh {
         // the random order overlap (looked up block by block, each was a miss of its own: 42 % of
         // the koala's collapse samples).
         let triangles = mesh.triangles();
-        let corners = map_pieces(workers, &order, GATHER_PIECE, [0; 3], &|&face| {
+        let corners = map_pieces(workers, &order, GATHER_PIECE, &|&face| {
             triangles[face as usize]
         });
         let leaves = Leaves {
@@ -1161,7 +1161,7 @@ impl Ray {
 /// partitions so that every pass over a node's faces reads memory in order (looking them up by
 /// face index took the koala's build most of its time in cache misses). Unaligned, 40 bytes: the
 /// top levels stream every face through the cache, twice a level.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Prim {
     min: Vec3,
     max: Vec3,
@@ -1189,7 +1189,7 @@ const PARALLEL_LEVELS: usize = 2;
 
 /// A face's inward chord: where it starts (the face's centroid) and the face's outward unit
 /// normal (the mesh's values, bit for bit).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct LeafRay {
     /// The face.
     pub(crate) face: u32,

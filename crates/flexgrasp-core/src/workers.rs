@@ -1,7 +1,8 @@
 //! How the core runs work that splits into independent pieces (the grasp hierarchy's build, the
-//! grasp searches' rays and fingers' checks, the ranking's first bounds). The core starts no threads, as the browser's WebAssembly has none: a
-//! caller that has them passes a [`Workers`] that may run two pieces at once (the CLI's rayon
-//! pool), and [`OneThread`] runs them one after the other. Work split this way gives the same
+//! grasp searches' rays and fingers' checks, the ranking's first bounds). The core starts no
+//! threads, as the browser's WebAssembly has none: a caller that has them passes a [`Workers`]
+//! that may run two pieces at once (the CLI's rayon pool), and [`OneThread`] runs them one after
+//! the other. Work split this way gives the same
 //! result bit for bit however it is run.
 
 /// Runs pieces of work, possibly at once.
@@ -50,19 +51,24 @@ pub(crate) fn fill_pieces<T: Send>(
     fill_from(workers, out, 0, piece, fill);
 }
 
-/// `from.iter().map(item)` collected, in pieces as [`fill_pieces`] (`blank` fills the slots
-/// before; too short for two pieces, as one).
-pub(crate) fn map_pieces<S: Sync, T: Send + Clone, F: Fn(&S) -> T + Sync>(
+/// Whether `len` items in pieces of at least `min_piece` are one piece for `workers` (one
+/// thread, or too few items for two pieces).
+fn one_piece(workers: &dyn Workers, len: usize, min_piece: usize) -> bool {
+    workers.threads() <= 1 || len < 2 * min_piece
+}
+
+/// `from.iter().map(item)` collected, in pieces as [`fill_pieces`] (the slots filled with
+/// `T::default()` before; as one piece, collected directly).
+pub(crate) fn map_pieces<S: Sync, T: Send + Clone + Default, F: Fn(&S) -> T + Sync>(
     workers: &dyn Workers,
     from: &[S],
     min_piece: usize,
-    blank: T,
     item: &F,
 ) -> Vec<T> {
-    if workers.threads() <= 1 || from.len() < 2 * min_piece {
+    if one_piece(workers, from.len(), min_piece) {
         return from.iter().map(item).collect();
     }
-    let mut out = vec![blank; from.len()];
+    let mut out = vec![T::default(); from.len()];
     fill_pieces(workers, &mut out, min_piece, &|start, piece| {
         for (slot, value) in piece.iter_mut().zip(&from[start..]) {
             *slot = item(value);
@@ -87,7 +93,7 @@ pub(crate) fn scatter_pieces<S, T, C>(
     S: Sync,
     T: Send + Clone + Default,
 {
-    if workers.threads() <= 1 || from.len() < 2 * min_piece {
+    if one_piece(workers, from.len(), min_piece) {
         let mut state = state();
         for item in from {
             out[slot(item)] = value(item, &mut state);
@@ -182,7 +188,7 @@ mod tests {
         }
         let from: Vec<usize> = (0..1000).rev().collect();
         let workers = PretendThreads::default();
-        let mapped = map_pieces(&workers, &from, 10, 0, &|&x| 3 * x);
+        let mapped = map_pieces(&workers, &from, 10, &|&x| 3 * x);
         assert!(workers.joins.load(Ordering::Relaxed) > 0);
         assert_eq!(mapped, from.iter().map(|&x| 3 * x).collect::<Vec<_>>());
         // Scattered by value: out[x] = x + 1, each piece counting its items in its own state.

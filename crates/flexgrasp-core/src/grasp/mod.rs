@@ -650,10 +650,11 @@ pub struct LazyRanking<'a, 'm> {
 
 /// How a candidate enters a [`LazyRanking`]: rejected by the pair test, with a pair's cheap
 /// bound (`None`: scored at once), or to be bounded (or scored, when eager) in order.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 enum Opening {
     NotForceClosure,
     Pair(Option<f64>),
+    #[default]
     InOrder,
 }
 
@@ -712,7 +713,6 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
             mesh.workers(),
             &ranking.candidates,
             BOUNDS_PER_PIECE,
-            Opening::InOrder,
             &|candidate: &GraspCandidate| {
                 if !pair_may_be_force_closure(candidate, &friction, &sides) {
                     Opening::NotForceClosure

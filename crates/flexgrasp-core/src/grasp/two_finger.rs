@@ -117,8 +117,9 @@ struct Survivor {
 }
 
 /// What the checks of a [`Survivor`] found.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 enum Verdict {
+    #[default]
     Kept,
     Blocked,
     ForbiddenPad,
@@ -262,7 +263,6 @@ pub fn search(
         mesh.workers(),
         &survivors,
         PAIRS_PER_PIECE,
-        Verdict::Kept,
         &|pair: &Survivor| {
             let blocked = (0..2)
                 .any(|k| approach_blocked(mesh, pair.points[k], pair.normals[k], pair.reach_m));
