@@ -53,7 +53,7 @@ pub(crate) fn fill_pieces<T: Send>(
 
 /// Whether `len` items in pieces of at least `min_piece` are one piece for `workers` (one
 /// thread, or too few items for two pieces).
-fn one_piece(workers: &dyn Workers, len: usize, min_piece: usize) -> bool {
+pub(crate) fn one_piece(workers: &dyn Workers, len: usize, min_piece: usize) -> bool {
     workers.threads() <= 1 || len < 2 * min_piece
 }
 

@@ -24,7 +24,7 @@ use crate::bvh::{FlatBvh, NarrowAngle};
 use crate::gripper::Gripper;
 use crate::hash::FastHashMap;
 use crate::mesh::TriangleMesh;
-use crate::workers::{OneThread, Workers, map_pieces};
+use crate::workers::{OneThread, Workers, map_pieces, one_piece};
 
 pub use pose::{TcpPose, tcp_poses};
 pub use quality::{Contact, FrictionModel, Quality, grasp_quality};
@@ -635,6 +635,7 @@ enum Standing {
 pub struct LazyRanking<'a, 'm> {
     mesh: &'a GraspMesh<'m>,
     friction: FrictionModel,
+    cones: quality::ConeEdges,
     require_force_closure: bool,
     candidates: Vec<GraspCandidate>,
     standings: Vec<Standing>,
@@ -649,11 +650,13 @@ pub struct LazyRanking<'a, 'm> {
 }
 
 /// How a candidate enters a [`LazyRanking`]: rejected by the pair test, with a pair's cheap
-/// bound (`None`: scored at once), or to be bounded (or scored, when eager) in order.
+/// bound (`None`: scored at once), with a triple's own coarse bound (taken unless a congruent
+/// triple's comes first), or to be bounded (or scored, when eager) in order.
 #[derive(Debug, Clone, Copy, Default)]
 enum Opening {
     NotForceClosure,
     Pair(Option<f64>),
+    Triple(f64),
     #[default]
     InOrder,
 }
@@ -694,6 +697,7 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
         let mut ranking = Self {
             mesh,
             friction,
+            cones: quality::ConeEdges::new(&friction),
             require_force_closure,
             candidates: candidates.into_iter().map(|(_, c)| c).collect(),
             standings: vec![Standing::Rejected; count],
@@ -705,10 +709,13 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
             not_force_closure: 0,
         };
         // The pairs' force-closure tests and cheap bounds, in pieces (by the mesh's workers,
-        // possibly at once); a triple's bound is computed in order below, as congruent triples
-        // share theirs.
+        // possibly at once). Congruent triples share the first one's coarse bound: in one piece
+        // it is computed in order below, for the first of each class only; in pieces every
+        // triple's own is computed, and the first one's is taken below.
         let sides = quality::ConeSides::new(&ranking.friction);
         let friction = ranking.friction;
+        let cones = &ranking.cones;
+        let split = !one_piece(mesh.workers(), count, BOUNDS_PER_PIECE);
         let openings = map_pieces(
             mesh.workers(),
             &ranking.candidates,
@@ -718,6 +725,8 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
                     Opening::NotForceClosure
                 } else if !eager && candidate.contacts.len() == 2 {
                     Opening::Pair(pair_bound(mesh, candidate, &friction).map(|b| b + BOUND_MARGIN))
+                } else if !eager && split {
+                    Opening::Triple(coarse_bound(mesh, candidate, cones))
                 } else {
                     Opening::InOrder
                 }
@@ -741,6 +750,13 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
                     continue;
                 }
                 Opening::Pair(bound) => bound,
+                Opening::Triple(own) => Some(shared(
+                    &mut ranking.coarse_bounds,
+                    &ranking.shapes[index],
+                    mesh,
+                    &ranking.candidates[index],
+                    || own,
+                )),
                 Opening::InOrder if eager => None,
                 Opening::InOrder => Some(ranking.bound(index, Level::Coarse)),
             };
@@ -864,16 +880,22 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
     /// congruent triples: a congruent triple's bound, with one more margin for the difference
     /// the tolerance allows, bounds this one's epsilon too.
     fn bound(&mut self, index: usize, level: Level) -> f64 {
-        let (compute, cache): (BoundFn, _) = match level {
-            Level::Refined => (refined_bound, &mut self.refined_bounds),
-            _ => (coarse_bound, &mut self.coarse_bounds),
-        };
+        let (mesh, cones, friction) = (self.mesh, &self.cones, &self.friction);
         let candidate = &self.candidates[index];
-        let shape = TripleShape::cached(&self.shapes[index], self.mesh, candidate);
-        let (value, known) = cache.get_or_insert_with(shape, || {
-            compute(self.mesh, candidate, &self.friction) + BOUND_MARGIN
-        });
-        if known { value + BOUND_MARGIN } else { value }
+        let cache = match level {
+            Level::Refined => &mut self.refined_bounds,
+            _ => &mut self.coarse_bounds,
+        };
+        shared(
+            cache,
+            &self.shapes[index],
+            mesh,
+            candidate,
+            || match level {
+                Level::Refined => refined_bound(mesh, candidate, cones, friction),
+                _ => coarse_bound(mesh, candidate, cones),
+            },
+        )
     }
 
     /// Scores candidate `index` (or takes a congruent one's score) and says where it stands.
@@ -898,8 +920,19 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
     }
 }
 
-/// A bound of a candidate's epsilon ([`coarse_bound`], [`refined_bound`]).
-type BoundFn = fn(&GraspMesh<'_>, &GraspCandidate, &FrictionModel) -> f64;
+/// A candidate's bound shared through `cache`: a congruent triple's, with one more margin for
+/// the difference the tolerance allows, or else `own()` (stored with its margin).
+fn shared(
+    cache: &mut Congruent<f64>,
+    shape: &std::cell::OnceCell<Option<TripleShape>>,
+    mesh: &GraspMesh<'_>,
+    candidate: &GraspCandidate,
+    own: impl FnOnce() -> f64,
+) -> f64 {
+    let shape = TripleShape::cached(shape, mesh, candidate);
+    let (value, known) = cache.get_or_insert_with(shape, || own() + BOUND_MARGIN);
+    if known { value + BOUND_MARGIN } else { value }
+}
 
 /// Scores geometric candidates (force closure, epsilon) and orders them best first, keeping at
 /// most `options.max_candidates`: by quality lazily ([`LazyRanking`]: only as many are scored as
@@ -990,7 +1023,8 @@ pub(crate) fn rank(
 /// epsilon but for the hull's joggle (1e-7 of the scale).
 struct TripleShape {
     gram: [f64; 21],
-    choices: [u8; 3],
+    /// The cell of [`Congruent`] it is filed in (computed once: each lookup needs it).
+    cell: Cell,
 }
 
 /// Epsilons of triples already scored, by [`TripleShape`]: a triple within
@@ -1054,7 +1088,10 @@ impl TripleShape {
             let inward = -contacts[i].outward_normal.normalize_or_zero();
             quality::cone_frame_choice(contacts, i, inward).map_or(0, |step| step as u8)
         });
-        Some(TripleShape { gram, choices })
+        Some(TripleShape {
+            gram,
+            cell: Self::cell(&gram, choices),
+        })
     }
 
     /// The shape of a candidate (`None` unless it is a triple).
@@ -1072,14 +1109,15 @@ impl TripleShape {
             .as_ref()
     }
 
-    fn cell(&self) -> Cell {
+    /// The cell of Gram entries `gram` with the frame choices `choices`.
+    fn cell(gram: &[f64; 21], choices: [u8; 3]) -> Cell {
         // Finite and below 1e12 (`of`), so below 1e16 cells: the truncating cast is exact and
         // one step up for a negative fraction gives the floor (without a libm call).
         let floor = |x: f64| {
             let truncated = x as i64;
             truncated - i64::from((truncated as f64) > x)
         };
-        (self.gram.map(|v| floor(v / CONGRUENCE_CELL)), self.choices)
+        (gram.map(|v| floor(v / CONGRUENCE_CELL)), choices)
     }
 }
 
@@ -1087,7 +1125,7 @@ impl<T: Copy> Congruent<T> {
     /// The value of a triple congruent to `shape`, if one was stored.
     fn get(&self, shape: &TripleShape) -> Option<T> {
         self.cells
-            .get(&shape.cell())?
+            .get(&shape.cell)?
             .iter()
             .find_map(|(gram, value)| {
                 gram.iter()
@@ -1099,7 +1137,7 @@ impl<T: Copy> Congruent<T> {
 
     fn insert(&mut self, shape: &TripleShape, value: T) {
         self.cells
-            .entry(shape.cell())
+            .entry(shape.cell)
             .or_default()
             .push((shape.gram, value));
     }
@@ -1185,17 +1223,20 @@ fn pair_may_be_force_closure(
 /// grasp's axis and three lines in the contacts' plane: turning about them is resisted by
 /// friction at the contacts' radius, not at their distance from the object's centre) and the
 /// forces along the axis.
+///
+/// They come in opposite pairs, and one of each pair is kept (`d` stands for `d` and then `−d`):
+/// the first six are the coordinate axes.
 fn bound_axes(mesh: &GraspMesh<'_>, candidate: &GraspCandidate) -> Vec<[f64; 6]> {
-    let axes = (0..12).map(|k| {
+    let mut directions: Vec<[f64; 6]> = Vec::with_capacity(6 + candidate.normals.len() + 5);
+    directions.extend((0..6).map(|k| {
         let mut d = [0.0; 6];
-        d[k / 2] = if k % 2 == 0 { 1.0 } else { -1.0 };
+        d[k] = 1.0;
         d
-    });
-    let about_normals = candidate.normals.iter().flat_map(|n| {
+    }));
+    directions.extend(candidate.normals.iter().map(|n| {
         let n = n.normalize_or_zero();
-        [1.0, -1.0].map(|sign| [0.0, 0.0, 0.0, sign * n.x, sign * n.y, sign * n.z])
-    });
-    let mut directions: Vec<[f64; 6]> = axes.chain(about_normals).collect();
+        [0.0, 0.0, 0.0, n.x, n.y, n.z]
+    }));
     if let CandidateLayout::Radial { centre, axis } = candidate.layout {
         let scale = if mesh.radius_m > 0.0 {
             1.0 / mesh.radius_m
@@ -1219,32 +1260,71 @@ fn bound_axes(mesh: &GraspMesh<'_>, candidate: &GraspCandidate) -> Vec<[f64; 6]>
         for w in lines {
             if w.is_finite() && w.length_squared() > 0.5 {
                 directions.push(twist(w));
-                directions.push(twist(-w));
             }
         }
         if axis.is_finite() {
             directions.push([axis.x, axis.y, axis.z, 0.0, 0.0, 0.0]);
-            directions.push([-axis.x, -axis.y, -axis.z, 0.0, 0.0, 0.0]);
         }
     }
     directions
 }
 
+/// The supports of `wrenches` along the directions of [`bound_axes`] `axes`, in their order
+/// (each pair's `d`, then `−d`), appended to `out`. A pair takes one pass over the wrenches: the
+/// support along `−d` is the negated least product along `d` (products negate exactly), and
+/// along a coordinate axis the products are the coordinates themselves.
+fn axis_supports(wrenches: &[quality::Wrench], axes: &[[f64; 6]], out: &mut Vec<f64>) {
+    for (k, d) in axes.iter().enumerate() {
+        let (mut most, mut least) = (f64::NEG_INFINITY, f64::INFINITY);
+        if k < 6 {
+            for w in wrenches {
+                most = most.max(w[k]);
+                least = least.min(w[k]);
+            }
+        } else {
+            for w in wrenches {
+                let along = quality::dot(w, d);
+                most = most.max(along);
+                least = least.min(along);
+            }
+        }
+        out.push(most);
+        out.push(-least);
+    }
+}
+
+/// Direction `i` of [`axis_supports`]' order over `axes`.
+fn axis_direction(axes: &[[f64; 6]], i: usize) -> [f64; 6] {
+    let d = axes[i / 2];
+    if i.is_multiple_of(2) {
+        d
+    } else {
+        d.map(|x| -x)
+    }
+}
+
+/// A candidate's primitive wrenches under the prepared cones.
+fn candidate_wrenches(
+    mesh: &GraspMesh<'_>,
+    candidate: &GraspCandidate,
+    cones: &quality::ConeEdges,
+) -> Vec<quality::Wrench> {
+    quality::primitive_wrenches_with(&contacts_of(candidate), cones, mesh.centre, mesh.radius_m)
+}
+
 /// A coarse upper bound of a candidate's epsilon: the smallest support of its primitive wrenches
 /// over [`bound_axes`] (0 when the origin is outside along one of them). Loose (often 3–10×),
-/// but a few hundred nanoseconds.
-fn coarse_bound(mesh: &GraspMesh<'_>, candidate: &GraspCandidate, friction: &FrictionModel) -> f64 {
-    let wrenches = quality::primitive_wrenches(
-        &contacts_of(candidate),
-        friction,
-        mesh.centre,
-        mesh.radius_m,
-    );
-    bound_axes(mesh, candidate)
-        .iter()
-        .map(|d| quality::support(&wrenches, d))
-        .fold(f64::INFINITY, f64::min)
-        .max(0.0)
+/// but about a microsecond.
+fn coarse_bound(
+    mesh: &GraspMesh<'_>,
+    candidate: &GraspCandidate,
+    cones: &quality::ConeEdges,
+) -> f64 {
+    let wrenches = candidate_wrenches(mesh, candidate, cones);
+    let axes = bound_axes(mesh, candidate);
+    let mut supports = Vec::with_capacity(2 * axes.len());
+    axis_supports(&wrenches, &axes, &mut supports);
+    supports.into_iter().fold(f64::INFINITY, f64::min).max(0.0)
 }
 
 /// A tight upper bound of a candidate's epsilon: for a pair
@@ -1256,35 +1336,30 @@ fn coarse_bound(mesh: &GraspMesh<'_>, candidate: &GraspCandidate, friction: &Fri
 fn refined_bound(
     mesh: &GraspMesh<'_>,
     candidate: &GraspCandidate,
+    cones: &quality::ConeEdges,
     friction: &FrictionModel,
 ) -> f64 {
     if let Some(bound) = pair_refined_bound(mesh, candidate, friction) {
         return bound;
     }
-    let wrenches = quality::primitive_wrenches(
-        &contacts_of(candidate),
-        friction,
-        mesh.centre,
-        mesh.radius_m,
-    );
-    let mut directions = bound_axes(mesh, candidate);
-    directions.extend(bound_directions().iter().take(16).copied());
-    let mut supports: Vec<(f64, usize)> = directions
-        .iter()
-        .enumerate()
-        .map(|(i, direction)| (quality::support(&wrenches, direction), i))
-        .collect();
+    let wrenches = candidate_wrenches(mesh, candidate, cones);
+    let axes = bound_axes(mesh, candidate);
+    let random = &bound_directions()[..16];
+    let mut values = Vec::with_capacity(2 * axes.len() + random.len());
+    axis_supports(&wrenches, &axes, &mut values);
+    values.extend(random.iter().map(|d| quality::support(&wrenches, d)));
+    let mut supports: Vec<(f64, usize)> = values.into_iter().zip(0..).collect();
     supports.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     let mut bound = supports.first().map_or(f64::INFINITY, |s| s.0);
     for &(_, i) in supports.iter().take(BOUND_STARTS) {
         if bound <= 0.0 {
             break;
         }
-        bound = bound.min(quality::polar_ascent_bound(
-            &wrenches,
-            &directions[i],
-            quality::D,
-        ));
+        let start = match i.checked_sub(2 * axes.len()) {
+            Some(r) => random[r],
+            None => axis_direction(&axes, i),
+        };
+        bound = bound.min(quality::polar_ascent_bound(&wrenches, &start, quality::D));
     }
     bound.max(0.0)
 }
@@ -1549,8 +1624,9 @@ pub(crate) mod tests {
             assert!(found.len() > 20, "{object:?}: {}", found.len());
             for c in &found {
                 let exact = mesh.quality(&contacts_of(c), &options.friction).epsilon;
-                let coarse = coarse_bound(&mesh, c, &options.friction);
-                let refined = refined_bound(&mesh, c, &options.friction);
+                let cones = quality::ConeEdges::new(&options.friction);
+                let coarse = coarse_bound(&mesh, c, &cones);
+                let refined = refined_bound(&mesh, c, &cones, &options.friction);
                 assert!(
                     coarse + BOUND_MARGIN >= exact,
                     "{object:?}: {coarse} < {exact}"

@@ -77,14 +77,55 @@ pub fn primitive_wrenches(
     centre: DVec3,
     length_m: f64,
 ) -> Vec<Wrench> {
-    let edges = friction.cone_edges.max(3);
-    let torsion = if friction.patch_radius_m > 0.0 {
-        2.0 / 3.0 * friction.coefficient * friction.patch_radius_m
-    } else {
-        0.0
-    };
+    primitive_wrenches_with(contacts, &ConeEdges::new(friction), centre, length_m)
+}
+
+/// The friction cones' edges (the cosine and sine of each edge's angle about the normal) and the
+/// torsion limit of a [`FrictionModel`], computed once for the primitive wrenches of many grasps
+/// (a sine and cosine per edge were most of the cost of a triple's bounds).
+#[derive(Debug, Clone)]
+pub struct ConeEdges {
+    edges: Vec<(f64, f64)>,
+    coefficient: f64,
+    torsion: f64,
+}
+
+impl ConeEdges {
+    /// The edges of `friction`'s cones (at least three).
+    pub fn new(friction: &FrictionModel) -> Self {
+        let edges = friction.cone_edges.max(3);
+        Self {
+            edges: (0..edges)
+                .map(|k| {
+                    let angle = std::f64::consts::TAU * k as f64 / edges as f64;
+                    let (sin, cos) = angle.sin_cos();
+                    (cos, sin)
+                })
+                .collect(),
+            coefficient: friction.coefficient,
+            torsion: if friction.patch_radius_m > 0.0 {
+                2.0 / 3.0 * friction.coefficient * friction.patch_radius_m
+            } else {
+                0.0
+            },
+        }
+    }
+
+    /// How many primitive wrenches each contact has.
+    pub fn per_contact(&self) -> usize {
+        self.edges.len() + if self.torsion > 0.0 { 2 } else { 0 }
+    }
+}
+
+/// [`primitive_wrenches`] with the cones' edges computed already.
+pub fn primitive_wrenches_with(
+    contacts: &[Contact],
+    cones: &ConeEdges,
+    centre: DVec3,
+    length_m: f64,
+) -> Vec<Wrench> {
     let scale = if length_m > 0.0 { 1.0 / length_m } else { 1.0 };
-    let mut out = Vec::with_capacity(contacts.len() * (edges + 2));
+    let mut out = Vec::with_capacity(contacts.len() * cones.per_contact());
     for (i, contact) in contacts.iter().enumerate() {
         let inward = -contact.outward_normal.normalize_or_zero();
         let (t1, t2) = cone_frame(contacts, i, inward);
@@ -93,17 +134,15 @@ pub fn primitive_wrenches(
             let torque = (arm.cross(force) + extra_torque) * scale;
             out.push([force.x, force.y, force.z, torque.x, torque.y, torque.z]);
         };
-        for k in 0..edges {
-            let angle = std::f64::consts::TAU * k as f64 / edges as f64;
-            let (sin, cos) = angle.sin_cos();
+        for &(cos, sin) in &cones.edges {
             push(
-                inward + friction.coefficient * (cos * t1 + sin * t2),
+                inward + cones.coefficient * (cos * t1 + sin * t2),
                 DVec3::ZERO,
             );
         }
-        if torsion > 0.0 {
-            push(inward, torsion * inward);
-            push(inward, -torsion * inward);
+        if cones.torsion > 0.0 {
+            push(inward, cones.torsion * inward);
+            push(inward, -cones.torsion * inward);
         }
     }
     out
@@ -612,6 +651,11 @@ pub fn polar_ascent_bound(points: &[Wrench], start: &Wrench, steps: usize) -> f6
         return h.max(0.0);
     }
     let mut u = direction.map(|v| v / h);
+    // The points' squared lengths, for the tests of nearly zero rates and rows.
+    let mut squares = [0.0; 64];
+    for (square, p) in squares.iter_mut().zip(points) {
+        *square = dot(p, p);
+    }
     // An orthonormal basis of the constraints met (Gram–Schmidt), and which they are.
     let mut basis = [[0.0; D]; D];
     let mut rank = 0;
@@ -626,7 +670,7 @@ pub fn polar_ascent_bound(points: &[Wrench], start: &Wrench, steps: usize) -> f6
             }
         }
         let norm = dot(&row, &row).sqrt();
-        let size = dot(&points[i], &points[i]).sqrt();
+        let size = squares[i].sqrt();
         if !exceeds(norm, 1e-9 * size) || *rank >= D {
             return false;
         }
@@ -661,7 +705,7 @@ pub fn polar_ascent_bound(points: &[Wrench], start: &Wrench, steps: usize) -> f6
                 continue;
             }
             let rate = dot(p, &g);
-            if !exceeds(rate, 1e-12 * (gg * dot(p, p)).sqrt()) {
+            if !exceeds(rate, 1e-12 * (gg * squares[i]).sqrt()) {
                 continue;
             }
             let t = (1.0 - dot(p, &u)).max(0.0) / rate;
@@ -728,7 +772,8 @@ struct Facet {
     offset: f64,
 }
 
-fn dot(a: &Wrench, b: &Wrench) -> f64 {
+/// The dot product of two wrenches, summed in coordinate order.
+pub(crate) fn dot(a: &Wrench, b: &Wrench) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 

@@ -440,12 +440,14 @@ mod tests {
     use crate::shapes::BuiltinObject;
 
     /// Searched in pieces (workers claiming four threads), the geometric triples and the counts
-    /// are the ones of one thread, for the radial and the opposed layout.
+    /// are the ones of one thread, for the radial and the opposed layout; and so are the ranked
+    /// candidates, whose triples' coarse bounds are then computed in pieces too.
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn pieces_find_what_one_thread_finds() {
         let options = GraspOptions::three_finger();
         let mut found_any = 0;
+        let mut ranked_in_pieces = 0;
         for name in ["three_finger_parallel", "robotiq_three_finger"] {
             let gripper = Gripper::builtin(name).expect("built-in");
             let layout = FingerLayout::for_mode(&gripper, 0, options.clearance_m).expect("mode");
@@ -453,8 +455,20 @@ mod tests {
             let (found, _) =
                 crate::grasp::tests::same_in_pieces(|mesh| search(mesh, &layout, &pad, &options));
             found_any += found.len();
+            let ranked = crate::grasp::tests::same_in_pieces(|mesh| {
+                candidates(mesh, &gripper, 0, &options)
+                    .ok()
+                    .map(|c| (c.candidates, c.stats))
+            });
+            if let Some((best, stats)) = ranked {
+                assert!(!best.is_empty());
+                if stats.geometric >= 2 * crate::grasp::BOUNDS_PER_PIECE {
+                    ranked_in_pieces += 1;
+                }
+            }
         }
         assert!(found_any > 0);
+        assert!(ranked_in_pieces > 0, "no ranking came in pieces");
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
