@@ -216,13 +216,14 @@ struct FaceHits {
     found: Vec<(DVec3, [(usize, DVec3); 2])>,
 }
 
-/// The rays of `face` for `layout` (`samples` plane samples); `None` when the radial layout's
-/// inward chord leaves the object nowhere.
+/// The rays of `face` for `layout`, one sample of the contact plane's orientation per entry of
+/// `samples` (the cosine and sine of its angle); `None` when the radial layout's inward chord
+/// leaves the object nowhere.
 fn face_hits(
     mesh: &GraspMesh<'_>,
     layout: &FingerLayout,
     face: usize,
-    samples: usize,
+    samples: &[(f64, f64)],
     cos_tolerance: f64,
     choice: &mut CastChoice,
 ) -> Option<FaceHits> {
@@ -238,9 +239,8 @@ fn face_hits(
         FingerLayout::Opposed { .. } => point,
     };
     let mut found = Vec::new();
-    for s in 0..samples {
-        let phi = std::f64::consts::PI * s as f64 / samples as f64;
-        let t = phi.cos() * u0 + phi.sin() * u1;
+    for &(cos, sin) in samples {
+        let t = cos * u0 + sin * u1;
         let contacts = match *layout {
             FingerLayout::Radial { .. } => {
                 let half = 0.5 * 3f64.sqrt();
@@ -299,7 +299,14 @@ pub fn search(
         narrowest_too_wide_m: f64::INFINITY,
         ..SearchStats::default()
     };
-    let samples = options.plane_samples.max(1);
+    // The plane samples' angles, πs/samples for s = 0, 1, …, as (cosine, sine).
+    let count = options.plane_samples.max(1);
+    let samples: Vec<(f64, f64)> = (0..count)
+        .map(|s| {
+            let phi = std::f64::consts::PI * s as f64 / count as f64;
+            (phi.cos(), phi.sin())
+        })
+        .collect();
     let mut seen: FastHashSet<[usize; 3]> = FastHashSet::default();
     let mut out = Vec::new();
     // The rays of every face, cast in the BVH's leaf order (consecutive faces are neighbours, so
@@ -323,7 +330,7 @@ pub fn search(
             if mesh.forbidden(face) {
                 None
             } else {
-                face_hits(mesh, layout, face, samples, cos_tolerance, choice)
+                face_hits(mesh, layout, face, &samples, cos_tolerance, choice)
             }
         },
     );
