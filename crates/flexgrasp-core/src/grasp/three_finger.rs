@@ -264,15 +264,13 @@ fn face_hits(
             }
             FingerLayout::Opposed { lateral_m, .. } => {
                 let back = 2.0 * mesh.radius_m() + 0.01;
-                let hits =
-                    [1.0, -1.0].map(|sign| entry(mesh, point + sign * lateral_m * t - back * n, n));
-                let [Some(b), Some(c)] = hits else { continue };
-                let ok = [b, c]
-                    .iter()
-                    .all(|&(f, _)| mesh.normal(f).dot(-n) >= MAX_OPPOSED_TILT_RAD.cos());
-                if !ok {
-                    continue;
-                }
+                // The second line is cast only when the first meets a face the pad can push.
+                let hit = |sign: f64| {
+                    entry(mesh, point + sign * lateral_m * t - back * n, n)
+                        .filter(|&(f, _)| mesh.normal(f).dot(-n) >= MAX_OPPOSED_TILT_RAD.cos())
+                };
+                let Some(b) = hit(1.0) else { continue };
+                let Some(c) = hit(-1.0) else { continue };
                 [b, c]
             }
         };
