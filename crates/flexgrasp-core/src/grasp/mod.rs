@@ -640,8 +640,8 @@ pub struct LazyRanking<'a, 'm> {
     candidates: Vec<GraspCandidate>,
     standings: Vec<Standing>,
     ties: Vec<usize>,
-    /// Each triple's congruence shape, computed when first asked for (in the thesis's order
-    /// most candidates are never scored, so never asked).
+    /// Each triple's congruence shape, computed once: when first asked for, or for all at once
+    /// when the coarse bounds come in pieces.
     shapes: Vec<std::cell::OnceCell<Option<TripleShape>>>,
     scores: Congruent<Quality>,
     coarse_bounds: Congruent<f64>,
@@ -650,13 +650,11 @@ pub struct LazyRanking<'a, 'm> {
 }
 
 /// How a candidate enters a [`LazyRanking`]: rejected by the pair test, with a pair's cheap
-/// bound (`None`: scored at once), with a triple's own coarse bound (taken unless a congruent
-/// triple's comes first), or to be bounded (or scored, when eager) in order.
+/// bound (`None`: scored at once), or to be bounded (or scored, when eager) in order.
 #[derive(Debug, Clone, Copy, Default)]
 enum Opening {
     NotForceClosure,
     Pair(Option<f64>),
-    Triple(f64),
     #[default]
     InOrder,
 }
@@ -709,15 +707,12 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
             not_force_closure: 0,
         };
         // The pairs' force-closure tests and cheap bounds, in pieces (by the mesh's workers,
-        // possibly at once). Congruent triples share the first one's coarse bound: in one piece
-        // it is computed in order below, for the first of each class only; in pieces every
-        // triple's own is computed, and the first one's is taken below.
+        // possibly at once).
         let sides = quality::ConeSides::new(&ranking.friction);
         let friction = ranking.friction;
-        let cones = &ranking.cones;
-        let split = !one_piece(mesh.workers(), count, BOUNDS_PER_PIECE);
+        let workers = mesh.workers();
         let openings = map_pieces(
-            mesh.workers(),
+            workers,
             &ranking.candidates,
             BOUNDS_PER_PIECE,
             &|candidate: &GraspCandidate| {
@@ -725,13 +720,37 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
                     Opening::NotForceClosure
                 } else if !eager && candidate.contacts.len() == 2 {
                     Opening::Pair(pair_bound(mesh, candidate, &friction).map(|b| b + BOUND_MARGIN))
-                } else if !eager && split {
-                    Opening::Triple(coarse_bound(mesh, candidate, cones))
                 } else {
                     Opening::InOrder
                 }
             },
         );
+        // The triples' coarse bounds, shared by congruent triples (the first one's): computed in
+        // order below in one piece; in pieces, the shapes are computed at once first, then the
+        // first triple of each class is found in order, and only those are bounded, at once.
+        let mut own_bounds = Vec::new();
+        if !eager && !one_piece(workers, count, BOUNDS_PER_PIECE) {
+            let shapes = map_pieces(workers, &ranking.candidates, BOUNDS_PER_PIECE, &|c| {
+                TripleShape::of_candidate(mesh, c)
+            });
+            ranking.shapes = shapes.into_iter().map(std::cell::OnceCell::from).collect();
+            let mut classes: Congruent<()> = Congruent::default();
+            let firsts: Vec<usize> = (0..count)
+                .filter(|&index| {
+                    matches!(openings[index], Opening::InOrder)
+                        && !classes.get_or_insert_with(ranking.shape(index), || ()).1
+                })
+                .collect();
+            let cones = &ranking.cones;
+            let candidates = &ranking.candidates;
+            let bounds = map_pieces(workers, &firsts, BOUNDS_PER_PIECE, &|&index| {
+                coarse_bound(mesh, &candidates[index], cones)
+            });
+            own_bounds = vec![f64::NAN; count];
+            for (index, bound) in firsts.into_iter().zip(bounds) {
+                own_bounds[index] = bound;
+            }
+        }
         for (index, opening) in openings.into_iter().enumerate() {
             let bound = match opening {
                 Opening::NotForceClosure => {
@@ -750,15 +769,17 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
                     continue;
                 }
                 Opening::Pair(bound) => bound,
-                Opening::Triple(own) => Some(shared(
+                Opening::InOrder if eager => None,
+                Opening::InOrder if own_bounds.is_empty() => {
+                    Some(ranking.bound(index, Level::Coarse))
+                }
+                Opening::InOrder => Some(shared(
                     &mut ranking.coarse_bounds,
                     &ranking.shapes[index],
                     mesh,
                     &ranking.candidates[index],
-                    || own,
+                    || own_bounds[index],
                 )),
-                Opening::InOrder if eager => None,
-                Opening::InOrder => Some(ranking.bound(index, Level::Coarse)),
             };
             ranking.standings[index] = match bound {
                 Some(key) => Standing::Waiting {
@@ -1021,6 +1042,7 @@ pub(crate) fn rank(
 /// and normals, and each contact's cone-frame choice ([`quality::cone_frame_choice`]).
 /// Orthogonal maps carry such wrenches isometrically, so congruent triples have the same
 /// epsilon but for the hull's joggle (1e-7 of the scale).
+#[derive(Clone)]
 struct TripleShape {
     gram: [f64; 21],
     /// The cell of [`Congruent`] it is filed in (computed once: each lookup needs it).
@@ -1228,7 +1250,7 @@ fn pair_may_be_force_closure(
 /// the first six are the coordinate axes.
 fn bound_axes(mesh: &GraspMesh<'_>, candidate: &GraspCandidate) -> Vec<[f64; 6]> {
     let mut directions: Vec<[f64; 6]> = Vec::with_capacity(6 + candidate.normals.len() + 5);
-    directions.extend((0..6).map(|k| {
+    directions.extend((0..COORDINATE_AXES).map(|k| {
         let mut d = [0.0; 6];
         d[k] = 1.0;
         d
@@ -1269,14 +1291,19 @@ fn bound_axes(mesh: &GraspMesh<'_>, candidate: &GraspCandidate) -> Vec<[f64; 6]>
     directions
 }
 
+/// How many of [`bound_axes`]' directions lead: the coordinate axes `e_0`, …, `e_5`.
+const COORDINATE_AXES: usize = 6;
+
 /// The supports of `wrenches` along the directions of [`bound_axes`] `axes`, in their order
-/// (each pair's `d`, then `−d`), appended to `out`. A pair takes one pass over the wrenches: the
-/// support along `−d` is the negated least product along `d` (products negate exactly), and
-/// along a coordinate axis the products are the coordinates themselves.
-fn axis_supports(wrenches: &[quality::Wrench], axes: &[[f64; 6]], out: &mut Vec<f64>) {
+/// (each pair's `d`, then `−d`), each handed to `each`. A pair takes one pass over the wrenches:
+/// the support along `−d` is the negated least product along `d` (products negate exactly), and
+/// along a coordinate axis the products are the coordinates themselves (for finite wrenches,
+/// as the mesh's are; the same values as the products, but for the sign of a zero).
+fn axis_supports(wrenches: &[quality::Wrench], axes: &[[f64; 6]], mut each: impl FnMut(f64)) {
     for (k, d) in axes.iter().enumerate() {
         let (mut most, mut least) = (f64::NEG_INFINITY, f64::INFINITY);
-        if k < 6 {
+        if k < COORDINATE_AXES {
+            debug_assert_eq!(d[k], 1.0);
             for w in wrenches {
                 most = most.max(w[k]);
                 least = least.min(w[k]);
@@ -1288,8 +1315,8 @@ fn axis_supports(wrenches: &[quality::Wrench], axes: &[[f64; 6]], out: &mut Vec<
                 least = least.min(along);
             }
         }
-        out.push(most);
-        out.push(-least);
+        each(most);
+        each(-least);
     }
 }
 
@@ -1314,17 +1341,19 @@ fn candidate_wrenches(
 
 /// A coarse upper bound of a candidate's epsilon: the smallest support of its primitive wrenches
 /// over [`bound_axes`] (0 when the origin is outside along one of them). Loose (often 3–10×),
-/// but about a microsecond.
+/// but cheap: about 10,000 instructions for a radial triple (callgrind), most of them making
+/// its 18 wrenches and the twists.
 fn coarse_bound(
     mesh: &GraspMesh<'_>,
     candidate: &GraspCandidate,
     cones: &quality::ConeEdges,
 ) -> f64 {
     let wrenches = candidate_wrenches(mesh, candidate, cones);
-    let axes = bound_axes(mesh, candidate);
-    let mut supports = Vec::with_capacity(2 * axes.len());
-    axis_supports(&wrenches, &axes, &mut supports);
-    supports.into_iter().fold(f64::INFINITY, f64::min).max(0.0)
+    let mut least = f64::INFINITY;
+    axis_supports(&wrenches, &bound_axes(mesh, candidate), |support| {
+        least = least.min(support)
+    });
+    least.max(0.0)
 }
 
 /// A tight upper bound of a candidate's epsilon: for a pair
@@ -1346,7 +1375,7 @@ fn refined_bound(
     let axes = bound_axes(mesh, candidate);
     let random = &bound_directions()[..16];
     let mut values = Vec::with_capacity(2 * axes.len() + random.len());
-    axis_supports(&wrenches, &axes, &mut values);
+    axis_supports(&wrenches, &axes, |support| values.push(support));
     values.extend(random.iter().map(|d| quality::support(&wrenches, d)));
     let mut supports: Vec<(f64, usize)> = values.into_iter().zip(0..).collect();
     supports.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -1602,6 +1631,86 @@ pub(crate) mod tests {
 
     /// The heap's bounds of a triple (coarse, then refined) are never below its exact epsilon,
     /// for both three-finger layouts, and refining never loosens a bound.
+    /// Ranked in pieces (workers claiming four threads), the symmetric sphere's triples (672,
+    /// in about a hundred congruent classes) open with the same standings, bit for bit, as on
+    /// one thread, and as many coarse bounds are computed and stored: one per class.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn triples_open_the_same_in_pieces() {
+        let gripper = Gripper::builtin("three_finger_parallel").expect("built-in");
+        let options = GraspOptions::three_finger();
+        let layout =
+            three_finger::FingerLayout::for_mode(&gripper, 0, options.clearance_m).expect("mode");
+        let pad = pads::PadFootprint::for_mode(&gripper, 0).expect("mode");
+        let triangles = BuiltinObject::Sphere.mesh();
+        let workers = crate::workers::PretendThreads::default();
+        let one = GraspMesh::new(&triangles).expect("mesh");
+        let pieces = GraspMesh::with_workers(&triangles, &workers).expect("mesh");
+        let (found, _) = three_finger::search(&one, &layout, &pad, &options);
+        assert!(found.len() >= 2 * BOUNDS_PER_PIECE, "{}", found.len());
+        let open = |mesh| {
+            let ranking = LazyRanking::new(
+                mesh,
+                found.iter().map(|c| (0, c.clone())).collect(),
+                options.friction,
+                true,
+                false,
+            );
+            let stored: usize = ranking.coarse_bounds.cells.values().map(Vec::len).sum();
+            (format!("{:?}", ranking.standings), stored)
+        };
+        let before = workers.joins.load(std::sync::atomic::Ordering::Relaxed);
+        let (standings, stored) = open(&one);
+        assert_eq!(open(&pieces), (standings, stored));
+        assert!(workers.joins.load(std::sync::atomic::Ordering::Relaxed) > before);
+        assert!(
+            stored < found.len() / 4,
+            "{stored} classes of {}",
+            found.len()
+        );
+    }
+
+    /// The supports along each kept direction and its opposite, in one pass, are the supports
+    /// along the directions written out (bit for bit but for the sign of a zero).
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn paired_supports_equal_the_supports_of_both_directions() {
+        let mut state = 7_u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..50 {
+            let wrenches: Vec<quality::Wrench> = (0..18)
+                .map(|_| std::array::from_fn(|_| uniform()))
+                .collect();
+            let mut axes: Vec<[f64; 6]> = (0..6)
+                .map(|k| std::array::from_fn(|i| if i == k { 1.0 } else { 0.0 }))
+                .collect();
+            axes.extend((0..5).map(|_| std::array::from_fn(|_| uniform())));
+            let mut paired = Vec::new();
+            axis_supports(&wrenches, &axes, |support| paired.push(support));
+            assert_eq!(paired.len(), 2 * axes.len());
+            for (i, &value) in paired.iter().enumerate() {
+                // The direction as the two were once written out: −d with +0 where d has 0.
+                let d = axes[i / 2];
+                let direction = if i % 2 == 0 {
+                    d
+                } else {
+                    d.map(|x| if x == 0.0 { 0.0 } else { -x })
+                };
+                assert_eq!(
+                    axis_direction(&axes, i).map(|x| x + 0.0),
+                    direction.map(|x| x + 0.0)
+                );
+                let written = quality::support(&wrenches, &direction);
+                assert_eq!(value.to_bits(), written.to_bits(), "direction {i}");
+            }
+        }
+    }
+
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
     #[cfg_attr(not(target_arch = "wasm32"), test)]
     fn triple_bounds_are_above_the_exact_epsilon() {
@@ -1622,9 +1731,9 @@ pub(crate) mod tests {
             let pad = pads::PadFootprint::for_mode(&gripper, 0).expect("mode");
             let (found, _) = three_finger::search(&mesh, &layout, &pad, &options);
             assert!(found.len() > 20, "{object:?}: {}", found.len());
+            let cones = quality::ConeEdges::new(&options.friction);
             for c in &found {
                 let exact = mesh.quality(&contacts_of(c), &options.friction).epsilon;
-                let cones = quality::ConeEdges::new(&options.friction);
                 let coarse = coarse_bound(&mesh, c, &cones);
                 let refined = refined_bound(&mesh, c, &cones, &options.friction);
                 assert!(

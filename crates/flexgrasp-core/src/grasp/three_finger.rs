@@ -245,21 +245,19 @@ fn face_hits(
             FingerLayout::Radial { .. } => {
                 let half = 0.5 * 3f64.sqrt();
                 let directions = [-0.5 * n + half * t, -0.5 * n - half * t];
-                // The faces the rays leave through, looked for only when within the tolerance
-                // (the check below), and the second only when the first is.
-                let Some(b) = exit_within(mesh, choice, centre, directions[0]) else {
+                // The faces the rays leave through, kept when their normals are within the
+                // tolerance of the rays (and looked for only there), the second ray cast only
+                // when the first keeps its face.
+                let mut hit = |d: DVec3| {
+                    exit_within(mesh, choice, centre, d)
+                        .filter(|&(f, _)| mesh.normal(f).dot(d) >= cos_tolerance)
+                };
+                let Some(b) = hit(directions[0]) else {
                     continue;
                 };
-                let Some(c) = exit_within(mesh, choice, centre, directions[1]) else {
+                let Some(c) = hit(directions[1]) else {
                     continue;
                 };
-                let ok = [b, c]
-                    .iter()
-                    .zip(directions)
-                    .all(|(&(f, _), d)| mesh.normal(f).dot(d) >= cos_tolerance);
-                if !ok {
-                    continue;
-                }
                 [b, c]
             }
             FingerLayout::Opposed { lateral_m, .. } => {
