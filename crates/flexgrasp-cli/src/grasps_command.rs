@@ -18,7 +18,7 @@ use flexgrasp_core::workers::{OneThread, Workers};
 use serde::Serialize;
 
 use crate::bench::median;
-use crate::mesh_command::load_file;
+use crate::mesh_command::{load_file, warn_about};
 use crate::{RayonWorkers, elapsed_ms, thread_pool};
 
 /// The grippers by their CLI names.
@@ -136,6 +136,10 @@ struct GraspsReport {
     time_ms: f64,
     /// Threads the search ran on.
     threads: usize,
+    /// What loading the mesh fixed or skipped (omitted when nothing): an MTL that could not be
+    /// read leaves the faces it paints red unforbidden.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    warnings: Vec<String>,
 }
 
 fn gripper_and_mode(choice: GripperChoice, mode: Option<&str>) -> anyhow::Result<(Gripper, usize)> {
@@ -162,6 +166,7 @@ fn gripper_and_mode(choice: GripperChoice, mode: Option<&str>) -> anyhow::Result
 
 pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let (loaded, _) = load_file(&args.mesh, None, &LoadOptions::default())?;
+    let warnings = warn_about(&args.mesh, &loaded.warnings);
     let (gripper, mode) = gripper_and_mode(args.gripper, args.mode.as_deref())?;
     let fingers = gripper.spec().modes[mode].fingers.len();
     let mut options = GraspOptions::for_fingers(fingers);
@@ -205,6 +210,7 @@ pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> 
         candidates: found.candidates.iter().map(CandidateJson::from).collect(),
         time_ms,
         threads: pool.current_num_threads(),
+        warnings,
     };
     if args.json {
         serde_json::to_writer(&mut *out, &report)?;

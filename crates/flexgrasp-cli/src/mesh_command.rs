@@ -8,7 +8,9 @@ use anyhow::{Context, bail};
 use clap::Args;
 use flexgrasp_core::mesh::load::{LoadOptions, MtlFile, load_mesh};
 use flexgrasp_core::mesh::topology::edge_report;
-use flexgrasp_core::mesh::{MeshFormat, TriangleMesh, decimate, export, hull, subdivide};
+use flexgrasp_core::mesh::{
+    MeshFormat, MeshWarning, TriangleMesh, decimate, export, hull, subdivide,
+};
 use serde::Serialize;
 
 use crate::elapsed_ms;
@@ -72,6 +74,8 @@ pub(crate) fn load_file(
     })?;
     let bytes = std::fs::read(file).with_context(|| format!("{name}: cannot read the file"))?;
     let mut mtl_files: Vec<(String, Vec<u8>)> = Vec::new();
+    // Libraries named by `mtllib` that could not be read: (file name, why).
+    let mut unreadable: Vec<(String, String)> = Vec::new();
     if format == MeshFormat::Obj {
         match mtl {
             Some(path) => {
@@ -82,9 +86,14 @@ pub(crate) fn load_file(
             None => {
                 for library in mtllib_names(&bytes) {
                     let path = file.with_file_name(&library);
-                    // A missing library is reported by the loader as a warning.
-                    if let Ok(data) = std::fs::read(&path) {
-                        mtl_files.push((library, data));
+                    // A missing library is reported by the loader as a warning (its reason
+                    // replaced by the file system's below).
+                    match std::fs::read(&path) {
+                        Ok(data) => mtl_files.push((library, data)),
+                        Err(error) => unreadable.push((
+                            file_name_of(&library),
+                            format!("cannot read {}: {error}", path.display()),
+                        )),
                     }
                 }
             }
@@ -95,8 +104,37 @@ pub(crate) fn load_file(
         .map(|(name, bytes)| MtlFile { name, bytes })
         .collect();
     let start = Instant::now();
-    let loaded = load_mesh(format, &bytes, &mtl_refs, options).with_context(|| name.clone())?;
+    let mut loaded = load_mesh(format, &bytes, &mtl_refs, options).with_context(|| name.clone())?;
+    for warning in &mut loaded.warnings {
+        if let MeshWarning::MaterialLibraryUnreadable { name, reason } = warning
+            && let Some((_, why)) = unreadable.iter().find(|(n, _)| *n == file_name_of(name))
+        {
+            reason.clone_from(why);
+        }
+    }
     Ok((loaded, elapsed_ms(start)))
+}
+
+/// The last component of a library's name as an OBJ gives it.
+fn file_name_of(library: &str) -> String {
+    Path::new(library)
+        .file_name()
+        .map_or_else(|| library.to_owned(), |n| n.to_string_lossy().into_owned())
+}
+
+/// Writes each of `warnings` about loading `file` to stderr (an MTL that could not be read
+/// leaves its red faces unforbidden: a user must hear of it) and returns their texts.
+pub(crate) fn warn_about(file: &Path, warnings: &[MeshWarning]) -> Vec<String> {
+    let mut stderr = std::io::stderr();
+    warnings
+        .iter()
+        .map(|warning| {
+            let text = warning.to_string();
+            // Not eprintln!: it panics when stderr is closed.
+            let _ = writeln!(stderr, "warning: {}: {text}", file.display());
+            text
+        })
+        .collect()
 }
 
 /// The file names an OBJ's `mtllib` lines name.

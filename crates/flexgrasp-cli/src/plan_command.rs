@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use crate::bench::median;
 use crate::elapsed_ms;
-use crate::mesh_command::load_file;
+use crate::mesh_command::{load_file, warn_about};
 
 /// Arguments of `flexgrasp plan-joints`.
 #[derive(Debug, Args)]
@@ -119,8 +119,12 @@ pub(crate) fn load_scene(path: &Path) -> anyhow::Result<ResolvedScene> {
     let folder = path.parent().unwrap_or(Path::new("."));
     let mut resolved = scene
         .resolve_meshes(|file| {
-            load_file(&folder.join(file), None, &LoadOptions::default())
-                .map(|(loaded, _)| loaded.mesh)
+            let path = folder.join(file);
+            load_file(&path, None, &LoadOptions::default())
+                .map(|(loaded, _)| {
+                    warn_about(&path, &loaded.warnings);
+                    loaded.mesh
+                })
                 .map_err(|e| format!("{e:#}"))
         })
         .with_context(|| name.clone())?;

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::elapsed_ms;
-use crate::mesh_command::load_file;
+use crate::mesh_command::{load_file, warn_about};
 use crate::plan_command::load_scene;
 
 /// The built-in gripper for a command-line name (`two-finger`, `three-finger`, `robotiq`, or the
@@ -251,9 +251,9 @@ fn plan_dataset(
     }
 }
 
+/// Prints a planned task (a failure is the error `finish` returns).
 fn print_plan(report: &PlanReport, out: &mut dyn Write) -> anyhow::Result<()> {
     if !report.success {
-        writeln!(out, "failed: {}", report.error)?;
         return Ok(());
     }
     let t = &report.timings_ms;
@@ -431,8 +431,6 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             },
         },
     };
-    let success = report.success;
-    let error = report.error.clone();
     if args.json {
         serde_json::to_writer(&mut *out, &report)?;
         writeln!(out)?;
@@ -441,14 +439,15 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             writeln!(out, "task {k}:")?;
             print_plan(task, out)?;
         }
-        if !success {
-            bail!("{error}");
-        }
+    }
+    if !report.success {
+        bail!("{}", report.error);
     }
     Ok(())
 }
 
-/// Prints `report` (JSON, or text through `text`); a failure is an error in text mode.
+/// Prints `report` (JSON, or text through `text`); a failure is then an error (exit status 1,
+/// the message on stderr), in JSON mode too, after the report.
 fn finish(
     json: bool,
     report: &PlanReport,
@@ -458,9 +457,9 @@ fn finish(
     if json {
         serde_json::to_writer(&mut *out, report)?;
         writeln!(out)?;
-        return Ok(());
+    } else {
+        text(report, out)?;
     }
-    text(report, out)?;
     if !report.success {
         bail!("{}", report.error);
     }
@@ -476,12 +475,16 @@ struct DatasetJson {
     time_ms: f64,
     threads: usize,
     out: String,
+    /// What loading the mesh fixed or skipped (omitted when nothing).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    warnings: Vec<String>,
 }
 
 pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let gripper_name = gripper_by_name(&args.gripper)?;
     let gripper = Gripper::builtin(gripper_name).context("built-in gripper")?;
     let (loaded, _) = load_file(&args.mesh, None, &LoadOptions::default())?;
+    let warnings = warn_about(&args.mesh, &loaded.warnings);
     let options = DatasetOptions {
         points_per_axis: args.points,
         angle_step_rad: args.angle_step_deg.to_radians(),
@@ -505,6 +508,24 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
     };
     let dataset = pool.install(|| generate_parallel(&generator, gripper_name, &object, &progress));
     let time_ms = elapsed_ms(began);
+    if dataset.grasps.is_empty() {
+        let size = loaded.mesh.bbox_size();
+        let narrowest = f64::from(size.min_element());
+        let opening = gripper.max_opening(args.mode).unwrap_or(0.0);
+        let why = if narrowest > opening {
+            format!(
+                "the object is wider than the gripper's opening: {narrowest:.4} m across its narrowest side, the opening is {opening:.4} m"
+            )
+        } else {
+            format!(
+                "none of the {} poses ({} points × {} orientations) closed on the object away from red faces with force closure; try more --points or a smaller --angle-step-deg",
+                generator.pose_count(),
+                generator.points().len(),
+                generator.orientation_count()
+            )
+        };
+        bail!("{}: no grasps, nothing written: {why}", args.mesh.display());
+    }
     let text = if is_json(&args.out) {
         serde_json::to_string_pretty(&dataset)?
     } else {
@@ -520,6 +541,7 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
         time_ms,
         threads: pool.current_num_threads(),
         out: args.out.display().to_string(),
+        warnings,
     };
     if args.json {
         serde_json::to_writer(&mut *out, &report)?;

@@ -95,6 +95,39 @@ fn a_mesh_too_big_for_the_gripper_says_so_with_numbers() {
     assert!(stderr.contains(" m across"), "{stderr}");
 }
 
+/// An OBJ whose MTL is missing loads without its red faces: the user is told, on stderr and in
+/// the JSON, and the same mesh in `dataset` refuses a mesh too big to grasp.
+#[test]
+fn a_missing_mtl_is_a_warning_that_names_the_lost_forbidden_faces() {
+    let dir = std::env::temp_dir().join(format!("flexgrasp-grasps-mtl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let obj = dir.join("bottle.obj");
+    std::fs::copy(asset("objects/bottle.obj"), &obj).expect("copy");
+    let output = flexgrasp(&["grasps", &obj.display().to_string(), "--max", "1", "--json"]);
+    let report = json(&output);
+    let warnings = report["warnings"].as_array().expect("warnings");
+    assert_eq!(warnings.len(), 1, "{report}");
+    let warning = warnings[0].as_str().expect("text");
+    assert!(warning.contains("bottle.mtl"), "{warning}");
+    assert!(warning.contains("No such file"), "{warning}");
+    assert!(warning.contains("forbidden"), "{warning}");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("warning: ") && stderr.contains("bottle.obj"),
+        "{stderr}"
+    );
+    // With its MTL there is nothing to warn about.
+    let output = flexgrasp(&[
+        "grasps",
+        &asset("objects/bottle.obj"),
+        "--max",
+        "1",
+        "--json",
+    ]);
+    assert!(json(&output).get("warnings").is_none());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn max_zero_is_refused_with_what_to_use_instead() {
     let out = flexgrasp(&["grasps", &asset("objects/cube.obj"), "--max", "0"]);

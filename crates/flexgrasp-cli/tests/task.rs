@@ -1,7 +1,7 @@
 //! `flexgrasp plan`, `flexgrasp dataset` and `flexgrasp experiment` as a user runs them.
 
 mod common;
-use common::{asset, flexgrasp, json};
+use common::{asset, flexgrasp, json, json_any};
 
 use serde_json::Value;
 
@@ -132,7 +132,10 @@ fn failures_are_explained() {
     let out = flexgrasp(&[
         "plan", "--scene", &scene, "--object", "mug", "--goal", "a", "--json",
     ]);
-    let plan = json(&out);
+    // A failed plan prints its report and exits with 1, the message on stderr.
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no object 'mug'"));
+    let plan = json_any(&out);
     assert_eq!(plan["success"], false);
     assert_eq!(plan["error_kind"], "unknown_object");
     assert!(plan["error"].as_str().is_some_and(|e| e.contains("cube")));
@@ -190,7 +193,7 @@ fn dataset_round_trip_through_plan() {
     assert!(text.starts_with("p1_x,p1_y,p1_z,p2_x"));
     let scene = asset("scenes/simple.json");
     let plan_with = |gripper: &str| {
-        json(&flexgrasp(&[
+        json_any(&flexgrasp(&[
             "plan",
             "--scene",
             &scene,
@@ -210,12 +213,99 @@ fn dataset_round_trip_through_plan() {
     let plan = plan_with("two-finger");
     assert_eq!(plan["success"], true, "{plan}");
     assert_eq!(plan["algorithm"], "dataset");
+    // A CSV stores no contacts: they, the width and the quality are measured at the closure.
+    let grasp = &plan["grasp"];
+    assert_eq!(
+        grasp["contacts"].as_array().map(Vec::len),
+        Some(2),
+        "{grasp}"
+    );
+    assert_eq!(
+        grasp["normals"].as_array().map(Vec::len),
+        Some(2),
+        "{grasp}"
+    );
+    assert!(
+        grasp["quality"].as_f64().is_some_and(|q| q > 0.0),
+        "{grasp}"
+    );
+    // Scores edited by hand are not believed either.
+    let edited: Vec<String> = text
+        .lines()
+        .enumerate()
+        .map(|(i, line)| {
+            if i == 0 {
+                return line.to_owned();
+            }
+            let mut cells: Vec<&str> = line.split(',').collect();
+            let last = cells.len() - 1;
+            cells[last] = "9.9";
+            cells[last - 1] = "0.5";
+            cells.join(",")
+        })
+        .collect();
+    std::fs::write(&csv, edited.join("\n") + "\n").expect("edited csv");
+    let plan = plan_with("two-finger");
+    assert_eq!(plan["success"], true, "{plan}");
+    let grasp = &plan["grasp"];
+    // (Epsilon of unit normal forces stays below 1.)
+    assert!(
+        grasp["quality"].as_f64().is_some_and(|q| q < 1.0),
+        "{grasp}"
+    );
+    assert!(
+        grasp["width_m"].as_f64().is_some_and(|w| w < 0.09),
+        "{grasp}"
+    );
     // The two-finger grasps do not fit the Robotiq: refused, not planned with.
     let plan = plan_with("robotiq");
     assert_eq!(plan["success"], false, "{plan}");
     assert_eq!(plan["error_kind"], "bad_dataset", "{plan}");
     let error = plan["error"].as_str().unwrap_or_default();
     assert!(error.contains("2 finger travels, but mode 0"), "{error}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A dataset of no grasps is an error that says why, and writes nothing.
+#[test]
+fn an_empty_dataset_is_refused_with_the_reason() {
+    let dir = std::env::temp_dir().join(format!("flexgrasp-empty-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    // The cube, 100 times larger (5 m).
+    let cube = std::fs::read_to_string(asset("objects/cube.obj")).expect("cube");
+    let big: String = cube
+        .lines()
+        .map(|line| match line.strip_prefix("v ") {
+            Some(rest) => {
+                let scaled: Vec<String> = rest
+                    .split_whitespace()
+                    .map(|x| (x.parse::<f64>().expect("number") * 100.0).to_string())
+                    .collect();
+                format!("v {}\n", scaled.join(" "))
+            }
+            None => format!("{line}\n"),
+        })
+        .collect();
+    let obj = dir.join("big.obj");
+    std::fs::write(&obj, big).expect("write");
+    let csv = dir.join("big.csv");
+    let out = flexgrasp(&[
+        "dataset",
+        &obj.display().to_string(),
+        "--gripper",
+        "two-finger",
+        "--out",
+        &csv.display().to_string(),
+        "--json",
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("no grasps"), "{stderr}");
+    assert!(
+        stderr.contains("wider than the gripper's opening"),
+        "{stderr}"
+    );
+    assert!(!csv.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
 

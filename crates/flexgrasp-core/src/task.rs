@@ -23,7 +23,7 @@ use crate::collision::{CollisionError, CollisionOptions, CollisionRobot, Collisi
 use crate::dataset::Dataset;
 use crate::grasp::pose::{TcpPose, tcp_poses, verify};
 use crate::grasp::{
-    GraspError, GraspMesh, GraspOptions, LazyRanking, RankedHeap, find_candidates,
+    Contact, GraspError, GraspMesh, GraspOptions, LazyRanking, RankedHeap, find_candidates,
     geometric_candidates,
 };
 use crate::gripper::{GraspObject, Gripper};
@@ -307,6 +307,10 @@ struct Attempt {
     width_m: f64,
     quality: f64,
     force_closure: bool,
+    /// Whether the contacts, width and quality are measured at the closure rather than taken
+    /// as given: a dataset's grasp (a CSV stores no contacts, and a file may be edited or made
+    /// for another object).
+    measure: bool,
 }
 
 /// Plans `request` in `resolved` (see the module documentation).
@@ -455,16 +459,19 @@ pub fn plan_task(
                         .min(world.clearance_m(pre, Some(object)));
                     (
                         clearance,
+                        // Closed again when tried: the file's travels, contacts and scores
+                        // are checked, not trusted.
                         Attempt {
                             object_from_tcp,
                             mode: g.mode,
-                            travels: g.travels.clone(),
-                            contacts: g.contacts.iter().map(|c| DVec3::from_array(*c)).collect(),
-                            normals: g.normals.iter().map(|c| DVec3::from_array(*c)).collect(),
-                            faces: g.faces.clone(),
-                            width_m: g.width_m(),
-                            quality: g.quality,
-                            force_closure: g.force_closure,
+                            travels: Vec::new(),
+                            contacts: Vec::new(),
+                            normals: Vec::new(),
+                            faces: Vec::new(),
+                            width_m: 0.0,
+                            quality: 0.0,
+                            force_closure: false,
+                            measure: true,
                         },
                     )
                 })
@@ -554,6 +561,7 @@ pub fn plan_task(
             width_m: candidate.width_m,
             quality: candidate.quality,
             force_closure: candidate.force_closure,
+            measure: false,
         });
         made
     };
@@ -664,6 +672,30 @@ pub fn plan_task(
                         .map(|f| f.normal.as_dvec3())
                         .collect();
                     attempt.faces = closure.fingers.iter().map(|f| f.face).collect();
+                    if attempt.measure {
+                        let contacts: Vec<Contact> = attempt
+                            .contacts
+                            .iter()
+                            .zip(&attempt.normals)
+                            .map(|(&point, &outward_normal)| Contact {
+                                point,
+                                outward_normal,
+                            })
+                            .collect();
+                        let quality =
+                            grasp_mesh.quality(&contacts, &mode_options(attempt.mode).friction);
+                        if !quality.force_closure {
+                            closing += 1;
+                            last = "closing: the contacts are not force closure".to_owned();
+                            continue;
+                        }
+                        attempt.quality = quality.epsilon;
+                        attempt.force_closure = true;
+                        attempt.width_m = match attempt.contacts[..] {
+                            [a, b, ..] => a.distance(b),
+                            _ => 0.0,
+                        };
+                    }
                 }
                 Err(e) => {
                     closing += 1;
@@ -1371,6 +1403,7 @@ pub fn plan_handover_task(
                         width_m: candidate.width_m,
                         quality: candidate.quality,
                         force_closure: candidate.force_closure,
+                        measure: false,
                     },
                     candidate.quality,
                 ));
@@ -1655,6 +1688,7 @@ mod tests {
             width_m: 0.0,
             quality: 0.0,
             force_closure: true,
+            measure: false,
         };
         let made_count = std::cell::Cell::new(0);
         let mut make = |source: usize| {

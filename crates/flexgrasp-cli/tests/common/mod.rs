@@ -38,3 +38,16 @@ pub fn json(output: &Output) -> serde_json::Value {
     );
     serde_json::from_str(&stdout).expect("JSON")
 }
+
+/// The one JSON object a run printed on stdout, whatever its exit status (a failed plan prints
+/// its report and exits with 1).
+pub fn json_any(output: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8(output.stdout.clone()).expect("utf-8");
+    assert_eq!(
+        stdout.trim().lines().count(),
+        1,
+        "one JSON object: {stdout}; stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_str(&stdout).expect("JSON")
+}

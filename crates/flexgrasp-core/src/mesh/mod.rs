@@ -109,11 +109,11 @@ impl fmt::Display for MeshWarning {
             ),
             MeshWarning::MaterialLibraryUnreadable { name, reason } => write!(
                 f,
-                "material library '{name}' could not be used ({reason}); geometry loaded without its colours"
+                "material library '{name}' could not be used ({reason}); geometry loaded without its colours, so no face it paints red is forbidden"
             ),
             MeshWarning::UnknownMaterial { group } => write!(
                 f,
-                "group '{group}' uses a material no MTL defines; its faces got the default colour"
+                "group '{group}' uses a material no MTL defines; its faces got the default colour (not forbidden)"
             ),
             MeshWarning::Other { message } => f.write_str(message),
         }
