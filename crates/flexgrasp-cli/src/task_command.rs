@@ -372,10 +372,15 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             &options,
             &budget,
         );
-        let report = match result {
+        let mut report = match result {
             Ok(plan) => PlanReport::from_handover(&plan, &resolved, args.seed),
-            Err(e) => PlanReport::failed(e.kind(), &e.to_string(), &args.algorithm, args.seed),
+            Err(e) => PlanReport {
+                candidates: e.candidates(),
+                candidates_tried: e.grasps_tried(),
+                ..PlanReport::failed(e.kind(), &e.to_string(), &args.algorithm, args.seed)
+            },
         };
+        failed_total(&mut report, began);
         return finish(args.json, &report, out, |r, o| print_plan(r, o));
     }
     let requests: Vec<TaskRequest> = objects
@@ -391,7 +396,8 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
         .collect();
     if requests.len() == 1 {
         let result = plan_task(&resolved, &requests[0], algorithm_of(0), &options, &budget);
-        let report = PlanReport::from_result(result, &resolved, &args.algorithm, args.seed);
+        let mut report = PlanReport::from_result(result, &resolved, &args.algorithm, args.seed);
+        failed_total(&mut report, began);
         return finish(args.json, &report, out, |r, o| print_plan(r, o));
     }
     let result = flexgrasp_core::task::plan_sequence_each(
@@ -444,6 +450,14 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
         bail!("{}", report.error);
     }
     Ok(())
+}
+
+/// A failed plan's total time, from `began` (the budget's start): the stages' own times are
+/// known only for a plan that succeeds.
+fn failed_total(report: &mut PlanReport, began: Instant) {
+    if !report.success {
+        report.timings_ms.total = began.elapsed().as_secs_f64() * 1e3;
+    }
 }
 
 /// Prints `report` (JSON, or text through `text`); a failure is then an error (exit status 1,

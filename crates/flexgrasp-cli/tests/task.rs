@@ -137,6 +137,12 @@ fn failures_are_explained() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no object 'mug'"));
     let plan = json_any(&out);
     assert_eq!(plan["success"], false);
+    assert!(
+        plan["timings_ms"]["total"]
+            .as_f64()
+            .is_some_and(|t| t > 0.0),
+        "{plan}"
+    );
     assert_eq!(plan["error_kind"], "unknown_object");
     assert!(plan["error"].as_str().is_some_and(|e| e.contains("cube")));
     // Text mode fails with the message.
@@ -166,6 +172,32 @@ fn failures_are_explained() {
         "a",
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("one goal per object"));
+    // A failure after the search reports what was found: the bottle's three-finger candidates
+    // at the wall, none of which the arm can use.
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &asset("scenes/near_wall.json"),
+        "--object",
+        "bottle",
+        "--goal",
+        "a",
+        "--gripper",
+        "three-finger",
+        "--seed",
+        "1",
+        "--json",
+    ]);
+    assert!(!out.status.success());
+    let plan = json_any(&out);
+    assert_eq!(plan["error_kind"], "all_failed", "{plan}");
+    assert!(plan["candidates"].as_u64().is_some_and(|n| n > 0), "{plan}");
+    assert!(
+        plan["timings_ms"]["total"]
+            .as_f64()
+            .is_some_and(|t| t > 0.0),
+        "{plan}"
+    );
 }
 
 #[test]

@@ -210,7 +210,11 @@ impl PlanReport {
     ) -> Self {
         match result {
             Ok(plan) => Self::from_plan(&plan, resolved, algorithm, seed),
-            Err(e) => Self::failed(e.kind(), &e.to_string(), algorithm, seed),
+            Err(e) => Self {
+                candidates: e.candidates(),
+                candidates_tried: e.grasps_tried(),
+                ..Self::failed(e.kind(), &e.to_string(), algorithm, seed)
+            },
         }
     }
 

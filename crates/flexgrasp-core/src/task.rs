@@ -237,6 +237,9 @@ pub enum TaskError {
         "no grasp could be executed: {tried} tried ({beyond_reach} beyond the arm's reach, {beyond_reach_at_placement} of them only at the placement; {closing} did not close on the object or came near a red face, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
     )]
     AllFailed {
+        /// Candidates found (analytical) or grasps in the dataset, as a plan's
+        /// [`TaskPlan::candidates`] (grasp pairs in a handover).
+        candidates: usize,
         /// Grasps (TCP poses) considered.
         tried: usize,
         /// Dropped because the arm's wrist could not get there, at the grasp or the placement.
@@ -273,6 +276,32 @@ pub enum TaskError {
 }
 
 impl TaskError {
+    /// How many candidates there were (see [`TaskPlan::candidates`]), where the failure came
+    /// after the search; 0 otherwise.
+    pub fn candidates(&self) -> usize {
+        match self {
+            TaskError::AllFailed { candidates, .. } => *candidates,
+            _ => 0,
+        }
+    }
+
+    /// How many grasps reached the stage planner before the failure (the `candidates_tried` of
+    /// a plan): for [`TaskError::AllFailed`] those considered less the ones dropped before it
+    /// (beyond reach, not closing, from below); 0 for failures before any grasp was tried.
+    pub fn grasps_tried(&self) -> usize {
+        match self {
+            TaskError::AllFailed {
+                tried,
+                beyond_reach,
+                closing,
+                below,
+                ..
+            } => tried.saturating_sub(beyond_reach + closing + below),
+            TaskError::TimedOut { tried, .. } | TaskError::Stopped { tried } => *tried,
+            _ => 0,
+        }
+    }
+
     /// A short machine-readable kind.
     pub fn kind(&self) -> &'static str {
         match self {
@@ -807,6 +836,7 @@ pub fn plan_task(
         .map(|(stage, n)| format!(", {n} failed at {stage}"))
         .collect();
     Err(TaskError::AllFailed {
+        candidates,
         tried: tried + closing + below + beyond_reach,
         beyond_reach,
         beyond_reach_at_placement,
@@ -1450,6 +1480,7 @@ pub fn plan_handover_task(
         }
     }
     pairs.sort_by(|a, b| b.2.total_cmp(&a.2));
+    let pair_count = pairs.len();
     let mut last = String::from("no pair of grasps keeps the two grippers apart");
     let mut tried = 0;
     for (i, j, _) in pairs.into_iter().take(options.max_tries) {
@@ -1520,6 +1551,7 @@ pub fn plan_handover_task(
         }
     }
     Err(TaskError::AllFailed {
+        candidates: pair_count,
         tried,
         beyond_reach: 0,
         beyond_reach_at_placement: 0,
