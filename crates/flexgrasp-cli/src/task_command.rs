@@ -125,10 +125,10 @@ pub struct ExperimentArgs {
     /// Dataset grid points per axis (default 7, as `flexgrasp dataset`).
     #[arg(long, default_value_t = 7)]
     pub dataset_points: usize,
-    /// Print the tables as Markdown.
+    /// Print the tables as Markdown (the default; with --json, as the JSON's "markdown").
     #[arg(long)]
     pub markdown: bool,
-    /// Print one JSON object.
+    /// Print one JSON object: the rows, table 6.1's heap lengths ("table_6_1").
     #[arg(long)]
     pub json: bool,
 }
@@ -665,7 +665,10 @@ fn with_object(base: &str, object: &str) -> anyhow::Result<ResolvedScene> {
 }
 
 pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let runs = args.runs.max(1);
+    if args.runs == 0 {
+        bail!("--runs 0: must be at least 1 (the thesis ran ten)");
+    }
+    let runs = args.runs;
     let folder = args.scenes.clone().unwrap_or_else(|| {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes")
     });
@@ -772,16 +775,29 @@ pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyh
             }
         }
     }
-    if args.json {
-        serde_json::to_writer(
-            &mut *out,
-            &serde_json::json!({ "experiment": "thesis", "runs": runs, "rows": rows }),
-        )?;
-        writeln!(out)?;
+    if !args.json {
+        return write_markdown(&rows, out);
     }
-    if args.markdown || !args.json {
-        write_markdown(&rows, out)?;
+    // Table 6.1: the simple scenario's heap lengths.
+    let heap_lengths: Vec<serde_json::Value> = rows
+        .iter()
+        .filter(|r| r.table == "5.2")
+        .map(|r| serde_json::json!({ "object": r.object, "heap_length": r.heap_length }))
+        .collect();
+    let mut report = serde_json::json!({
+        "experiment": "thesis",
+        "runs": runs,
+        "rows": rows,
+        "table_6_1": heap_lengths,
+    });
+    // With --markdown too, the tables go inside the one JSON object.
+    if args.markdown {
+        let mut tables = Vec::new();
+        write_markdown(&rows, &mut tables)?;
+        report["markdown"] = String::from_utf8(tables)?.into();
     }
+    serde_json::to_writer(&mut *out, &report)?;
+    writeln!(out)?;
     Ok(())
 }
 

@@ -443,8 +443,15 @@ fn experiment_reports_every_table() {
         "--dataset-points",
         "3",
         "--json",
+        "--markdown",
     ]);
+    // One JSON object, with the Markdown tables inside.
     let report = json(&out);
+    let markdown = report["markdown"].as_str().expect("markdown");
+    assert!(markdown.contains("Table 6.1"), "{markdown}");
+    let heaps = report["table_6_1"].as_array().expect("table 6.1");
+    assert_eq!(heaps.len(), 6, "{report}");
+    assert!(heaps.iter().all(|h| h["heap_length"].as_u64().is_some_and(|n| n > 0)));
     let rows = report["rows"].as_array().expect("rows");
     let mut tables: Vec<&str> = rows.iter().filter_map(|r| r["table"].as_str()).collect();
     tables.dedup();
@@ -456,4 +463,7 @@ fn experiment_reports_every_table() {
         assert_eq!(row["successes"], 1, "{row}");
         assert!(row["heap_length"].as_u64().is_some_and(|n| n > 0));
     }
+    let out = flexgrasp(&["experiment", "--runs", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--runs 0"));
 }
