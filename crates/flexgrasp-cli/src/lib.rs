@@ -108,3 +108,60 @@ impl flexgrasp_core::workers::Workers for RayonWorkers<'_> {
 pub(crate) fn elapsed_ms(start: std::time::Instant) -> f64 {
     start.elapsed().as_secs_f64() * 1e3
 }
+
+/// The most any input file may hold (1 GiB: some 20 million mesh faces or 5 million dataset
+/// rows): a larger file, or a device that never ends (`/dev/zero`), is an error instead of
+/// filling the memory.
+pub(crate) const MAX_INPUT_BYTES: u64 = 1 << 30;
+
+/// Reads `path` whole, refusing more than [`MAX_INPUT_BYTES`].
+pub(crate) fn read_file(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    read_limited(
+        path,
+        MAX_INPUT_BYTES,
+        "larger than 1 GiB, the most an input file may be",
+    )
+}
+
+/// Reads `path` whole, refusing more than `limit` bytes with `too_large` as the message.
+fn read_limited(path: &std::path::Path, limit: u64, too_large: &str) -> std::io::Result<Vec<u8>> {
+    use std::io::Read as _;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(limit.saturating_add(1))
+        .read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            too_large.to_owned(),
+        ));
+    }
+    Ok(bytes)
+}
+
+/// [`read_file`] as UTF-8 text.
+pub(crate) fn read_text(path: &std::path::Path) -> std::io::Result<String> {
+    String::from_utf8(read_file(path)?)
+        .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A file up to the limit is read; one byte more, or a device that never ends, is refused.
+    #[test]
+    fn inputs_are_read_up_to_the_limit() {
+        let path = std::env::temp_dir().join(format!("flexgrasp-limit-{}", std::process::id()));
+        std::fs::write(&path, b"0123456789").expect("write");
+        assert_eq!(read_limited(&path, 10, "big").expect("fits").len(), 10);
+        let error = read_limited(&path, 9, "too big").expect_err("one byte more");
+        assert_eq!(error.kind(), std::io::ErrorKind::InvalidData);
+        assert_eq!(error.to_string(), "too big");
+        std::fs::remove_file(&path).ok();
+        let zero = std::path::Path::new("/dev/zero");
+        if zero.exists() {
+            assert!(read_limited(zero, 4096, "endless").is_err());
+        }
+    }
+}

@@ -72,14 +72,14 @@ pub(crate) fn load_file(
     let format = MeshFormat::from_file_name(&name).with_context(|| {
         format!("{name}: unknown mesh format: expected a .obj, .off or .stl file")
     })?;
-    let bytes = std::fs::read(file).with_context(|| format!("{name}: cannot read the file"))?;
+    let bytes = crate::read_file(file).with_context(|| format!("{name}: cannot read the file"))?;
     let mut mtl_files: Vec<(String, Vec<u8>)> = Vec::new();
     // Libraries named by `mtllib` that could not be read: (file name, why).
     let mut unreadable: Vec<(String, String)> = Vec::new();
     if format == MeshFormat::Obj {
         match mtl {
             Some(path) => {
-                let data = std::fs::read(path)
+                let data = crate::read_file(path)
                     .with_context(|| format!("{}: cannot read the MTL file", path.display()))?;
                 mtl_files.push((path.display().to_string(), data));
             }
@@ -88,7 +88,7 @@ pub(crate) fn load_file(
                     let path = file.with_file_name(&library);
                     // A missing library is reported by the loader as a warning (its reason
                     // replaced by the file system's below).
-                    match std::fs::read(&path) {
+                    match crate::read_file(&path) {
                         Ok(data) => mtl_files.push((library, data)),
                         Err(error) => unreadable.push((
                             file_name_of(&library),

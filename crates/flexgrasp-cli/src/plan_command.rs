@@ -105,8 +105,7 @@ struct PlanJointsReport {
 /// relative to the scene's folder.
 pub(crate) fn load_scene(path: &Path) -> anyhow::Result<ResolvedScene> {
     let name = path.display().to_string();
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("{name}: cannot read the scene"))?;
+    let text = crate::read_text(path).with_context(|| format!("{name}: cannot read the scene"))?;
     let scene = if path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("xml"))
@@ -132,7 +131,7 @@ pub(crate) fn load_scene(path: &Path) -> anyhow::Result<ResolvedScene> {
         .load_urdf_robots(
             |file| {
                 let path = folder.join(file);
-                std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))
+                crate::read_text(&path).map_err(|e| format!("{}: {e}", path.display()))
             },
             |urdf, mesh| {
                 let urdf_folder = folder.join(urdf);
@@ -285,7 +284,7 @@ pub(crate) fn run(args: &PlanJointsArgs, out: &mut dyn Write) -> anyhow::Result<
     }
     let resolved = load_scene(&args.scene)?;
     let name = args.queries.display().to_string();
-    let text = std::fs::read_to_string(&args.queries)
+    let text = crate::read_text(&args.queries)
         .with_context(|| format!("{name}: cannot read the queries"))?;
     let set: QuerySet = serde_json::from_str(&text).with_context(|| {
         format!("{name}: expected {{\"queries\": [{{\"start\": [...], \"goal\": [...]}}, ...]}}")
@@ -420,7 +419,7 @@ pub(crate) fn run_bench(args: &BenchPlanArgs, out: &mut dyn Write) -> anyhow::Re
     let mut cases = Vec::new();
     for (scene_path, queries_path) in &scenes {
         let resolved = load_scene(scene_path)?;
-        let text = std::fs::read_to_string(queries_path)
+        let text = crate::read_text(queries_path)
             .with_context(|| format!("{}: cannot read", queries_path.display()))?;
         let set: QuerySet = serde_json::from_str(&text)
             .with_context(|| format!("{}: not a query set", queries_path.display()))?;

@@ -174,7 +174,7 @@ pub(crate) fn run_fk(args: &FkArgs, out: &mut dyn Write) -> anyhow::Result<()> {
 fn read_targets(path: &Path, robot: &RobotModel) -> anyhow::Result<(usize, Vec<Pose>)> {
     let name = path.display();
     let bytes =
-        std::fs::read(path).with_context(|| format!("{name}: cannot read the targets file"))?;
+        crate::read_file(path).with_context(|| format!("{name}: cannot read the targets file"))?;
     let file: TargetsFile = serde_json::from_slice(&bytes).with_context(|| {
         format!(
             "{name}: invalid targets file (expected {{\"frame\": \"link7\", \"targets\": [{{\"position\": [x, y, z], \"quaternion_xyzw\": [x, y, z, w]}}, ...]}})"

@@ -145,7 +145,7 @@ struct SequenceJson {
 /// A dataset read from `path` (CSV or JSON by extension).
 fn read_dataset(path: &std::path::Path, gripper: &str, object: &str) -> anyhow::Result<Dataset> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).with_context(|| format!("{name}: cannot read"))?;
+    let text = crate::read_text(path).with_context(|| format!("{name}: cannot read"))?;
     if is_json(path) {
         serde_json::from_str(&text).with_context(|| format!("{name}: not a dataset"))
     } else {
@@ -710,7 +710,7 @@ pub(crate) fn run_experiment(args: &ExperimentArgs, out: &mut dyn Write) -> anyh
         datasets.push(dataset);
     }
     for (scenario, file, analytical_table, dataset_table) in SCENARIOS {
-        let base = std::fs::read_to_string(folder.join(file))
+        let base = crate::read_text(&folder.join(file))
             .with_context(|| format!("{}: cannot read", folder.join(file).display()))?;
         for (k, (object, gripper_name)) in OBJECTS.iter().enumerate() {
             let resolved = with_object(&base, object)?;

@@ -451,7 +451,11 @@ fn experiment_reports_every_table() {
     assert!(markdown.contains("Table 6.1"), "{markdown}");
     let heaps = report["table_6_1"].as_array().expect("table 6.1");
     assert_eq!(heaps.len(), 6, "{report}");
-    assert!(heaps.iter().all(|h| h["heap_length"].as_u64().is_some_and(|n| n > 0)));
+    assert!(
+        heaps
+            .iter()
+            .all(|h| h["heap_length"].as_u64().is_some_and(|n| n > 0))
+    );
     let rows = report["rows"].as_array().expect("rows");
     let mut tables: Vec<&str> = rows.iter().filter_map(|r| r["table"].as_str()).collect();
     tables.dedup();

@@ -188,8 +188,9 @@ impl<'a> Generator<'a> {
         }
         if !(options.angle_step_rad.is_finite() && options.angle_step_rad >= 1f64.to_radians()) {
             return Err(DatasetError::BadOption(format!(
-                "angle step {} rad: must be at least 1°",
-                options.angle_step_rad
+                "angle step {} rad ({}°): must be at least 1° (0.01745 rad)",
+                options.angle_step_rad,
+                options.angle_step_rad.to_degrees()
             )));
         }
         if !(1..=64).contains(&options.points_per_axis) {
@@ -575,16 +576,34 @@ impl Dataset {
                     mode.fingers.len()
                 )));
             }
-            let numbers = g
-                .position
-                .iter()
-                .chain(&g.quaternion_xyzw)
-                .chain(&g.travels)
-                .chain(g.contacts.iter().flatten())
-                .chain(g.normals.iter().flatten())
-                .chain([&g.width_m, &g.quality]);
-            if let Some(bad) = numbers.copied().find(|v| !v.is_finite()) {
-                return Err(misfit(format!("{bad} is not a finite number")));
+            // Every number with the name of its CSV column (or JSON field).
+            let axes = ["x", "y", "z", "w"];
+            let named = |what: &'static str, values: &[f64]| {
+                values
+                    .iter()
+                    .enumerate()
+                    .map(move |(i, &v)| (what, i, v))
+                    .collect::<Vec<_>>()
+            };
+            let mut numbers = named("tcp_", &g.position);
+            numbers.extend(named("q", &g.quaternion_xyzw));
+            numbers.extend(named("travel_", &g.travels));
+            numbers.extend(g.contacts.iter().flat_map(|c| named("contacts", c)));
+            numbers.extend(g.normals.iter().flat_map(|n| named("normals", n)));
+            numbers.extend(named("width_m", &[g.width_m]));
+            numbers.extend(named("quality", &[g.quality]));
+            if let Some(&(what, i, bad)) = numbers.iter().find(|(_, _, v)| !v.is_finite()) {
+                let column = match what {
+                    "tcp_" | "q" => format!("{what}{}", axes[i]),
+                    "travel_" => format!("{what}{i}"),
+                    _ => what.to_owned(),
+                };
+                return Err(misfit(format!("{bad} ({column}) is not a finite number")));
+            }
+            if let Some((i, travel)) = g.travels.iter().enumerate().find(|(_, t)| **t < 0.0) {
+                return Err(misfit(format!(
+                    "travel_{i} = {travel} m: a finger's travel from open must not be negative"
+                )));
             }
             if g.quaternion_xyzw.iter().map(|v| v * v).sum::<f64>() < 1e-12 {
                 return Err(misfit("the quaternion is zero".into()));
@@ -691,7 +710,7 @@ mod tests {
             d.check_for(&cube, &two).expect_err("edited").to_string()
         };
         type Edit<'a> = &'a dyn Fn(&mut DatasetGrasp);
-        let cases: [(Edit, &str); 7] = [
+        let cases: [(Edit, &str); 9] = [
             (&|g| g.mode = 3, "mode 3, but gripper"),
             (
                 &|g| g.faces = vec![0, 999],
@@ -702,9 +721,20 @@ mod tests {
                 "outside the object's bounding box",
             ),
             (&|g| g.quaternion_xyzw = [0.0; 4], "the quaternion is zero"),
-            (&|g| g.travels[1] = f64::NAN, "NaN is not a finite number"),
-            (&|g| g.quality = f64::INFINITY, "inf is not a finite number"),
+            (
+                &|g| g.travels[1] = f64::NAN,
+                "NaN (travel_1) is not a finite number",
+            ),
+            (
+                &|g| g.position[1] = f64::NAN,
+                "NaN (tcp_y) is not a finite number",
+            ),
+            (
+                &|g| g.quality = f64::INFINITY,
+                "inf (quality) is not a finite number",
+            ),
             (&|g| g.width_m = -0.01, "must not be negative"),
+            (&|g| g.travels[0] = -5.0, "travel_0 = -5 m"),
         ];
         for (edit, message) in cases {
             let e = edited(4, edit);

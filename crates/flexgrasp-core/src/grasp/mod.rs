@@ -265,6 +265,17 @@ pub enum GraspError {
         /// The tolerance used (degrees).
         tolerance_deg: f64,
     },
+    /// The opposed layout (one finger against two side by side) found no place where the two
+    /// fingers' lines meet the object facing the lone finger.
+    #[error(
+        "no candidates: nowhere do the two side-by-side fingers ({spread_m:.4} m apart) meet the object facing the lone finger (within {tilt_deg:.0}°); an object narrower than that needs the gripper's pinch mode"
+    )]
+    NoOpposedPair {
+        /// The distance between the two side-by-side fingers' lines (m).
+        spread_m: f64,
+        /// The largest tilt of a contact normal from a finger's push (degrees).
+        tilt_deg: f64,
+    },
     /// All matching faces are farther apart than the fingers open.
     #[error(
         "no candidates: the object is wider than the gripper's opening: the narrowest of {matched} opposed face groups is {narrowest_m:.4} m across, the opening is {opening_m:.4} m"

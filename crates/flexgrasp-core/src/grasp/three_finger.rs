@@ -178,6 +178,16 @@ pub fn candidates(
 
 /// The error for `stats` of a search for `layout` that kept nothing.
 fn no_candidates(stats: &SearchStats, options: &GraspOptions, layout: &FingerLayout) -> GraspError {
+    if let FingerLayout::Opposed { lateral_m, .. } = *layout
+        && stats.matched == 0
+        && stats.allowed_faces > 0
+    {
+        // The angle tolerance plays no part here: the fingers' lines find no surface.
+        return GraspError::NoOpposedPair {
+            spread_m: 2.0 * lateral_m,
+            tilt_deg: MAX_OPPOSED_TILT_RAD.to_degrees(),
+        };
+    }
     let (words, opening) = match *layout {
         FingerLayout::Radial { max_radius_m, .. } => ("120° apart", 2.0 * max_radius_m),
         FingerLayout::Opposed { max_width_m, .. } => {
@@ -552,6 +562,17 @@ mod tests {
             assert!(c.force_closure);
             assert!(c.faces.iter().all(|&f| !triangles.forbidden()[f]));
         }
+        // The cylinder is narrower than the two side-by-side fingers: the error says so (the
+        // angle tolerance plays no part) and names the pinch mode.
+        let cylinder = BuiltinObject::Cylinder.mesh();
+        let mesh = GraspMesh::new(&cylinder).expect("mesh");
+        let error = candidates(&mesh, &gripper, basic, &GraspOptions::three_finger())
+            .expect_err("too narrow");
+        assert!(
+            matches!(error, GraspError::NoOpposedPair { spread_m, .. } if (spread_m - 0.091).abs() < 1e-9),
+            "{error}"
+        );
+        assert!(error.to_string().contains("pinch mode"), "{error}");
         // The Festo finds no three faces 120° apart on a cube.
         let cube = BuiltinObject::Cube.mesh();
         let mesh = GraspMesh::new(&cube).expect("mesh");
