@@ -342,6 +342,24 @@ struct Attempt {
     measure: bool,
 }
 
+impl Attempt {
+    /// A grasp at `object_from_tcp` in `mode` not closed yet: no travels, contacts or scores.
+    fn unclosed(object_from_tcp: DAffine3, mode: usize) -> Self {
+        Self {
+            object_from_tcp,
+            mode,
+            travels: Vec::new(),
+            contacts: Vec::new(),
+            normals: Vec::new(),
+            faces: Vec::new(),
+            width_m: 0.0,
+            quality: 0.0,
+            force_closure: false,
+            measure: false,
+        }
+    }
+}
+
 /// Plans `request` in `resolved` (see the module documentation).
 pub fn plan_task(
     resolved: &ResolvedScene,
@@ -491,16 +509,8 @@ pub fn plan_task(
                         // Closed again when tried: the file's travels, contacts and scores
                         // are checked, not trusted.
                         Attempt {
-                            object_from_tcp,
-                            mode: g.mode,
-                            travels: Vec::new(),
-                            contacts: Vec::new(),
-                            normals: Vec::new(),
-                            faces: Vec::new(),
-                            width_m: 0.0,
-                            quality: 0.0,
-                            force_closure: false,
                             measure: true,
+                            ..Attempt::unclosed(object_from_tcp, g.mode)
                         },
                     )
                 })
@@ -702,17 +712,10 @@ pub fn plan_task(
                         .collect();
                     attempt.faces = closure.fingers.iter().map(|f| f.face).collect();
                     if attempt.measure {
-                        let contacts: Vec<Contact> = attempt
-                            .contacts
-                            .iter()
-                            .zip(&attempt.normals)
-                            .map(|(&point, &outward_normal)| Contact {
-                                point,
-                                outward_normal,
-                            })
-                            .collect();
-                        let quality =
-                            grasp_mesh.quality(&contacts, &mode_options(attempt.mode).friction);
+                        let quality = grasp_mesh.quality(
+                            &Contact::zip(&attempt.contacts, &attempt.normals),
+                            &mode_options(attempt.mode).friction,
+                        );
                         if !quality.force_closure {
                             closing += 1;
                             last = "closing: the contacts are not force closure".to_owned();
@@ -1711,16 +1714,8 @@ mod tests {
             (source + index) % 5 != 0
         };
         let template = Attempt {
-            object_from_tcp: DAffine3::IDENTITY,
-            mode: 0,
-            travels: Vec::new(),
-            contacts: Vec::new(),
-            normals: Vec::new(),
-            faces: Vec::new(),
-            width_m: 0.0,
-            quality: 0.0,
             force_closure: true,
-            measure: false,
+            ..Attempt::unclosed(DAffine3::IDENTITY, 0)
         };
         let made_count = std::cell::Cell::new(0);
         let mut make = |source: usize| {

@@ -653,7 +653,7 @@ pub struct LazyRanking<'a, 'm> {
     ties: Vec<usize>,
     /// Each triple's congruence shape, computed once: when first asked for, or for all at once
     /// when the coarse bounds come in pieces.
-    shapes: Vec<std::cell::OnceCell<Option<TripleShape>>>,
+    shapes: Vec<ShapeCell>,
     scores: Congruent<Quality>,
     coarse_bounds: Congruent<f64>,
     refined_bounds: Congruent<f64>,
@@ -740,9 +740,12 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
         // order below in one piece; in pieces, the shapes are computed at once first, then the
         // first triple of each class is found in order, and only those are bounded, at once.
         let mut own_bounds = Vec::new();
-        if !eager && !one_piece(workers, count, BOUNDS_PER_PIECE) {
+        if !eager
+            && !one_piece(workers, count, BOUNDS_PER_PIECE)
+            && openings.iter().any(|o| matches!(o, Opening::InOrder))
+        {
             let shapes = map_pieces(workers, &ranking.candidates, BOUNDS_PER_PIECE, &|c| {
-                TripleShape::of_candidate(mesh, c)
+                TripleShape::of_candidate(mesh, c).map(Box::new)
             });
             ranking.shapes = shapes.into_iter().map(std::cell::OnceCell::from).collect();
             let mut classes: Congruent<()> = Congruent::default();
@@ -956,7 +959,7 @@ impl<'a, 'm> LazyRanking<'a, 'm> {
 /// the difference the tolerance allows, or else `own()` (stored with its margin).
 fn shared(
     cache: &mut Congruent<f64>,
-    shape: &std::cell::OnceCell<Option<TripleShape>>,
+    shape: &ShapeCell,
     mesh: &GraspMesh<'_>,
     candidate: &GraspCandidate,
     own: impl FnOnce() -> f64,
@@ -1048,6 +1051,10 @@ pub(crate) fn rank(
         .collect()
 }
 
+/// A candidate's [`TripleShape`], computed once (boxed: most candidates of a two-finger ranking
+/// have none, and a shape is a few hundred bytes).
+type ShapeCell = std::cell::OnceCell<Option<Box<TripleShape>>>;
+
 /// What determines a triple's primitive wrenches up to a rotation or reflection about the
 /// object's centre: the Gram matrix of the contacts' arms (divided by the characteristic length)
 /// and normals, and each contact's cone-frame choice ([`quality::cone_frame_choice`]).
@@ -1134,12 +1141,12 @@ impl TripleShape {
 
     /// [`TripleShape::of_candidate`], computed once into `cell`.
     fn cached<'c>(
-        cell: &'c std::cell::OnceCell<Option<TripleShape>>,
+        cell: &'c ShapeCell,
         mesh: &GraspMesh<'_>,
         candidate: &GraspCandidate,
     ) -> Option<&'c TripleShape> {
-        cell.get_or_init(|| TripleShape::of_candidate(mesh, candidate))
-            .as_ref()
+        cell.get_or_init(|| TripleShape::of_candidate(mesh, candidate).map(Box::new))
+            .as_deref()
     }
 
     /// The cell of Gram entries `gram` with the frame choices `choices`.
@@ -1195,15 +1202,7 @@ impl<T: Copy> Congruent<T> {
 
 /// The candidate's contacts.
 fn contacts_of(candidate: &GraspCandidate) -> Vec<Contact> {
-    candidate
-        .contacts
-        .iter()
-        .zip(&candidate.normals)
-        .map(|(&point, &outward_normal)| Contact {
-            point,
-            outward_normal,
-        })
-        .collect()
+    Contact::zip(&candidate.contacts, &candidate.normals)
 }
 
 /// [`quality::pair_epsilon_upper_bound`] of a pair candidate (`None` for triples, or where the

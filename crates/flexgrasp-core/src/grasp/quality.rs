@@ -58,6 +58,20 @@ pub struct Contact {
     pub outward_normal: DVec3,
 }
 
+impl Contact {
+    /// The contacts at `points` with the outward `normals` (pairwise; the shorter decides).
+    pub fn zip(points: &[DVec3], normals: &[DVec3]) -> Vec<Contact> {
+        points
+            .iter()
+            .zip(normals)
+            .map(|(&point, &outward_normal)| Contact {
+                point,
+                outward_normal,
+            })
+            .collect()
+    }
+}
+
 /// The quality of a grasp.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quality {

@@ -527,16 +527,7 @@ mod tests {
             let found = candidates(&mesh, &gripper, 0, &options).expect("found");
             let mut previous = f64::INFINITY;
             for c in &found.candidates {
-                let contacts: Vec<Contact> = c
-                    .contacts
-                    .iter()
-                    .zip(&c.normals)
-                    .map(|(&point, &outward_normal)| Contact {
-                        point,
-                        outward_normal,
-                    })
-                    .collect();
-                let own = mesh.quality(&contacts, &options.friction);
+                let own = mesh.quality(&Contact::zip(&c.contacts, &c.normals), &options.friction);
                 assert!(own.force_closure, "{object:?}");
                 assert!((own.epsilon - c.quality).abs() < 1e-5, "{object:?}");
                 assert!(c.quality <= previous + 1e-5, "{object:?}: order");
