@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::Args;
-use flexgrasp_core::mesh::load::{LoadOptions, MtlFile, load_mesh};
+use flexgrasp_core::mesh::load::{LoadOptions, LoadedMesh, MtlFile, load_mesh};
 use flexgrasp_core::mesh::topology::edge_report;
 use flexgrasp_core::mesh::{
     MeshFormat, MeshWarning, TriangleMesh, decimate, export, hull, subdivide,
@@ -122,19 +122,24 @@ fn file_name_of(library: &str) -> String {
         .map_or_else(|| library.to_owned(), |n| n.to_string_lossy().into_owned())
 }
 
-/// Writes each of `warnings` about loading `file` to stderr (an MTL that could not be read
-/// leaves its red faces unforbidden: a user must hear of it) and returns their texts.
-pub(crate) fn warn_about(file: &Path, warnings: &[MeshWarning]) -> Vec<String> {
+/// Writes what loading `file` fixed or skipped (an MTL that could not be read leaves its red
+/// faces unforbidden: a user must hear of it), and whether the surface is open, to stderr, and
+/// returns the texts.
+pub(crate) fn warn_about(file: &Path, loaded: &LoadedMesh) -> Vec<String> {
+    let mut texts: Vec<String> = loaded.warnings.iter().map(MeshWarning::to_string).collect();
+    let report = edge_report(&loaded.mesh);
+    if !report.is_watertight() {
+        texts.push(format!(
+            "not watertight ({} boundary, {} non-manifold, {} inconsistently oriented edge(s)): the grasp search and the dataset's inside test assume a closed surface",
+            report.boundary_edges, report.nonmanifold_edges, report.inconsistent_edges
+        ));
+    }
     let mut stderr = std::io::stderr();
-    warnings
-        .iter()
-        .map(|warning| {
-            let text = warning.to_string();
-            // Not eprintln!: it panics when stderr is closed.
-            let _ = writeln!(stderr, "warning: {}: {text}", file.display());
-            text
-        })
-        .collect()
+    for text in &texts {
+        // Not eprintln!: it panics when stderr is closed.
+        let _ = writeln!(stderr, "warning: {}: {text}", file.display());
+    }
+    texts
 }
 
 /// The file names an OBJ's `mtllib` lines name.

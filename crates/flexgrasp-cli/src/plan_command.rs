@@ -121,7 +121,7 @@ pub(crate) fn load_scene(path: &Path) -> anyhow::Result<ResolvedScene> {
             let path = folder.join(file);
             load_file(&path, None, &LoadOptions::default())
                 .map(|(loaded, _)| {
-                    warn_about(&path, &loaded.warnings);
+                    warn_about(&path, &loaded);
                     loaded.mesh
                 })
                 .map_err(|e| format!("{e:#}"))

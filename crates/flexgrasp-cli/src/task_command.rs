@@ -498,7 +498,7 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
     let gripper_name = gripper_by_name(&args.gripper)?;
     let gripper = Gripper::builtin(gripper_name).context("built-in gripper")?;
     let (loaded, _) = load_file(&args.mesh, None, &LoadOptions::default())?;
-    let warnings = warn_about(&args.mesh, &loaded.warnings);
+    let warnings = warn_about(&args.mesh, &loaded);
     let options = DatasetOptions {
         points_per_axis: args.points,
         angle_step_rad: args.angle_step_deg.to_radians(),

@@ -125,6 +125,24 @@ fn a_missing_mtl_is_a_warning_that_names_the_lost_forbidden_faces() {
         "--json",
     ]);
     assert!(json(&output).get("warnings").is_none());
+    // An open surface (the cube without its last face) is a warning too.
+    let cube = std::fs::read_to_string(asset("objects/cube.obj")).expect("cube");
+    let last_face = cube.rfind("\nf ").expect("faces");
+    let open = dir.join("open.obj");
+    std::fs::write(&open, &cube[..last_face + 1]).expect("write");
+    std::fs::copy(asset("objects/cube.mtl"), dir.join("cube.mtl")).expect("mtl");
+    let report = json(&flexgrasp(&[
+        "grasps",
+        &open.display().to_string(),
+        "--json",
+    ]));
+    let warnings = report["warnings"].as_array().expect("warnings");
+    assert!(
+        warnings.iter().any(|w| w
+            .as_str()
+            .is_some_and(|w| w.starts_with("not watertight (3 boundary"))),
+        "{report}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
