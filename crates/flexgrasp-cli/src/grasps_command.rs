@@ -166,7 +166,6 @@ fn gripper_and_mode(choice: GripperChoice, mode: Option<&str>) -> anyhow::Result
 
 pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let (loaded, _) = load_file(&args.mesh, None, &LoadOptions::default())?;
-    let warnings = warn_about(&args.mesh, &loaded);
     let (gripper, mode) = gripper_and_mode(args.gripper, args.mode.as_deref())?;
     let fingers = gripper.spec().modes[mode].fingers.len();
     let mut options = GraspOptions::for_fingers(fingers);
@@ -200,6 +199,7 @@ pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> 
         options.search = PairSearch::Exhaustive;
     }
     let pool = thread_pool(args.threads)?;
+    let warnings = warn_about(&args.mesh, &loaded, true);
     let start = Instant::now();
     let found = GraspMesh::with_workers(&loaded.mesh, &RayonWorkers(&pool))
         .and_then(|mesh| find_candidates(&mesh, &gripper, mode, &options))

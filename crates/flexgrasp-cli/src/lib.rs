@@ -126,7 +126,26 @@ pub(crate) fn read_file(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
 /// Reads `path` whole, refusing more than `limit` bytes with `too_large` as the message.
 fn read_limited(path: &std::path::Path, limit: u64, too_large: &str) -> std::io::Result<Vec<u8>> {
     use std::io::Read as _;
-    let mut bytes = Vec::new();
+    // A named pipe with no writer would block the open forever: only regular files are read
+    // (and character devices such as /dev/zero, which the limit stops).
+    let metadata = std::fs::metadata(path)?;
+    if metadata.is_dir() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "is a directory",
+        ));
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt as _;
+        if metadata.file_type().is_fifo() || metadata.file_type().is_socket() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "a named pipe or socket, not a file",
+            ));
+        }
+    }
+    let mut bytes = Vec::with_capacity(usize::try_from(metadata.len().min(limit)).unwrap_or(0));
     std::fs::File::open(path)?
         .take(limit.saturating_add(1))
         .read_to_end(&mut bytes)?;
@@ -163,5 +182,15 @@ mod tests {
         if zero.exists() {
             assert!(read_limited(zero, 4096, "endless").is_err());
         }
+        // A named pipe with no writer is refused, not waited on.
+        let fifo = std::env::temp_dir().join(format!("flexgrasp-fifo-{}", std::process::id()));
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if made.is_ok_and(|s| s.success()) {
+            let error = read_limited(&fifo, 4096, "big").expect_err("a pipe");
+            assert_eq!(error.kind(), std::io::ErrorKind::InvalidInput);
+            std::fs::remove_file(&fifo).ok();
+        }
+        let error = read_limited(&std::env::temp_dir(), 4096, "big").expect_err("a folder");
+        assert_eq!(error.to_string(), "is a directory");
     }
 }

@@ -123,12 +123,16 @@ fn file_name_of(library: &str) -> String {
 }
 
 /// Writes what loading `file` fixed or skipped (an MTL that could not be read leaves its red
-/// faces unforbidden: a user must hear of it), and whether the surface is open, to stderr, and
-/// returns the texts.
-pub(crate) fn warn_about(file: &Path, loaded: &LoadedMesh) -> Vec<String> {
+/// faces unforbidden: a user must hear of it) and, when it is to be grasped (`grasped`), whether
+/// its surface is open, to stderr, and returns the texts.
+pub(crate) fn warn_about(file: &Path, loaded: &LoadedMesh, grasped: bool) -> Vec<String> {
     let mut texts: Vec<String> = loaded.warnings.iter().map(MeshWarning::to_string).collect();
-    let report = edge_report(&loaded.mesh);
-    if !report.is_watertight() {
+    let report = if grasped {
+        Some(edge_report(&loaded.mesh))
+    } else {
+        None
+    };
+    if let Some(report) = report.filter(|r| !r.is_watertight()) {
         texts.push(format!(
             "not watertight ({} boundary, {} non-manifold, {} inconsistently oriented edge(s)): the grasp search and the dataset's inside test assume a closed surface",
             report.boundary_edges, report.nonmanifold_edges, report.inconsistent_edges

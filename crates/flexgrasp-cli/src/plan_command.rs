@@ -121,7 +121,8 @@ pub(crate) fn load_scene(path: &Path) -> anyhow::Result<ResolvedScene> {
             let path = folder.join(file);
             load_file(&path, None, &LoadOptions::default())
                 .map(|(loaded, _)| {
-                    warn_about(&path, &loaded);
+                    // Scene meshes may be obstacles, for which an open surface does not matter.
+                    warn_about(&path, &loaded, false);
                     loaded.mesh
                 })
                 .map_err(|e| format!("{e:#}"))

@@ -355,6 +355,8 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             }
         }
     }
+    // A failed plan's total time is from here (a plan's own is from its start in the core).
+    let planning = Instant::now();
     let algorithm_of = |k: usize| match dataset_of.get(k) {
         Some(&i) => Algorithm::Dataset(&datasets[i]),
         None => Algorithm::Analytical,
@@ -380,7 +382,7 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
                 ..PlanReport::failed(e.kind(), &e.to_string(), &args.algorithm, args.seed)
             },
         };
-        failed_total(&mut report, began);
+        failed_total(&mut report, planning);
         return finish(args.json, &report, out, |r, o| print_plan(r, o));
     }
     let requests: Vec<TaskRequest> = objects
@@ -397,7 +399,7 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
     if requests.len() == 1 {
         let result = plan_task(&resolved, &requests[0], algorithm_of(0), &options, &budget);
         let mut report = PlanReport::from_result(result, &resolved, &args.algorithm, args.seed);
-        failed_total(&mut report, began);
+        failed_total(&mut report, planning);
         return finish(args.json, &report, out, |r, o| print_plan(r, o));
     }
     let result = flexgrasp_core::task::plan_sequence_each(
@@ -452,8 +454,8 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
     Ok(())
 }
 
-/// A failed plan's total time, from `began` (the budget's start): the stages' own times are
-/// known only for a plan that succeeds.
+/// A failed plan's total time, from `began` (when planning began, after any dataset was made or
+/// read): the stages' own times are known only for a plan that succeeds.
 fn failed_total(report: &mut PlanReport, began: Instant) {
     if !report.success {
         report.timings_ms.total = began.elapsed().as_secs_f64() * 1e3;
@@ -498,7 +500,7 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
     let gripper_name = gripper_by_name(&args.gripper)?;
     let gripper = Gripper::builtin(gripper_name).context("built-in gripper")?;
     let (loaded, _) = load_file(&args.mesh, None, &LoadOptions::default())?;
-    let warnings = warn_about(&args.mesh, &loaded);
+    let warnings = warn_about(&args.mesh, &loaded, true);
     let options = DatasetOptions {
         points_per_axis: args.points,
         angle_step_rad: args.angle_step_deg.to_radians(),

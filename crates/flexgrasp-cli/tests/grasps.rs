@@ -96,7 +96,7 @@ fn a_mesh_too_big_for_the_gripper_says_so_with_numbers() {
 }
 
 /// An OBJ whose MTL is missing loads without its red faces: the user is told, on stderr and in
-/// the JSON, and the same mesh in `dataset` refuses a mesh too big to grasp.
+/// the JSON of `grasps` and `dataset`; so is an open surface.
 #[test]
 fn a_missing_mtl_is_a_warning_that_names_the_lost_forbidden_faces() {
     let dir = std::env::temp_dir().join(format!("flexgrasp-grasps-mtl-{}", std::process::id()));
@@ -115,6 +115,25 @@ fn a_missing_mtl_is_a_warning_that_names_the_lost_forbidden_faces() {
     assert!(
         stderr.contains("warning: ") && stderr.contains("bottle.obj"),
         "{stderr}"
+    );
+    let csv = dir.join("bottle.csv").display().to_string();
+    let output = flexgrasp(&[
+        "dataset",
+        &obj.display().to_string(),
+        "--gripper",
+        "two-finger",
+        "--points",
+        "3",
+        "--out",
+        &csv,
+        "--json",
+    ]);
+    let report = json(&output);
+    assert!(
+        report["warnings"][0]
+            .as_str()
+            .is_some_and(|w| w.contains("bottle.mtl")),
+        "{report}"
     );
     // With its MTL there is nothing to warn about.
     let output = flexgrasp(&[

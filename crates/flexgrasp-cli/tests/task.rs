@@ -145,10 +145,15 @@ fn failures_are_explained() {
     );
     assert_eq!(plan["error_kind"], "unknown_object");
     assert!(plan["error"].as_str().is_some_and(|e| e.contains("cube")));
-    // Text mode fails with the message.
+    // Text mode fails with the message, once (on stderr).
     let out = flexgrasp(&["plan", "--scene", &scene, "--object", "cube", "--goal", "z"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no goal 'z'"));
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     let out = flexgrasp(&[
         "plan",
         "--scene",
@@ -192,6 +197,8 @@ fn failures_are_explained() {
     let plan = json_any(&out);
     assert_eq!(plan["error_kind"], "all_failed", "{plan}");
     assert!(plan["candidates"].as_u64().is_some_and(|n| n > 0), "{plan}");
+    // None reached the stage planner (beyond reach, not closing or from below).
+    assert_eq!(plan["candidates_tried"], 0, "{plan}");
     assert!(
         plan["timings_ms"]["total"]
             .as_f64()

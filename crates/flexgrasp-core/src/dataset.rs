@@ -531,8 +531,8 @@ impl Dataset {
 
 impl Dataset {
     /// Checks that every grasp can be used with `gripper` on `mesh` (object frame): a mode the
-    /// gripper has, one travel per finger of it, faces the mesh has, finite numbers, a
-    /// quaternion that is not zero, and a TCP within the mesh's bounding box grown by 5 cm (the
+    /// gripper has, one travel per finger of it (none negative), faces the mesh has, finite
+    /// numbers, a quaternion that is not zero, and a TCP within the mesh's bounding box grown by 5 cm (the
     /// generator keeps TCPs within 1 cm), and no other built-in gripper's name on the dataset.
     /// A dataset made for another object or gripper, or edited by hand, fails here with the
     /// grasp and what is wrong instead of planning with it.
@@ -576,7 +576,7 @@ impl Dataset {
                     mode.fingers.len()
                 )));
             }
-            // Every number with the name of its CSV column (or JSON field).
+            // Every number with the name of its CSV column.
             let axes = ["x", "y", "z", "w"];
             let named = |what: &'static str, values: &[f64]| {
                 values

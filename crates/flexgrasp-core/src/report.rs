@@ -264,7 +264,7 @@ impl PlanReport {
                 total: plan.total_secs * 1e3,
                 ..TimingsReport::default()
             },
-            candidates: plan.pairs_tried,
+            candidates: plan.pairs,
             candidates_tried: plan.pairs_tried,
             placed: None,
             taker_grasp: Some((&plan.taker_grasp).into()),

@@ -234,7 +234,7 @@ pub enum TaskError {
     BadDataset(crate::dataset::DatasetError),
     /// Every grasp was tried and failed.
     #[error(
-        "no grasp could be executed: {tried} tried ({beyond_reach} beyond the arm's reach, {beyond_reach_at_placement} of them only at the placement; {closing} did not close on the object or came near a red face, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
+        "no grasp could be executed: {tried} tried ({beyond_reach} beyond the arm's reach, {beyond_reach_at_placement} of them only at the placement; {closing} did not close on the object, came near a red face or lacked force closure, {below} approached from below, {ik} had no collision-free arm configuration{stages}); last: {last}"
     )]
     AllFailed {
         /// Candidates found (analytical) or grasps in the dataset, as a plan's
@@ -246,7 +246,8 @@ pub enum TaskError {
         beyond_reach: usize,
         /// Of those, the ones the arm could grasp but not place (in any turn about the vertical).
         beyond_reach_at_placement: usize,
-        /// Failing the closing model or touching red faces.
+        /// Failing the closing model, touching red faces, or (a dataset's grasp, measured when
+        /// closed) without force closure.
         closing: usize,
         /// Approaching from below.
         below: usize,
@@ -276,8 +277,9 @@ pub enum TaskError {
 }
 
 impl TaskError {
-    /// How many candidates there were (see [`TaskPlan::candidates`]), where the failure came
-    /// after the search; 0 otherwise.
+    /// How many candidates there were (see [`TaskPlan::candidates`]) when every grasp failed
+    /// ([`TaskError::AllFailed`]); 0 for the other failures (a timeout or a stop does not count
+    /// them).
     pub fn candidates(&self) -> usize {
         match self {
             TaskError::AllFailed { candidates, .. } => *candidates,
@@ -507,9 +509,11 @@ pub fn plan_task(
                     (
                         clearance,
                         // Closed again when tried: the file's travels, contacts and scores
-                        // are checked, not trusted.
+                        // are measured then, not trusted (its quality only orders the ties of
+                        // clearance until then).
                         Attempt {
                             measure: true,
+                            quality: g.quality,
                             ..Attempt::unclosed(object_from_tcp, g.mode)
                         },
                     )
@@ -712,17 +716,18 @@ pub fn plan_task(
                         .collect();
                     attempt.faces = closure.fingers.iter().map(|f| f.face).collect();
                     if attempt.measure {
+                        let grasp_options = mode_options(attempt.mode);
                         let quality = grasp_mesh.quality(
                             &Contact::zip(&attempt.contacts, &attempt.normals),
-                            &mode_options(attempt.mode).friction,
+                            &grasp_options.friction,
                         );
-                        if !quality.force_closure {
+                        if !quality.force_closure && grasp_options.require_force_closure {
                             closing += 1;
                             last = "closing: the contacts are not force closure".to_owned();
                             continue;
                         }
                         attempt.quality = quality.epsilon;
-                        attempt.force_closure = true;
+                        attempt.force_closure = quality.force_closure;
                         attempt.width_m = match attempt.contacts[..] {
                             [a, b, ..] => a.distance(b),
                             _ => 0.0,
@@ -1328,6 +1333,8 @@ pub struct HandoverPlan {
     pub total_secs: f64,
     /// Grasp pairs tried.
     pub pairs_tried: usize,
+    /// Grasp pairs found (the candidates of a handover).
+    pub pairs: usize,
 }
 
 /// Plans the thesis's industry line (5.5): `giver` picks `object` (analytical grasps), presents
@@ -1543,6 +1550,7 @@ pub fn plan_handover_task(
                     stages,
                     total_secs: budget.elapsed_secs() - started,
                     pairs_tried: tried,
+                    pairs: pair_count,
                 });
             }
             Err(e) => {
@@ -1949,6 +1957,10 @@ mod tests {
         let e = e.expect_err("3 m away");
         assert_eq!(e.kind(), "all_failed", "{e}");
         assert!(e.to_string().contains("only at the placement"), "{e}");
+        // Every grasp was beyond reach: none reached the stage planner, but the candidates were
+        // found and are counted.
+        assert_eq!(e.grasps_tried(), 0);
+        assert!(e.candidates() > 0);
         let TaskError::AllFailed {
             tried,
             beyond_reach,
