@@ -476,8 +476,15 @@ pub fn plan_task(
                 };
                 match result {
                     Ok(c) => found.extend(c.into_iter().map(|c| (mode, c))),
+                    // The opposed layout's advice (the pinch mode) is moot when another mode
+                    // failed too: that mode's error says more.
                     Err(e) => {
-                        first_error.get_or_insert(e);
+                        if first_error
+                            .as_ref()
+                            .is_none_or(|f| matches!(f, GraspError::NoOpposedPair { .. }))
+                        {
+                            first_error = Some(e);
+                        }
                     }
                 }
             }

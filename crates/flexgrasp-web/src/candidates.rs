@@ -15,7 +15,7 @@
 //! Not here: planning (the worker's job) or choosing a grasp.
 
 use flexgrasp_core::grasp::pads::PadFootprint;
-use flexgrasp_core::grasp::{GraspMesh, GraspOptions, find_candidates};
+use flexgrasp_core::grasp::{GraspError, GraspMesh, GraspOptions, find_candidates};
 use flexgrasp_core::gripper::Gripper;
 use flexgrasp_core::mesh::{Rgba, TriangleMesh};
 use flexgrasp_render::{LineSegment, Point};
@@ -347,7 +347,7 @@ pub fn search_candidates(
     let Some(gripper) = Gripper::builtin(gripper.name()) else {
         return Err("Unknown gripper.".to_owned());
     };
-    let grasp_mesh = GraspMesh::new(mesh).map_err(|error| format!("No candidates: {error}."))?;
+    let grasp_mesh = GraspMesh::new(mesh).map_err(|error| no_candidates(&error))?;
     let mut found = Vec::new();
     let mut first_error = None;
     for mode in 0..gripper.mode_count() {
@@ -366,19 +366,34 @@ pub fn search_candidates(
                 quality: c.quality,
                 pad_radius_m,
             })),
+            // The opposed layout's advice (the pinch mode) is moot when another mode failed
+            // too: that mode's error says more.
             Err(error) => {
-                first_error.get_or_insert(error);
+                if first_error
+                    .as_ref()
+                    .is_none_or(|f| matches!(f, GraspError::NoOpposedPair { .. }))
+                {
+                    first_error = Some(error);
+                }
             }
         }
     }
     if found.is_empty()
         && let Some(error) = first_error
     {
-        return Err(format!("No candidates: {error}."));
+        return Err(no_candidates(&error));
     }
     found.sort_by(|a, b| b.quality.total_cmp(&a.quality));
     found.truncate(SHOWN_CANDIDATES);
     Ok(found)
+}
+
+/// The page's sentence for a search's error: "No candidates: …." (the core's own "no
+/// candidates: " opening not repeated).
+fn no_candidates(error: &GraspError) -> String {
+    let text = error.to_string();
+    let reason = text.strip_prefix("no candidates: ").unwrap_or(&text);
+    format!("No candidates: {reason}.")
 }
 
 #[cfg(test)]
@@ -388,6 +403,20 @@ mod tests {
 
     fn no_clock() -> f64 {
         0.0
+    }
+
+    /// The page says "No candidates" once, with the core's reason after it.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn errors_say_no_candidates_once() {
+        let error = GraspError::NoOpposedPair {
+            spread_m: 0.091,
+            tilt_deg: 75.0,
+        };
+        let text = no_candidates(&error);
+        assert!(text.starts_with("No candidates: nowhere do"), "{text}");
+        assert_eq!(text.matches("andidates").count(), 1, "{text}");
+        assert!(text.ends_with("mode."), "{text}");
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

@@ -638,6 +638,13 @@ pub fn run_dataset(
         !stop()
     });
     match made {
+        // As the CLI: a dataset of no grasps is a failure that says so, not a CSV of a header.
+        Ok(Some((dataset, poses))) if dataset.grasps.is_empty() => DatasetOutcome {
+            poses,
+            ..failed(format!(
+                "no grasps: none of the {poses} poses closed on the object away from red faces with force closure (is it wider than the gripper's opening?)"
+            ))
+        },
         Ok(Some((dataset, poses))) => DatasetOutcome {
             success: true,
             error: String::new(),
@@ -846,6 +853,23 @@ mod tests {
             let error = (glam::DVec3::from_array(placed) - target).length();
             assert!(error < 0.01, "{error} m from {goal}");
         }
+    }
+
+    /// A dataset of no grasps (the first object, 20 times too large to grasp) is a failure that
+    /// says so, as in the CLI, not a CSV of a header.
+    #[test]
+    fn a_dataset_of_no_grasps_fails_with_the_reason() {
+        let mut request = request_for(SceneKey::Simple, 0, 0);
+        let mesh = request.mesh.to_mesh().expect("mesh").scaled(20.0);
+        request.mesh = MeshData::from_mesh(&mesh);
+        let outcome = run_dataset(&request, &wall_clock, &|| false, &mut |_| {});
+        assert!(!outcome.success);
+        assert!(
+            outcome.error.starts_with("no grasps: none of the "),
+            "{}",
+            outcome.error
+        );
+        assert!(outcome.poses > 0 && outcome.csv.is_empty());
     }
 
     /// The Robotiq's basic mode has no grasp of the cylinder from straight above, which the box
