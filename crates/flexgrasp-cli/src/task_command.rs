@@ -533,8 +533,14 @@ pub(crate) fn run_dataset(args: &DatasetArgs, out: &mut dyn Write) -> anyhow::Re
                 "the object is wider than the gripper's opening: {narrowest:.4} m across its narrowest side, the opening is {opening:.4} m"
             )
         } else {
+            let modes = gripper.mode_count();
+            let other_mode = if modes > 1 {
+                format!(", or another --mode (the gripper has {modes})")
+            } else {
+                String::new()
+            };
             format!(
-                "none of the {} poses ({} points × {} orientations) closed on the object away from red faces with force closure; try more --points or a smaller --angle-step-deg",
+                "none of the {} poses ({} points × {} orientations) closed on the object away from red faces with force closure; try more --points or a smaller --angle-step-deg{other_mode}",
                 generator.pose_count(),
                 generator.points().len(),
                 generator.orientation_count()

@@ -305,26 +305,30 @@ fn dataset_round_trip_through_plan() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The OBJ text of asset `relative` with its vertices scaled by `factor`.
+fn scaled_obj(relative: &str, factor: f64) -> String {
+    let text = std::fs::read_to_string(asset(relative)).expect("asset");
+    text.lines()
+        .map(|line| match line.strip_prefix("v ") {
+            Some(rest) => {
+                let scaled: Vec<String> = rest
+                    .split_whitespace()
+                    .map(|x| (x.parse::<f64>().expect("number") * factor).to_string())
+                    .collect();
+                format!("v {}\n", scaled.join(" "))
+            }
+            None => format!("{line}\n"),
+        })
+        .collect()
+}
+
 /// A dataset of no grasps is an error that says why, and writes nothing.
 #[test]
 fn an_empty_dataset_is_refused_with_the_reason() {
     let dir = std::env::temp_dir().join(format!("flexgrasp-empty-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     // The cube, 100 times larger (5 m).
-    let cube = std::fs::read_to_string(asset("objects/cube.obj")).expect("cube");
-    let big: String = cube
-        .lines()
-        .map(|line| match line.strip_prefix("v ") {
-            Some(rest) => {
-                let scaled: Vec<String> = rest
-                    .split_whitespace()
-                    .map(|x| (x.parse::<f64>().expect("number") * 100.0).to_string())
-                    .collect();
-                format!("v {}\n", scaled.join(" "))
-            }
-            None => format!("{line}\n"),
-        })
-        .collect();
+    let big = scaled_obj("objects/cube.obj", 100.0);
     let obj = dir.join("big.obj");
     std::fs::write(&obj, big).expect("write");
     let csv = dir.join("big.csv");
@@ -342,6 +346,30 @@ fn an_empty_dataset_is_refused_with_the_reason() {
     assert!(stderr.contains("no grasps"), "{stderr}");
     assert!(
         stderr.contains("wider than the gripper's opening"),
+        "{stderr}"
+    );
+    assert!(!csv.exists());
+    // A 5 mm cube is narrow enough, but the Robotiq's basic mode (one finger against two side
+    // by side) closes on it nowhere: the error points at the other mode too.
+    let small = scaled_obj("objects/cube.obj", 0.1);
+    let obj = dir.join("small.obj");
+    std::fs::write(&obj, small).expect("write");
+    let out = flexgrasp(&[
+        "dataset",
+        &obj.display().to_string(),
+        "--gripper",
+        "robotiq",
+        "--points",
+        "3",
+        "--out",
+        &csv.display().to_string(),
+        "--json",
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("none of the "), "{stderr}");
+    assert!(
+        stderr.contains("another --mode (the gripper has 2)"),
         "{stderr}"
     );
     assert!(!csv.exists());
