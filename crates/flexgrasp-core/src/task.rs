@@ -24,7 +24,7 @@ use crate::dataset::Dataset;
 use crate::grasp::pose::{TcpPose, tcp_poses, verify};
 use crate::grasp::{
     Contact, GraspError, GraspMesh, GraspOptions, LazyRanking, RankedHeap, find_candidates,
-    geometric_candidates,
+    geometric_candidates, telling_error,
 };
 use crate::gripper::{GraspObject, Gripper};
 use crate::math::Pose;
@@ -476,16 +476,7 @@ pub fn plan_task(
                 };
                 match result {
                     Ok(c) => found.extend(c.into_iter().map(|c| (mode, c))),
-                    // The opposed layout's advice (the pinch mode) is moot when another mode
-                    // failed too: that mode's error says more.
-                    Err(e) => {
-                        if first_error
-                            .as_ref()
-                            .is_none_or(|f| matches!(f, GraspError::NoOpposedPair { .. }))
-                        {
-                            first_error = Some(e);
-                        }
-                    }
+                    Err(e) => first_error = Some(telling_error(first_error.take(), e)),
                 }
             }
             if found.is_empty() {

@@ -15,7 +15,7 @@
 //! Not here: planning (the worker's job) or choosing a grasp.
 
 use flexgrasp_core::grasp::pads::PadFootprint;
-use flexgrasp_core::grasp::{GraspError, GraspMesh, GraspOptions, find_candidates};
+use flexgrasp_core::grasp::{GraspError, GraspMesh, GraspOptions, find_candidates, telling_error};
 use flexgrasp_core::gripper::Gripper;
 use flexgrasp_core::mesh::{Rgba, TriangleMesh};
 use flexgrasp_render::{LineSegment, Point};
@@ -366,16 +366,7 @@ pub fn search_candidates(
                 quality: c.quality,
                 pad_radius_m,
             })),
-            // The opposed layout's advice (the pinch mode) is moot when another mode failed
-            // too: that mode's error says more.
-            Err(error) => {
-                if first_error
-                    .as_ref()
-                    .is_none_or(|f| matches!(f, GraspError::NoOpposedPair { .. }))
-                {
-                    first_error = Some(error);
-                }
-            }
+            Err(error) => first_error = Some(telling_error(first_error.take(), error)),
         }
     }
     if found.is_empty()

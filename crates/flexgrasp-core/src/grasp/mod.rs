@@ -1438,6 +1438,16 @@ fn bound_directions() -> &'static [[f64; 6]] {
     })
 }
 
+/// The error to report for a gripper whose modes all failed: `earlier` (the first mode's, say)
+/// unless it is the opposed layout's [`GraspError::NoOpposedPair`], whose advice (the pinch mode)
+/// is moot once another mode failed too: then `later`, which says more.
+pub fn telling_error(earlier: Option<GraspError>, later: GraspError) -> GraspError {
+    match earlier {
+        Some(earlier) if !matches!(earlier, GraspError::NoOpposedPair { .. }) => earlier,
+        _ => later,
+    }
+}
+
 /// The error for an empty search, from its counts.
 pub(crate) fn empty_error(
     stats: &SearchStats,
@@ -1719,6 +1729,29 @@ pub(crate) mod tests {
                 assert_eq!(value.to_bits(), written.to_bits(), "direction {i}");
             }
         }
+    }
+
+    /// The first mode's error is kept, but for the opposed layout's advice to use another mode.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_telling_error_is_the_first_but_the_pinch_advice() {
+        let opposed = || GraspError::NoOpposedPair {
+            spread_m: 0.091,
+            tilt_deg: 75.0,
+        };
+        let forbidden = || GraspError::AllFacesForbidden { faces: 12 };
+        assert!(matches!(
+            telling_error(None, opposed()),
+            GraspError::NoOpposedPair { .. }
+        ));
+        assert!(matches!(
+            telling_error(Some(opposed()), forbidden()),
+            GraspError::AllFacesForbidden { .. }
+        ));
+        assert!(matches!(
+            telling_error(Some(forbidden()), opposed()),
+            GraspError::AllFacesForbidden { .. }
+        ));
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
