@@ -21,7 +21,7 @@ use thiserror::Error;
 
 use crate::collision::{CollisionError, CollisionOptions, CollisionRobot, CollisionWorld};
 use crate::dataset::Dataset;
-use crate::grasp::pose::{TcpPose, tcp_poses, verify};
+use crate::grasp::pose::{TcpPose, off_contact, tcp_poses, verify};
 use crate::grasp::{
     Contact, GraspError, GraspMesh, GraspOptions, LazyRanking, RankedHeap, find_candidates,
     geometric_candidates, telling_error,
@@ -705,31 +705,18 @@ pub fn plan_task(
             };
             match verify(&gripper, attempt.mode, &grasp_mesh, &grasp_object, &pose) {
                 Ok(closure) => {
-                    attempt.travels = closure.travels();
-                    attempt.contacts = closure.fingers.iter().map(|f| f.point.as_dvec3()).collect();
-                    attempt.normals = closure
-                        .fingers
-                        .iter()
-                        .map(|f| f.normal.as_dvec3())
-                        .collect();
-                    attempt.faces = closure.fingers.iter().map(|f| f.face).collect();
-                    if attempt.measure {
-                        let grasp_options = mode_options(attempt.mode);
-                        let quality = grasp_mesh.quality(
-                            &Contact::zip(&attempt.contacts, &attempt.normals),
-                            &grasp_options.friction,
-                        );
-                        if !quality.force_closure && grasp_options.require_force_closure {
-                            closing += 1;
-                            last = "closing: the contacts are not force closure".to_owned();
-                            continue;
-                        }
-                        attempt.quality = quality.epsilon;
-                        attempt.force_closure = quality.force_closure;
-                        attempt.width_m = match attempt.contacts[..] {
-                            [a, b, ..] => a.distance(b),
-                            _ => 0.0,
-                        };
+                    let grasp_options = mode_options(attempt.mode);
+                    if let Err(why) = take_closure(
+                        &mut attempt,
+                        &closure,
+                        &pose,
+                        &gripper,
+                        &grasp_mesh,
+                        &grasp_options,
+                    ) {
+                        closing += 1;
+                        last = format!("closing: {why}");
+                        continue;
                     }
                 }
                 Err(e) => {
@@ -856,6 +843,94 @@ pub fn plan_task(
 
 /// Approach classes of the planner's order (see [`plan_task`]).
 const CLASSES: u8 = 4;
+
+/// Takes `closure` (closed at `pose`) into `attempt`: its travels, contacts, normals and faces.
+/// A candidate's width and quality stay when every pad stopped on the candidate's contacts
+/// ([`off_contact`]); otherwise, and always for a dataset's grasp, the grasp closed is measured:
+/// its quality at the closed contacts (refused without force closure when `options` require it)
+/// and its width ([`closed_width`]).
+fn take_closure(
+    attempt: &mut Attempt,
+    closure: &crate::gripper::Closure,
+    pose: &TcpPose,
+    gripper: &Gripper,
+    mesh: &GraspMesh<'_>,
+    options: &GraspOptions,
+) -> Result<(), &'static str> {
+    if !attempt.measure {
+        let candidate = Contact::zip(&attempt.contacts, &attempt.normals);
+        attempt.measure = off_contact(closure, pose, &candidate).is_some();
+    }
+    attempt.travels = closure.travels();
+    attempt.contacts = closure.fingers.iter().map(|f| f.point.as_dvec3()).collect();
+    attempt.normals = closure
+        .fingers
+        .iter()
+        .map(|f| f.normal.as_dvec3())
+        .collect();
+    attempt.faces = closure.fingers.iter().map(|f| f.face).collect();
+    if attempt.measure {
+        let quality = mesh.quality(
+            &Contact::zip(&attempt.contacts, &attempt.normals),
+            &options.friction,
+        );
+        if !quality.force_closure && options.require_force_closure {
+            return Err("the contacts are not force closure");
+        }
+        attempt.quality = quality.epsilon;
+        attempt.force_closure = quality.force_closure;
+        attempt.width_m = closed_width(
+            gripper,
+            attempt.mode,
+            &attempt.object_from_tcp,
+            &attempt.contacts,
+        );
+    }
+    Ok(())
+}
+
+/// The width (m) of a grasp closed at `object_from_tcp` with `contacts` (object frame), as the
+/// analytical search measures its candidates': two fingers, the contacts' distance; fingers
+/// closing towards one axis, the diameter of the contacts' circle about the TCP's approach axis;
+/// one finger against the others, the widest gap along the lone finger's closing direction.
+fn closed_width(
+    gripper: &Gripper,
+    mode: usize,
+    object_from_tcp: &DAffine3,
+    contacts: &[DVec3],
+) -> f64 {
+    use crate::grasp::three_finger::FingerLayout;
+    match FingerLayout::for_mode(gripper, mode, 0.0) {
+        Some(FingerLayout::Radial { .. }) => {
+            let axis = object_from_tcp
+                .transform_vector3(gripper.approach_axis())
+                .normalize_or_zero();
+            let origin = object_from_tcp.translation;
+            2.0 * contacts
+                .iter()
+                .map(|&c| {
+                    let r = c - origin;
+                    (r - axis * r.dot(axis)).length()
+                })
+                .fold(0.0, f64::max)
+        }
+        Some(FingerLayout::Opposed { .. }) => {
+            let closing = gripper.spec().modes[mode].fingers[0].closing_direction;
+            let closing = object_from_tcp
+                .transform_vector3(DVec3::from_array(closing))
+                .normalize_or_zero();
+            contacts
+                .iter()
+                .skip(1)
+                .map(|&c| (c - contacts[0]).dot(closing).abs())
+                .fold(0.0, f64::max)
+        }
+        None => match contacts {
+            [a, b, ..] => a.distance(*b),
+            _ => 0.0,
+        },
+    }
+}
 
 /// One source's attempts (a candidate's TCP poses, or a stored grasp): the poses within reach at
 /// the grasp, each with its order key (near the reach limit, then approach class) and whether it
@@ -1412,11 +1487,32 @@ pub fn plan_handover_task(
                 let Ok(closure) = verify(gripper, 0, &grasp_mesh, &grasp_object, &pose) else {
                     continue;
                 };
-                let travels = closure.travels();
+                let mut attempt = Attempt {
+                    object_from_tcp: pose.object_from_tcp,
+                    contacts: candidate.contacts.clone(),
+                    normals: candidate.normals.clone(),
+                    faces: candidate.faces.clone(),
+                    width_m: candidate.width_m,
+                    quality: candidate.quality,
+                    force_closure: candidate.force_closure,
+                    ..Attempt::unclosed(pose.object_from_tcp, 0)
+                };
+                if take_closure(
+                    &mut attempt,
+                    &closure,
+                    &pose,
+                    gripper,
+                    &grasp_mesh,
+                    &grasp_options,
+                )
+                .is_err()
+                {
+                    continue;
+                }
                 if clear_of_object(
                     gripper,
                     0,
-                    &travels,
+                    &attempt.travels,
                     &pose.object_from_tcp,
                     &grasp_mesh,
                     forbidden.as_ref(),
@@ -1426,25 +1522,8 @@ pub fn plan_handover_task(
                 {
                     continue;
                 }
-                out.push((
-                    Attempt {
-                        object_from_tcp: pose.object_from_tcp,
-                        mode: 0,
-                        travels,
-                        contacts: closure.fingers.iter().map(|f| f.point.as_dvec3()).collect(),
-                        normals: closure
-                            .fingers
-                            .iter()
-                            .map(|f| f.normal.as_dvec3())
-                            .collect(),
-                        faces: closure.fingers.iter().map(|f| f.face).collect(),
-                        width_m: candidate.width_m,
-                        quality: candidate.quality,
-                        force_closure: candidate.force_closure,
-                        measure: false,
-                    },
-                    candidate.quality,
-                ));
+                let quality = attempt.quality;
+                out.push((attempt, quality));
             }
         }
         Ok(out)
@@ -1642,6 +1721,16 @@ mod tests {
         assert_eq!(plan.stages.len(), 9);
         assert!(plan.candidates_tried >= 1);
         assert!(plan.grasp.force_closure);
+        // The width reported is the grasp's: each pad within the contact-plane tolerance.
+        if let [a, b] = plan.grasp.contacts[..] {
+            let gap = (a.distance(b) - plan.grasp.width_m).abs();
+            assert!(
+                gap <= 2.0 * crate::grasp::pose::CONTACT_PLANE_TOLERANCE_M + 1e-6,
+                "width {} m, contacts {} m apart",
+                plan.grasp.width_m,
+                a.distance(b)
+            );
+        }
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
@@ -2017,6 +2106,99 @@ mod tests {
         for grasp in [&plan.giver_grasp, &plan.taker_grasp] {
             assert!(grasp.force_closure);
         }
+    }
+
+    /// The light bulb (standing on its glass, cap up, as the experiment places it) in the simple
+    /// scene: its candidates pinch the contact eyelet, but the pads stop on the cap's thread
+    /// first. The plan reports the grasp the pads make there, measured: contacts on the metal
+    /// cap, their width and their own epsilon (before, the eyelet's width and quality).
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn the_light_bulb_grasp_is_the_one_the_pads_make() {
+        use crate::shapes::BuiltinObject;
+        let mut scene =
+            Scene::from_json(include_str!("../../../assets/scenes/simple.json")).expect("scene");
+        let height = BuiltinObject::LightBulb.mesh().bounds().1.z;
+        let flipped = glam::Quat::from_rotation_x(std::f32::consts::PI);
+        let bulb = &mut scene.objects[0];
+        bulb.name = "light_bulb".into();
+        bulb.shape =
+            serde_json::from_value(serde_json::json!({ "builtin": "light_bulb" })).expect("shape");
+        bulb.pose.position.z += height;
+        bulb.pose.rotation = flipped;
+        let goal = scene.goals.get_mut("a").expect("goal a");
+        goal.position.z += height;
+        goal.rotation = flipped;
+        let resolved = scene.resolve_builtin().expect("resolved");
+        let plan = plan_task(
+            &resolved,
+            &request("light_bulb", "a"),
+            Algorithm::Analytical,
+            &TaskOptions::default(),
+            &Budget::iterations(u64::MAX),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        check_plan(&resolved, &plan, "a");
+        let grasp = &plan.grasp;
+        for p in &grasp.contacts {
+            // On the cap (the glass starts at 2.65 cm), beside the 1.5 mm eyelet.
+            assert!(p.z < 0.0265 && p.z > 0.0015, "{p}");
+        }
+        let [a, b] = grasp.contacts[..] else {
+            panic!("two contacts")
+        };
+        assert!((grasp.width_m - a.distance(b)).abs() < 1e-9);
+        assert!(
+            grasp.width_m > 0.02,
+            "the cap is 2.7 cm across: {}",
+            grasp.width_m
+        );
+        let mesh = GraspMesh::new(&resolved.object_meshes[plan.object]).expect("mesh");
+        let own = mesh.quality(
+            &Contact::zip(&grasp.contacts, &grasp.normals),
+            &GraspOptions::two_finger().friction,
+        );
+        assert!(own.force_closure);
+        assert!((own.epsilon - grasp.quality).abs() < 1e-12);
+    }
+
+    /// A closed grasp's width is the analytical search's for each layout: the Festo's contacts
+    /// 2 cm from the approach axis are a 4 cm circle whatever the TCP's pose, the Robotiq's
+    /// widest gap is along its lone finger's closing line, a pair's is the contacts' distance.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn closed_widths_are_the_searchs() {
+        let object_from_tcp = DAffine3::from_rotation_translation(
+            glam::DQuat::from_rotation_y(0.7),
+            DVec3::new(0.1, -0.2, 0.3),
+        );
+        let festo = Gripper::builtin("three_finger_parallel").expect("gripper");
+        let axis = festo.approach_axis();
+        let (u, v) = axis.any_orthonormal_pair();
+        let in_tcp =
+            [0.0f64, 2.1, 4.2].map(|a| 0.02 * (a.cos() * u + a.sin() * v) + axis * (0.001 * a));
+        let contacts = in_tcp.map(|p| object_from_tcp.transform_point3(p));
+        let width = closed_width(&festo, 0, &object_from_tcp, &contacts);
+        assert!((width - 0.04).abs() < 1e-12, "{width}");
+
+        let robotiq = Gripper::builtin("robotiq_three_finger").expect("gripper");
+        let basic = robotiq.mode_index("basic").expect("basic");
+        let closing =
+            DVec3::from_array(robotiq.spec().modes[basic].fingers[0].closing_direction).normalize();
+        let side = closing.any_orthonormal_vector();
+        let in_tcp = [
+            DVec3::ZERO,
+            closing * 0.05 + side * 0.02,
+            closing * 0.03 - side * 0.02,
+        ];
+        let contacts = in_tcp.map(|p| object_from_tcp.transform_point3(p));
+        let width = closed_width(&robotiq, basic, &object_from_tcp, &contacts);
+        assert!((width - 0.05).abs() < 1e-12, "{width}");
+
+        let pair = Gripper::builtin("two_finger_adaptive").expect("gripper");
+        let contacts = [DVec3::ZERO, DVec3::new(0.03, 0.04, 0.0)];
+        let width = closed_width(&pair, 0, &object_from_tcp, &contacts);
+        assert!((width - 0.05).abs() < 1e-12, "{width}");
     }
 
     /// The near-wall scene with the three-finger gripper's objects in the bottle's place (the

@@ -9,7 +9,7 @@
 
 use glam::{DAffine3, DMat3, DVec3};
 
-use super::{CandidateLayout, GraspCandidate, GraspMesh};
+use super::{CandidateLayout, Contact, GraspCandidate, GraspMesh};
 use crate::gripper::{ClosingError, Closure, GraspObject, Gripper};
 
 /// A TCP frame for a candidate.
@@ -186,6 +186,43 @@ pub fn verify(
     Ok(closure)
 }
 
+/// How far (m) a closed pad may stop off the plane of the candidate contact it was put on: the
+/// pad still lies on that face, or on its curved neighbours.
+pub const CONTACT_PLANE_TOLERANCE_M: f64 = 0.002;
+
+/// The first pad of `closure` (closed at a pose for a candidate with contacts `candidate`) that
+/// stopped off its contact, and how far (m) from the contact's face plane; `None` when every pad
+/// lies within [`CONTACT_PLANE_TOLERANCE_M`] of its contact's plane. Another part of the object
+/// in a pad's way stops it early: a pad put on a light bulb's 1.5 mm contact eyelet meets the
+/// cap's thread first, and then the grasp closed is not the candidate that was scored. A pad goes
+/// with the contact `pose.finger_contacts` names or, when the pose names none, the contact
+/// nearest to where it stopped.
+pub fn off_contact(
+    closure: &Closure,
+    pose: &TcpPose,
+    candidate: &[Contact],
+) -> Option<(usize, f64)> {
+    closure
+        .fingers
+        .iter()
+        .enumerate()
+        .find_map(|(finger, pad)| {
+            let point = pad.point.as_dvec3();
+            let named = pose
+                .finger_contacts
+                .get(finger)
+                .and_then(|&k| candidate.get(k));
+            let nearest = || {
+                candidate
+                    .iter()
+                    .min_by(|a, b| a.point.distance(point).total_cmp(&b.point.distance(point)))
+            };
+            let contact = named.or_else(nearest)?;
+            let off_m = (point - contact.point).dot(contact.outward_normal).abs();
+            (off_m > CONTACT_PLANE_TOLERANCE_M).then_some((finger, off_m))
+        })
+}
+
 /// Why a TCP pose failed the closing check.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VerifyError {
@@ -239,6 +276,47 @@ mod tests {
         check(BuiltinObject::Bottle, "two_finger_adaptive", 0);
         check(BuiltinObject::Cylinder, "three_finger_parallel", 0);
         check(BuiltinObject::Bottle, "robotiq_three_finger", 0);
+    }
+
+    /// The light bulb's two-finger candidates pinch its 1.5 mm contact eyelet (the low-resolution
+    /// thread has no faces the pads could pair on): closed there, a pad stops on the cap's
+    /// thread, 9 mm off the eyelet's side, and `off_contact` says which and how far; on the
+    /// cube's faces no pad does.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn pads_stopped_off_their_contacts_are_told() {
+        let gripper = Gripper::builtin("two_finger_adaptive").expect("built-in");
+        let closed_off = |object: BuiltinObject| {
+            let triangles = object.mesh();
+            let mesh = GraspMesh::new(&triangles).expect("mesh");
+            let grasp_object = GraspObject::new(&triangles).expect("object");
+            let found =
+                find_candidates(&mesh, &gripper, 0, &GraspOptions::two_finger()).expect("found");
+            let mut closed = 0;
+            let mut off = Vec::new();
+            for candidate in &found.candidates {
+                let contacts = Contact::zip(&candidate.contacts, &candidate.normals);
+                for pose in tcp_poses(candidate, &gripper, 0, 8) {
+                    if let Ok(closure) = verify(&gripper, 0, &mesh, &grasp_object, &pose) {
+                        closed += 1;
+                        off.extend(off_contact(&closure, &pose, &contacts));
+                    }
+                }
+            }
+            assert!(closed > 0, "{object:?}");
+            off
+        };
+        let bulb = closed_off(BuiltinObject::LightBulb);
+        assert!(
+            bulb.iter()
+                .any(|&(finger, off_m)| finger < 2 && off_m > 0.005),
+            "{bulb:?}"
+        );
+        assert!(
+            bulb.iter()
+                .all(|&(_, off_m)| off_m > CONTACT_PLANE_TOLERANCE_M)
+        );
+        assert_eq!(closed_off(BuiltinObject::Cube), []);
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
