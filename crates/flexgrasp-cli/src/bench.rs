@@ -41,7 +41,7 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 10_000)]
         n: usize,
         /// Seed of the random targets (and of the solver's restarts).
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = crate::parse_seed)]
         seed: u64,
         /// Print one JSON object.
         #[arg(long)]

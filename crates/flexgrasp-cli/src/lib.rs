@@ -123,11 +123,11 @@ pub(crate) fn read_file(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
     )
 }
 
-/// Reads `path` whole, refusing more than `limit` bytes with `too_large` as the message.
-fn read_limited(path: &std::path::Path, limit: u64, too_large: &str) -> std::io::Result<Vec<u8>> {
-    use std::io::Read as _;
-    // A named pipe with no writer would block the open forever: only regular files are read
-    // (and character devices such as /dev/zero, which the limit stops).
+/// The metadata of `path` when it can be read as an input: an error for a missing path, a
+/// folder, a named pipe or a socket (a named pipe with no writer would block the open forever:
+/// only regular files are read, and character devices such as /dev/zero, which the size limit
+/// stops).
+pub(crate) fn readable(path: &std::path::Path) -> std::io::Result<std::fs::Metadata> {
     let metadata = std::fs::metadata(path)?;
     if metadata.is_dir() {
         return Err(std::io::Error::new(
@@ -145,6 +145,13 @@ fn read_limited(path: &std::path::Path, limit: u64, too_large: &str) -> std::io:
             ));
         }
     }
+    Ok(metadata)
+}
+
+/// Reads `path` whole, refusing more than `limit` bytes with `too_large` as the message.
+fn read_limited(path: &std::path::Path, limit: u64, too_large: &str) -> std::io::Result<Vec<u8>> {
+    use std::io::Read as _;
+    let metadata = readable(path)?;
     let mut bytes = Vec::with_capacity(usize::try_from(metadata.len().min(limit)).unwrap_or(0));
     std::fs::File::open(path)?
         .take(limit.saturating_add(1))
@@ -156,6 +163,17 @@ fn read_limited(path: &std::path::Path, limit: u64, too_large: &str) -> std::io:
         ));
     }
     Ok(bytes)
+}
+
+/// A `--seed` value: a whole number from 0 to 2^64 - 1, with a message saying so for anything
+/// else (clap's own would read "-1" as an unknown flag, or say "invalid digit").
+pub(crate) fn parse_seed(text: &str) -> Result<u64, String> {
+    text.trim().parse::<u64>().map_err(|_| {
+        format!(
+            "a seed is a whole number from 0 to {} (the same seed gives the same result)",
+            u64::MAX
+        )
+    })
 }
 
 /// [`read_file`] as UTF-8 text.

@@ -69,6 +69,8 @@ pub(crate) fn load_file(
     options: &LoadOptions,
 ) -> anyhow::Result<(flexgrasp_core::mesh::LoadedMesh, f64)> {
     let name = file.display().to_string();
+    // A missing file or a folder is named as such, whatever its name ends with.
+    crate::readable(file).with_context(|| format!("{name}: cannot read the file"))?;
     let format = MeshFormat::from_file_name(&name).with_context(|| {
         format!("{name}: unknown mesh format: expected a .obj, .off or .stl file")
     })?;

@@ -39,7 +39,7 @@ pub struct PlanJointsArgs {
     #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     pub timeout_secs: f64,
     /// Seed of the planner's random numbers (query k uses seed + k).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = crate::parse_seed)]
     pub seed: u64,
     /// The planning robot: its name in the scene or its index (default: the first).
     #[arg(long)]
@@ -70,7 +70,7 @@ pub struct BenchPlanArgs {
     #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     pub timeout_secs: f64,
     /// Seed (query k uses seed + k).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = crate::parse_seed)]
     pub seed: u64,
     /// Print one JSON object.
     #[arg(long)]

@@ -58,7 +58,7 @@ pub struct IkArgs {
     )]
     start: Option<Vec<f64>>,
     /// Seed of the random restarts.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = crate::parse_seed)]
     seed: u64,
     /// Prefer solutions close to the start (restarts near it, null-space pull towards it).
     #[arg(long)]

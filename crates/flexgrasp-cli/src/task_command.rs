@@ -66,7 +66,7 @@ pub struct PlanArgs {
     #[arg(long)]
     pub robot: Option<String>,
     /// Seed of the planners.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = crate::parse_seed)]
     pub seed: u64,
     /// Time limit (s).
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
@@ -428,10 +428,12 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             success: false,
             error: e.to_string(),
             error_kind: e.error.kind(),
+            // The tasks planned, then the one that failed, with its counts.
             tasks: e
                 .planned
                 .iter()
                 .map(|p| PlanReport::from_plan(p, &resolved, &args.algorithm, args.seed))
+                .chain([PlanReport::from_error(&e.error, &args.algorithm, args.seed)])
                 .collect(),
             timings_ms: TimingsReport {
                 total,
@@ -443,7 +445,8 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
         serde_json::to_writer(&mut *out, &report)?;
         writeln!(out)?;
     } else {
-        for (k, task) in report.tasks.iter().enumerate() {
+        // The failed task's report is the error printed below.
+        for (k, task) in report.tasks.iter().enumerate().filter(|(_, t)| t.success) {
             writeln!(out, "task {k}:")?;
             print_plan(task, out)?;
         }

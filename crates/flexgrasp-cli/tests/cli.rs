@@ -137,6 +137,11 @@ fn bad_input_fails_with_a_message_naming_what_was_wrong() {
             vec![scratch.file("mesh.ply", b"ply\n")],
             "unknown mesh format",
         ),
+        // A folder is named as one, whatever its name ends with.
+        (
+            vec![scratch.0.display().to_string()],
+            "cannot read the file: is a directory",
+        ),
         (
             vec![scratch.file("text.obj", b"just some text\n")],
             "not a OBJ mesh",

@@ -103,6 +103,41 @@ fn builds_a_tower_and_hands_over() {
         let placed = task["placed"]["position"][2].as_f64().expect("z");
         assert!((placed - z).abs() < 0.01, "placed at z {placed}");
     }
+    // A sequence whose second goal is out of the arm's reach: the first task is reported,
+    // then the second's failure with its counts.
+    let mut scene: Value = serde_json::from_str(
+        &std::fs::read_to_string(asset("scenes/build_structure.json")).expect("scene"),
+    )
+    .expect("scene JSON");
+    scene["goals"]["far"] =
+        serde_json::json!({"position": [2.5, 0.3, 0.2], "quaternion_xyzw": [0, 0, 0, 1]});
+    let file = std::env::temp_dir().join(format!("flexgrasp-far-{}.json", std::process::id()));
+    std::fs::write(&file, scene.to_string()).expect("write");
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &file.display().to_string(),
+        "--object",
+        "cube1,cube2",
+        "--goal",
+        "a,far",
+        "--stack",
+        "--json",
+    ]);
+    std::fs::remove_file(&file).ok();
+    assert!(!out.status.success());
+    let report = json_any(&out);
+    assert_eq!(report["success"], false, "{report}");
+    assert_eq!(report["error_kind"], "all_failed", "{report}");
+    let tasks = report["tasks"].as_array().expect("tasks");
+    assert_eq!(tasks.len(), 2, "{report}");
+    assert_eq!(tasks[0]["success"], true);
+    assert_eq!(tasks[1]["success"], false);
+    assert_eq!(tasks[1]["error_kind"], "all_failed");
+    assert!(
+        tasks[1]["candidates"].as_u64().is_some_and(|n| n > 0),
+        "{report}"
+    );
     let out = flexgrasp(&[
         "plan",
         "--scene",
@@ -177,6 +212,16 @@ fn failures_are_explained() {
         "a",
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("one goal per object"));
+    // A negative seed is refused with what a seed is, not as an unknown flag.
+    let out = flexgrasp(&[
+        "plan", "--scene", &scene, "--object", "cube", "--goal", "a", "--seed", "-1",
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("a seed is a whole number from 0"),
+        "{stderr}"
+    );
     // A failure after the search reports what was found: the bottle's three-finger candidates
     // at the wall, none of which the arm can use.
     let out = flexgrasp(&[

@@ -210,11 +210,16 @@ impl PlanReport {
     ) -> Self {
         match result {
             Ok(plan) => Self::from_plan(&plan, resolved, algorithm, seed),
-            Err(e) => Self {
-                candidates: e.candidates(),
-                candidates_tried: e.grasps_tried(),
-                ..Self::failed(e.kind(), &e.to_string(), algorithm, seed)
-            },
+            Err(e) => Self::from_error(&e, algorithm, seed),
+        }
+    }
+
+    /// The report of a task that failed with `error`: its kind, message and counts.
+    pub fn from_error(error: &TaskError, algorithm: &str, seed: u64) -> Self {
+        Self {
+            candidates: error.candidates(),
+            candidates_tried: error.grasps_tried(),
+            ..Self::failed(error.kind(), &error.to_string(), algorithm, seed)
         }
     }
 

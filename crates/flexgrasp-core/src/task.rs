@@ -261,6 +261,8 @@ pub enum TaskError {
     /// The budget ended first.
     #[error("planning timed out after {tried} grasps during {stage} (time limit {timeout_secs} s)")]
     TimedOut {
+        /// Candidates found by then, as [`TaskError::AllFailed`]'s (0 before the search ended).
+        candidates: usize,
         /// Grasps tried.
         tried: usize,
         /// Where it was.
@@ -271,6 +273,8 @@ pub enum TaskError {
     /// The stop signal was raised.
     #[error("planning was cancelled after {tried} grasps")]
     Stopped {
+        /// Candidates found by then, as [`TaskError::AllFailed`]'s (0 before the search ended).
+        candidates: usize,
         /// Grasps tried.
         tried: usize,
     },
@@ -278,11 +282,13 @@ pub enum TaskError {
 
 impl TaskError {
     /// How many candidates there were (see [`TaskPlan::candidates`]) when every grasp failed
-    /// ([`TaskError::AllFailed`]); 0 for the other failures (a timeout or a stop does not count
-    /// them).
+    /// ([`TaskError::AllFailed`]) or the budget ended while grasps were tried
+    /// ([`TaskError::TimedOut`], [`TaskError::Stopped`]); 0 for the other failures.
     pub fn candidates(&self) -> usize {
         match self {
-            TaskError::AllFailed { candidates, .. } => *candidates,
+            TaskError::AllFailed { candidates, .. }
+            | TaskError::TimedOut { candidates, .. }
+            | TaskError::Stopped { candidates, .. } => *candidates,
             _ => 0,
         }
     }
@@ -299,7 +305,7 @@ impl TaskError {
                 below,
                 ..
             } => tried.saturating_sub(beyond_reach + closing + below),
-            TaskError::TimedOut { tried, .. } | TaskError::Stopped { tried } => *tried,
+            TaskError::TimedOut { tried, .. } | TaskError::Stopped { tried, .. } => *tried,
             _ => 0,
         }
     }
@@ -684,7 +690,13 @@ pub fn plan_task(
         }
 
         if let Some(reason) = budget.exhausted(0) {
-            return Err(exhausted(reason, tried, "grasp selection", budget));
+            return Err(exhausted(
+                reason,
+                candidates,
+                tried,
+                "grasp selection",
+                budget,
+            ));
         }
         let approach = world_from_tcp
             .transform_vector3(approach_axis)
@@ -799,10 +811,16 @@ pub fn plan_task(
             Err(e) => {
                 failed_secs += budget.elapsed_secs() - attempt_started;
                 if let StageFailure::Plan(PlanError::TimedOut { .. }) = e.failure {
-                    return Err(exhausted(Exhausted::Timeout, tried, e.stage, budget));
+                    return Err(exhausted(
+                        Exhausted::Timeout,
+                        candidates,
+                        tried,
+                        e.stage,
+                        budget,
+                    ));
                 }
                 if let StageFailure::Plan(PlanError::Stopped { .. }) = e.failure {
-                    return Err(TaskError::Stopped { tried });
+                    return Err(TaskError::Stopped { candidates, tried });
                 }
                 count_failure(&e, &mut ik, &mut per_stage);
                 last = e.to_string();
@@ -1299,13 +1317,15 @@ fn count_failure(
 
 fn exhausted(
     reason: Exhausted,
+    candidates: usize,
     tried: usize,
     stage: &'static str,
     budget: &Budget<'_>,
 ) -> TaskError {
     match reason {
-        Exhausted::Stopped => TaskError::Stopped { tried },
+        Exhausted::Stopped => TaskError::Stopped { candidates, tried },
         _ => TaskError::TimedOut {
+            candidates,
             tried,
             stage,
             timeout_secs: budget.timeout_secs(),
@@ -1572,7 +1592,7 @@ pub fn plan_handover_task(
     let mut tried = 0;
     for (i, j, _) in pairs.into_iter().take(options.max_tries) {
         if let Some(reason) = budget.exhausted(0) {
-            return Err(exhausted(reason, tried, "handover", budget));
+            return Err(exhausted(reason, pair_count, tried, "handover", budget));
         }
         tried += 1;
         let (g, _) = &giver_poses[i];
@@ -1632,7 +1652,13 @@ pub fn plan_handover_task(
             }
             Err(e) => {
                 if let StageFailure::Plan(PlanError::TimedOut { .. }) = e.failure {
-                    return Err(exhausted(Exhausted::Timeout, tried, e.stage, budget));
+                    return Err(exhausted(
+                        Exhausted::Timeout,
+                        pair_count,
+                        tried,
+                        e.stage,
+                        budget,
+                    ));
                 }
                 last = e.to_string();
             }
@@ -2106,6 +2132,31 @@ mod tests {
         for grasp in [&plan.giver_grasp, &plan.taker_grasp] {
             assert!(grasp.force_closure);
         }
+    }
+
+    /// A stop raised during the candidate search (seen when the first grasp is to be tried)
+    /// still reports the candidates found.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn a_stop_after_the_search_keeps_the_counts() {
+        let resolved = resolved(include_str!("../../../assets/scenes/simple.json"));
+        let stopping = std::cell::Cell::new(false);
+        let progress = |stage: &str| stopping.set(stopping.get() || stage == "candidates");
+        let stop = || stopping.get();
+        let budget = Budget::iterations(u64::MAX)
+            .with_progress(&progress)
+            .with_stop(&stop);
+        let error = plan_task(
+            &resolved,
+            &request("cube", "a"),
+            Algorithm::Analytical,
+            &TaskOptions::default(),
+            &budget,
+        )
+        .expect_err("stopped");
+        assert_eq!(error.kind(), "stopped", "{error}");
+        assert!(error.candidates() > 0, "{error:?}");
+        assert_eq!(error.grasps_tried(), 0, "{error:?}");
     }
 
     /// The light bulb (standing on its glass, cap up, as the experiment places it) in the simple

@@ -592,12 +592,11 @@ pub fn run_job(
                     PlanJob { outcome, tasks }
                 }
                 Err(e) => PlanJob {
-                    outcome: PlanOutcome::failed(
-                        e.error.kind(),
-                        &e.to_string(),
-                        algorithm.name(),
-                        seed,
-                    ),
+                    // The failed task's kind and counts, the sequence's message (which task).
+                    outcome: PlanOutcome {
+                        error: e.to_string(),
+                        ..PlanOutcome::from_error(&e.error, algorithm.name(), seed)
+                    },
                     tasks: e.planned.iter().map(to_report).collect(),
                 },
             }
