@@ -410,14 +410,17 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
         &budget,
     );
     let total = began.elapsed().as_secs_f64() * 1e3;
+    // Task k plans with the seed offset by 1000 k (`plan_sequence_each`).
+    let seed_of = |k: usize| args.seed.wrapping_add(1000 * k as u64);
     let report = match result {
         Ok(plans) => SequenceJson {
             success: true,
             error: String::new(),
             error_kind: "",
             tasks: plans
-                .into_iter()
-                .map(|p| PlanReport::from_plan(&p, &resolved, &args.algorithm, args.seed))
+                .iter()
+                .enumerate()
+                .map(|(k, p)| PlanReport::from_plan(p, &resolved, &args.algorithm, seed_of(k)))
                 .collect(),
             timings_ms: TimingsReport {
                 total,
@@ -428,13 +431,21 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             success: false,
             error: e.to_string(),
             error_kind: e.error.kind(),
-            // The tasks planned, then the one that failed, with its counts.
-            tasks: e
-                .planned
-                .iter()
-                .map(|p| PlanReport::from_plan(p, &resolved, &args.algorithm, args.seed))
-                .chain([PlanReport::from_error(&e.error, &args.algorithm, args.seed)])
-                .collect(),
+            // The tasks planned, then the one that failed, with its counts and the time it
+            // took (what the sequence took beyond the planned tasks).
+            tasks: {
+                let mut failed =
+                    PlanReport::from_error(&e.error, &args.algorithm, seed_of(e.index));
+                let planned: f64 = e.planned.iter().map(|p| p.timings.total_secs * 1e3).sum();
+                let since_planning = planning.elapsed().as_secs_f64() * 1e3;
+                failed.timings_ms.total = (since_planning - planned).max(0.0);
+                e.planned
+                    .iter()
+                    .enumerate()
+                    .map(|(k, p)| PlanReport::from_plan(p, &resolved, &args.algorithm, seed_of(k)))
+                    .chain([failed])
+                    .collect()
+            },
             timings_ms: TimingsReport {
                 total,
                 ..TimingsReport::default()

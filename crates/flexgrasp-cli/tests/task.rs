@@ -124,7 +124,6 @@ fn builds_a_tower_and_hands_over() {
         "--stack",
         "--json",
     ]);
-    std::fs::remove_file(&file).ok();
     assert!(!out.status.success());
     let report = json_any(&out);
     assert_eq!(report["success"], false, "{report}");
@@ -138,6 +137,34 @@ fn builds_a_tower_and_hands_over() {
         tasks[1]["candidates"].as_u64().is_some_and(|n| n > 0),
         "{report}"
     );
+    assert!(
+        tasks[1]["timings_ms"]["total"]
+            .as_f64()
+            .is_some_and(|t| t > 0.0),
+        "{report}"
+    );
+    // Each task with the seed it planned with.
+    assert_eq!(tasks[0]["seed"], 0);
+    assert_eq!(tasks[1]["seed"], 1000);
+    // In text, the planned task is printed and the failure goes to stderr.
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &file.display().to_string(),
+        "--object",
+        "cube1,cube2",
+        "--goal",
+        "a,far",
+        "--stack",
+    ]);
+    assert!(!out.status.success());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("task 0:") && !stdout.contains("task 1:"),
+        "{stdout}"
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no grasp could be executed"));
+    std::fs::remove_file(&file).ok();
     let out = flexgrasp(&[
         "plan",
         "--scene",

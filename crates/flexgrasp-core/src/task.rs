@@ -21,7 +21,7 @@ use thiserror::Error;
 
 use crate::collision::{CollisionError, CollisionOptions, CollisionRobot, CollisionWorld};
 use crate::dataset::Dataset;
-use crate::grasp::pose::{TcpPose, off_contact, tcp_poses, verify};
+use crate::grasp::pose::{TcpPose, off_contact, pad_reach_m, tcp_poses, verify};
 use crate::grasp::{
     Contact, GraspError, GraspMesh, GraspOptions, LazyRanking, RankedHeap, find_candidates,
     geometric_candidates, telling_error,
@@ -86,8 +86,9 @@ pub struct TaskOptions {
     /// comes from below the object and is dropped).
     pub max_approach_rise: f64,
     /// Analytical grasps are also tried with the TCP pulled back along the approach by these
-    /// distances (m; 0 first): the pads still cover the contacts, the finger tips stay clear of
-    /// what lies beyond them (a bulb's glass under its cap).
+    /// distances (m; 0 first): the pads still press on the contacts' faces (within
+    /// `grasp::pose::CONTACT_PLANE_TOLERANCE_M` of their planes, or the grasp is measured), the
+    /// finger tips stay clear of what lies beyond them (a bulb's glass under its cap).
     pub depth_offsets_m: Vec<f64>,
 }
 
@@ -246,8 +247,8 @@ pub enum TaskError {
         beyond_reach: usize,
         /// Of those, the ones the arm could grasp but not place (in any turn about the vertical).
         beyond_reach_at_placement: usize,
-        /// Failing the closing model, touching red faces, or (a dataset's grasp, measured when
-        /// closed) without force closure.
+        /// Failing the closing model, touching red faces, or, measured when closed (a dataset's
+        /// grasp, or a candidate's whose pads stopped off its contacts), without force closure.
         closing: usize,
         /// Approaching from below.
         below: usize,
@@ -336,6 +337,9 @@ impl TaskError {
 #[derive(Clone)]
 struct Attempt {
     object_from_tcp: DAffine3,
+    /// For a candidate's pose, which of its contacts each finger is put on
+    /// (`TcpPose::finger_contacts`); empty for a dataset's grasp.
+    finger_contacts: Vec<usize>,
     mode: usize,
     travels: Vec<f64>,
     contacts: Vec<DVec3>,
@@ -346,7 +350,8 @@ struct Attempt {
     force_closure: bool,
     /// Whether the contacts, width and quality are measured at the closure rather than taken
     /// as given: a dataset's grasp (a CSV stores no contacts, and a file may be edited or made
-    /// for another object).
+    /// for another object), or a candidate's whose pads stopped off its contacts
+    /// ([`take_closure`]).
     measure: bool,
 }
 
@@ -355,6 +360,7 @@ impl Attempt {
     fn unclosed(object_from_tcp: DAffine3, mode: usize) -> Self {
         Self {
             object_from_tcp,
+            finger_contacts: Vec::new(),
             mode,
             travels: Vec::new(),
             contacts: Vec::new(),
@@ -576,7 +582,7 @@ pub fn plan_task(
     };
     // One source's attempts (a candidate's TCP poses, or one stored grasp) within reach at the
     // grasp, with their order keys.
-    let add = |object_from_tcp: DAffine3, made: &mut Made| {
+    let add = |object_from_tcp: DAffine3, finger_contacts: &[usize], made: &mut Made| {
         let world_from_tcp = world_from_object * object_from_tcp;
         let pick = reach.ratio(&world_from_tcp);
         if pick > 1.0 {
@@ -584,22 +590,25 @@ pub fn plan_task(
         } else {
             let key = u8::from(pick > 0.9) * CLASSES + class_of(&world_from_tcp);
             made.poses.push((key, object_from_tcp, true));
+            made.finger_contacts.push(finger_contacts.to_vec());
         }
     };
     let make_candidate = |mode: usize, candidate: &crate::grasp::GraspCandidate| -> Made {
         let mut made = Made::default();
         for pose in tcp_poses(candidate, &gripper, mode, options.rotation_steps) {
             for &depth in &options.depth_offsets_m {
-                // Pulled back along the approach: the pads still cover the contacts, the finger
-                // tips stay clear of what lies beyond them.
+                // Pulled back along the approach: the pads still press on the contacts' faces,
+                // the finger tips stay clear of what lies beyond them.
                 add(
                     pose.object_from_tcp * DAffine3::from_translation(-depth * approach_axis),
+                    &pose.finger_contacts,
                     &mut made,
                 );
             }
         }
         made.template = Some(Attempt {
             object_from_tcp: DAffine3::IDENTITY,
+            finger_contacts: Vec::new(),
             mode,
             travels: Vec::new(),
             contacts: candidate.contacts.clone(),
@@ -653,7 +662,7 @@ pub fn plan_task(
     let mut make = |source: usize| -> Made {
         let mut made = Made::default();
         if let Some(grasp) = stored.get_mut(source).and_then(Option::take) {
-            add(grasp.object_from_tcp, &mut made);
+            add(grasp.object_from_tcp, &[], &mut made);
             made.template = Some(grasp);
         }
         made
@@ -713,7 +722,7 @@ pub fn plan_task(
             }
             let pose = TcpPose {
                 object_from_tcp: attempt.object_from_tcp,
-                finger_contacts: Vec::new(),
+                finger_contacts: attempt.finger_contacts.clone(),
             };
             match verify(&gripper, attempt.mode, &grasp_mesh, &grasp_object, &pose) {
                 Ok(closure) => {
@@ -874,10 +883,13 @@ fn take_closure(
     gripper: &Gripper,
     mesh: &GraspMesh<'_>,
     options: &GraspOptions,
-) -> Result<(), &'static str> {
+) -> Result<(), String> {
+    let mut off = None;
     if !attempt.measure {
         let candidate = Contact::zip(&attempt.contacts, &attempt.normals);
-        attempt.measure = off_contact(closure, pose, &candidate).is_some();
+        let reach = pad_reach_m(gripper, attempt.mode);
+        off = off_contact(closure, pose, &candidate, &attempt.faces, reach);
+        attempt.measure = off.is_some();
     }
     attempt.travels = closure.travels();
     attempt.contacts = closure.fingers.iter().map(|f| f.point.as_dvec3()).collect();
@@ -893,7 +905,13 @@ fn take_closure(
             &options.friction,
         );
         if !quality.force_closure && options.require_force_closure {
-            return Err("the contacts are not force closure");
+            return Err(match off {
+                Some((finger, off_m)) => format!(
+                    "finger {finger} stopped {:.1} mm from its contact, off its face, and the grasp the pads make there is not force closure",
+                    off_m * 1e3
+                ),
+                None => "the contacts are not force closure".to_owned(),
+            });
         }
         attempt.quality = quality.epsilon;
         attempt.force_closure = quality.force_closure;
@@ -956,6 +974,9 @@ fn closed_width(
 #[derive(Default)]
 struct Made {
     poses: Vec<(u8, DAffine3, bool)>,
+    /// Per pose, which candidate contact each finger is put on (`TcpPose::finger_contacts`;
+    /// empty for a dataset's grasp).
+    finger_contacts: Vec<Vec<usize>>,
     template: Option<Attempt>,
     beyond_reach: usize,
 }
@@ -1062,10 +1083,16 @@ impl AttemptQueue {
                     continue;
                 }
                 if let Some(template) = &made.template {
+                    let finger_contacts = made
+                        .finger_contacts
+                        .get(self.within - 1)
+                        .cloned()
+                        .unwrap_or_default();
                     return Some((
                         source,
                         Attempt {
                             object_from_tcp: *object_from_tcp,
+                            finger_contacts,
                             ..template.clone()
                         },
                     ));
@@ -1660,6 +1687,12 @@ pub fn plan_handover_task(
                         budget,
                     ));
                 }
+                if let StageFailure::Plan(PlanError::Stopped { .. }) = e.failure {
+                    return Err(TaskError::Stopped {
+                        candidates: pair_count,
+                        tried,
+                    });
+                }
                 last = e.to_string();
             }
         }
@@ -1747,7 +1780,8 @@ mod tests {
         assert_eq!(plan.stages.len(), 9);
         assert!(plan.candidates_tried >= 1);
         assert!(plan.grasp.force_closure);
-        // The width reported is the grasp's: each pad within the contact-plane tolerance.
+        // The width reported agrees with the contacts' distance to within the contact-plane
+        // tolerance per pad (a consistency check of two-finger grasps).
         if let [a, b] = plan.grasp.contacts[..] {
             let gap = (a.distance(b) - plan.grasp.width_m).abs();
             assert!(
@@ -1845,6 +1879,7 @@ mod tests {
                 poses: (0..poses(source))
                     .map(|i| (key_of(source, i), marked(source, i), true))
                     .collect(),
+                finger_contacts: Vec::new(),
                 template: Some(template.clone()),
                 beyond_reach: usize::from(source.is_multiple_of(7)),
             }
@@ -2250,6 +2285,37 @@ mod tests {
         let contacts = [DVec3::ZERO, DVec3::new(0.03, 0.04, 0.0)];
         let width = closed_width(&pair, 0, &object_from_tcp, &contacts);
         assert!((width - 0.05).abs() < 1e-12, "{width}");
+
+        // At every pose of the search's own candidates, their contacts have the search's width.
+        use crate::shapes::BuiltinObject;
+        for (object, gripper, mode) in [
+            (BuiltinObject::Cylinder, &festo, 0),
+            (BuiltinObject::Sphere, &festo, 0),
+            (BuiltinObject::Bottle, &robotiq, basic),
+            (BuiltinObject::Bottle, &pair, 0),
+        ] {
+            let mesh = object.mesh();
+            let grasp_mesh = GraspMesh::new(&mesh).expect("mesh");
+            let fingers = gripper.spec().modes[mode].fingers.len();
+            let found = find_candidates(
+                &grasp_mesh,
+                gripper,
+                mode,
+                &GraspOptions::for_fingers(fingers),
+            )
+            .expect("candidates");
+            for candidate in &found.candidates {
+                for pose in tcp_poses(candidate, gripper, mode, 4) {
+                    let width =
+                        closed_width(gripper, mode, &pose.object_from_tcp, &candidate.contacts);
+                    assert!(
+                        (width - candidate.width_m).abs() < 1e-6,
+                        "{object:?}: {width} against {}",
+                        candidate.width_m
+                    );
+                }
+            }
+        }
     }
 
     /// The near-wall scene with the three-finger gripper's objects in the bottle's place (the

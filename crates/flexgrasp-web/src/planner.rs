@@ -557,7 +557,7 @@ pub fn run_job(
             );
             single(match result {
                 Ok(plan) => PlanOutcome::from_handover(&plan, &resolved, seed),
-                Err(e) => PlanOutcome::failed(e.kind(), &e.to_string(), algorithm.name(), seed),
+                Err(e) => PlanOutcome::from_error(&e, algorithm.name(), seed),
             })
         }
         JobKind::Sequence => {

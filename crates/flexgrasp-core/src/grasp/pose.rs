@@ -190,17 +190,23 @@ pub fn verify(
 /// pad still lies on that face, or on its curved neighbours.
 pub const CONTACT_PLANE_TOLERANCE_M: f64 = 0.002;
 
-/// The first pad of `closure` (closed at a pose for a candidate with contacts `candidate`) that
-/// stopped off its contact, and how far (m) from the contact's face plane; `None` when every pad
-/// lies within [`CONTACT_PLANE_TOLERANCE_M`] of its contact's plane. Another part of the object
-/// in a pad's way stops it early: a pad put on a light bulb's 1.5 mm contact eyelet meets the
-/// cap's thread first, and then the grasp closed is not the candidate that was scored. A pad goes
-/// with the contact `pose.finger_contacts` names or, when the pose names none, the contact
+/// The first pad of `closure` (closed at `pose` for a candidate with `contacts` on `faces`) that
+/// stopped off its contact, and how far (m) from the contact point; `None` when every pad lies on
+/// its contact. A pad lies on its contact when the contact's face is under it (the closing
+/// model's `faces_under_pad`), or when it stopped within [`CONTACT_PLANE_TOLERANCE_M`] of the
+/// face's plane and within `pad_reach_m` (the pad's half-diagonal) of the contact point, so that
+/// the contact may be under it: a pad pulled back along the approach can press on a curved
+/// neighbour of the face, but one pulled past the contact presses elsewhere. Another part of the
+/// object in a pad's way stops it early: a pad put on a light bulb's 1.5 mm contact eyelet meets
+/// the cap's thread first, and then the grasp closed is not the candidate that was scored. A pad
+/// goes with the contact `pose.finger_contacts` names or, when the pose names none, the contact
 /// nearest to where it stopped.
 pub fn off_contact(
     closure: &Closure,
     pose: &TcpPose,
-    candidate: &[Contact],
+    contacts: &[Contact],
+    faces: &[usize],
+    pad_reach_m: f64,
 ) -> Option<(usize, f64)> {
     closure
         .fingers
@@ -208,19 +214,44 @@ pub fn off_contact(
         .enumerate()
         .find_map(|(finger, pad)| {
             let point = pad.point.as_dvec3();
-            let named = pose
+            let nearest = || {
+                (0..contacts.len()).min_by(|&a, &b| {
+                    contacts[a]
+                        .point
+                        .distance(point)
+                        .total_cmp(&contacts[b].point.distance(point))
+                })
+            };
+            let k = pose
                 .finger_contacts
                 .get(finger)
-                .and_then(|&k| candidate.get(k));
-            let nearest = || {
-                candidate
-                    .iter()
-                    .min_by(|a, b| a.point.distance(point).total_cmp(&b.point.distance(point)))
-            };
-            let contact = named.or_else(nearest)?;
-            let off_m = (point - contact.point).dot(contact.outward_normal).abs();
-            (off_m > CONTACT_PLANE_TOLERANCE_M).then_some((finger, off_m))
+                .copied()
+                .filter(|&k| k < contacts.len())
+                .or_else(nearest)?;
+            let contact = &contacts[k];
+            if let Some(&face) = faces.get(k)
+                && (pad.face == face || pad.faces_under_pad.binary_search(&face).is_ok())
+            {
+                return None;
+            }
+            let along = (point - contact.point).dot(contact.outward_normal);
+            let across = ((point - contact.point).length_squared() - along * along)
+                .max(0.0)
+                .sqrt();
+            let on = along.abs() <= CONTACT_PLANE_TOLERANCE_M && across <= pad_reach_m;
+            (!on).then(|| (finger, point.distance(contact.point)))
         })
+}
+
+/// The largest half-diagonal (m) of the pads of `mode` of `gripper` (0 for an unknown mode): how
+/// far from its centre a pad covers.
+pub fn pad_reach_m(gripper: &Gripper, mode: usize) -> f64 {
+    gripper.spec().modes.get(mode).map_or(0.0, |m| {
+        m.fingers
+            .iter()
+            .map(|f| 0.5 * f.pad.size[1].hypot(f.pad.size[2]))
+            .fold(0.0, f64::max)
+    })
 }
 
 /// Why a TCP pose failed the closing check.
@@ -296,10 +327,17 @@ mod tests {
             let mut off = Vec::new();
             for candidate in &found.candidates {
                 let contacts = Contact::zip(&candidate.contacts, &candidate.normals);
+                let reach = pad_reach_m(&gripper, 0);
                 for pose in tcp_poses(candidate, &gripper, 0, 8) {
                     if let Ok(closure) = verify(&gripper, 0, &mesh, &grasp_object, &pose) {
                         closed += 1;
-                        off.extend(off_contact(&closure, &pose, &contacts));
+                        off.extend(off_contact(
+                            &closure,
+                            &pose,
+                            &contacts,
+                            &candidate.faces,
+                            reach,
+                        ));
                     }
                 }
             }
@@ -307,15 +345,7 @@ mod tests {
             off
         };
         let bulb = closed_off(BuiltinObject::LightBulb);
-        assert!(
-            bulb.iter()
-                .any(|&(finger, off_m)| finger < 2 && off_m > 0.005),
-            "{bulb:?}"
-        );
-        assert!(
-            bulb.iter()
-                .all(|&(_, off_m)| off_m > CONTACT_PLANE_TOLERANCE_M)
-        );
+        assert!(bulb.iter().any(|&(_, off_m)| off_m > 0.005), "{bulb:?}");
         assert_eq!(closed_off(BuiltinObject::Cube), []);
     }
 
