@@ -113,17 +113,22 @@ fn builds_a_tower_and_hands_over() {
         serde_json::json!({"position": [2.5, 0.3, 0.2], "quaternion_xyzw": [0, 0, 0, 1]});
     let file = std::env::temp_dir().join(format!("flexgrasp-far-{}.json", std::process::id()));
     std::fs::write(&file, scene.to_string()).expect("write");
-    let out = flexgrasp(&[
-        "plan",
-        "--scene",
-        &file.display().to_string(),
-        "--object",
-        "cube1,cube2",
-        "--goal",
-        "a,far",
-        "--stack",
-        "--json",
-    ]);
+    let scene_file = file.display().to_string();
+    let far = |extra: &[&str]| {
+        let mut args = vec![
+            "plan",
+            "--scene",
+            &scene_file,
+            "--object",
+            "cube1,cube2",
+            "--goal",
+            "a,far",
+            "--stack",
+        ];
+        args.extend_from_slice(extra);
+        flexgrasp(&args)
+    };
+    let out = far(&["--json"]);
     assert!(!out.status.success());
     let report = json_any(&out);
     assert_eq!(report["success"], false, "{report}");
@@ -147,16 +152,7 @@ fn builds_a_tower_and_hands_over() {
     assert_eq!(tasks[0]["seed"], 0);
     assert_eq!(tasks[1]["seed"], 1000);
     // In text, the planned task is printed and the failure goes to stderr.
-    let out = flexgrasp(&[
-        "plan",
-        "--scene",
-        &file.display().to_string(),
-        "--object",
-        "cube1,cube2",
-        "--goal",
-        "a,far",
-        "--stack",
-    ]);
+    let out = far(&[]);
     assert!(!out.status.success());
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(

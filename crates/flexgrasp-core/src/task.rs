@@ -356,6 +356,23 @@ struct Attempt {
 }
 
 impl Attempt {
+    /// `candidate` at `object_from_tcp` in `mode`, not closed yet: its contacts and scores.
+    fn of_candidate(
+        candidate: &crate::grasp::GraspCandidate,
+        object_from_tcp: DAffine3,
+        mode: usize,
+    ) -> Self {
+        Self {
+            contacts: candidate.contacts.clone(),
+            normals: candidate.normals.clone(),
+            faces: candidate.faces.clone(),
+            width_m: candidate.width_m,
+            quality: candidate.quality,
+            force_closure: candidate.force_closure,
+            ..Attempt::unclosed(object_from_tcp, mode)
+        }
+    }
+
     /// A grasp at `object_from_tcp` in `mode` not closed yet: no travels, contacts or scores.
     fn unclosed(object_from_tcp: DAffine3, mode: usize) -> Self {
         Self {
@@ -606,19 +623,7 @@ pub fn plan_task(
                 );
             }
         }
-        made.template = Some(Attempt {
-            object_from_tcp: DAffine3::IDENTITY,
-            finger_contacts: Vec::new(),
-            mode,
-            travels: Vec::new(),
-            contacts: candidate.contacts.clone(),
-            normals: candidate.normals.clone(),
-            faces: candidate.faces.clone(),
-            width_m: candidate.width_m,
-            quality: candidate.quality,
-            force_closure: candidate.force_closure,
-            measure: false,
-        });
+        made.template = Some(Attempt::of_candidate(candidate, DAffine3::IDENTITY, mode));
         made
     };
     // Analytical: every candidate's poses are made first (which approach classes a candidate
@@ -1535,14 +1540,8 @@ pub fn plan_handover_task(
                     continue;
                 };
                 let mut attempt = Attempt {
-                    object_from_tcp: pose.object_from_tcp,
-                    contacts: candidate.contacts.clone(),
-                    normals: candidate.normals.clone(),
-                    faces: candidate.faces.clone(),
-                    width_m: candidate.width_m,
-                    quality: candidate.quality,
-                    force_closure: candidate.force_closure,
-                    ..Attempt::unclosed(pose.object_from_tcp, 0)
+                    finger_contacts: pose.finger_contacts.clone(),
+                    ..Attempt::of_candidate(candidate, pose.object_from_tcp, 0)
                 };
                 if take_closure(
                     &mut attempt,
@@ -1766,6 +1765,20 @@ mod tests {
     }
 
     /// The plan ends with the object at the goal, its contacts off red faces, every stage joined.
+    /// `request` planned analytically with the default options and no time limit.
+    fn plan_analytical(
+        resolved: &ResolvedScene,
+        request: &TaskRequest,
+    ) -> Result<TaskPlan, TaskError> {
+        plan_task(
+            resolved,
+            request,
+            Algorithm::Analytical,
+            &TaskOptions::default(),
+            &Budget::iterations(u64::MAX),
+        )
+    }
+
     fn check_plan(resolved: &ResolvedScene, plan: &TaskPlan, goal: &str) {
         let goal = affine_from_pose(&resolved.scene.goals[goal]);
         let error = (plan.world_from_object_placed.translation - goal.translation).length();
@@ -1800,14 +1813,8 @@ mod tests {
             Scene::from_json(include_str!("../../../assets/scenes/simple.json")).expect("scene");
         scene.robots[0].base.position = glam::Vec3::new(0.65, 0.0, 0.05);
         let resolved = scene.resolve_builtin().expect("resolved");
-        let error = plan_task(
-            &resolved,
-            &request("cube", "a"),
-            Algorithm::Analytical,
-            &TaskOptions::default(),
-            &Budget::iterations(u64::MAX),
-        )
-        .expect_err("the arm starts inside the table");
+        let error = plan_analytical(&resolved, &request("cube", "a"))
+            .expect_err("the arm starts inside the table");
         assert_eq!(error.kind(), "home_in_collision", "{error}");
         let text = error.to_string();
         assert!(text.contains("'iiwa'") && text.contains("table"), "{text}");
@@ -2216,14 +2223,8 @@ mod tests {
         goal.position.z += height;
         goal.rotation = flipped;
         let resolved = scene.resolve_builtin().expect("resolved");
-        let plan = plan_task(
-            &resolved,
-            &request("light_bulb", "a"),
-            Algorithm::Analytical,
-            &TaskOptions::default(),
-            &Budget::iterations(u64::MAX),
-        )
-        .unwrap_or_else(|e| panic!("{e}"));
+        let plan = plan_analytical(&resolved, &request("light_bulb", "a"))
+            .unwrap_or_else(|e| panic!("{e}"));
         check_plan(&resolved, &plan, "a");
         let grasp = &plan.grasp;
         for p in &grasp.contacts {
