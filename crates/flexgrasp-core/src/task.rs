@@ -21,7 +21,7 @@ use thiserror::Error;
 
 use crate::collision::{CollisionError, CollisionOptions, CollisionRobot, CollisionWorld};
 use crate::dataset::Dataset;
-use crate::grasp::pose::{TcpPose, off_contact, pad_reach_m, tcp_poses, verify};
+use crate::grasp::pose::{TcpPose, contact_of_finger, off_contact, pad_reach_m, tcp_poses, verify};
 use crate::grasp::{
     Contact, GraspError, GraspMesh, GraspOptions, LazyRanking, RankedHeap, find_candidates,
     geometric_candidates, telling_error,
@@ -112,7 +112,9 @@ impl Default for TaskOptions {
 /// The grasp a plan uses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChosenGrasp {
-    /// Contact points in the object's frame (m).
+    /// Contact points in the object's frame (m), one per finger in the mode's finger order. A
+    /// candidate's quality is of its contacts in its own order, to which a triple's polyhedral
+    /// friction cones are oriented: in the fingers' order their epsilon can differ by about 1 %.
     pub contacts: Vec<DVec3>,
     /// Outward normals there.
     pub normals: Vec<DVec3>,
@@ -876,11 +878,12 @@ pub fn plan_task(
 /// Approach classes of the planner's order (see [`plan_task`]).
 const CLASSES: u8 = 4;
 
-/// Takes `closure` (closed at `pose`) into `attempt`: its travels, contacts, normals and faces.
-/// A candidate's width and quality stay when every pad stopped on the candidate's contacts
-/// ([`off_contact`]); otherwise, and always for a dataset's grasp, the grasp closed is measured:
-/// its quality at the closed contacts (refused without force closure when `options` require it)
-/// and its width ([`closed_width`]).
+/// Takes `closure` (closed at `pose`) into `attempt`: its finger travels and, when every pad
+/// stopped on the candidate's contacts ([`off_contact`]), the candidate's contacts, normals and
+/// faces in the fingers' order, with its width and quality. Otherwise, and always for a
+/// dataset's grasp, the grasp closed is measured: the closing model's contacts, normals and
+/// faces, its quality there (refused without force closure when `options` require it) and its
+/// width ([`closed_width`]).
 fn take_closure(
     attempt: &mut Attempt,
     closure: &crate::gripper::Closure,
@@ -897,6 +900,28 @@ fn take_closure(
         attempt.measure = off.is_some();
     }
     attempt.travels = closure.travels();
+    if !attempt.measure {
+        // The candidate's grasp, which the pads cover: its contacts, normals and faces (those
+        // its width and quality are of), in the fingers' order. The closing model's own points
+        // are each pad's touching point nearest its patch's centre, which on a face larger than
+        // the pad can lie anywhere under it.
+        let candidate = Contact::zip(&attempt.contacts, &attempt.normals);
+        let order: Vec<usize> = closure
+            .fingers
+            .iter()
+            .enumerate()
+            .filter_map(|(finger, pad)| {
+                contact_of_finger(pose, &candidate, finger, pad.point.as_dvec3())
+            })
+            .collect();
+        if order.len() == closure.fingers.len() {
+            attempt.contacts = order.iter().map(|&k| attempt.contacts[k]).collect();
+            attempt.normals = order.iter().map(|&k| attempt.normals[k]).collect();
+            attempt.faces = order.iter().map(|&k| attempt.faces[k]).collect();
+            return Ok(());
+        }
+        attempt.measure = true;
+    }
     attempt.contacts = closure.fingers.iter().map(|f| f.point.as_dvec3()).collect();
     attempt.normals = closure
         .fingers
@@ -1793,17 +1818,35 @@ mod tests {
         assert_eq!(plan.stages.len(), 9);
         assert!(plan.candidates_tried >= 1);
         assert!(plan.grasp.force_closure);
-        // The width reported agrees with the contacts' distance to within the contact-plane
-        // tolerance per pad (a consistency check of two-finger grasps).
+        // The grasp's numbers are its own: a pair's width is its contacts' distance, and the
+        // quality is the epsilon of its contacts (to the shared scores' tolerance).
         if let [a, b] = plan.grasp.contacts[..] {
-            let gap = (a.distance(b) - plan.grasp.width_m).abs();
             assert!(
-                gap <= 2.0 * crate::grasp::pose::CONTACT_PLANE_TOLERANCE_M + 1e-6,
+                (a.distance(b) - plan.grasp.width_m).abs() < 1e-6,
                 "width {} m, contacts {} m apart",
                 plan.grasp.width_m,
                 a.distance(b)
             );
         }
+        let grasp_mesh = GraspMesh::new(mesh).expect("mesh");
+        let own = grasp_mesh.quality(
+            &Contact::zip(&plan.grasp.contacts, &plan.grasp.normals),
+            &GraspOptions::for_fingers(plan.grasp.contacts.len()).friction,
+        );
+        assert!(own.force_closure);
+        // A triple's polyhedral cones are oriented by its contacts' order, which the plan
+        // reports in the fingers' order: the epsilon may differ by about 1 % there.
+        let tolerance = if plan.grasp.contacts.len() == 2 {
+            1e-5
+        } else {
+            0.02 * own.epsilon
+        };
+        assert!(
+            (own.epsilon - plan.grasp.quality).abs() < tolerance,
+            "quality {} against its contacts' {}",
+            plan.grasp.quality,
+            own.epsilon
+        );
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]

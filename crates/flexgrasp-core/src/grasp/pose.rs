@@ -214,20 +214,7 @@ pub fn off_contact(
         .enumerate()
         .find_map(|(finger, pad)| {
             let point = pad.point.as_dvec3();
-            let nearest = || {
-                (0..contacts.len()).min_by(|&a, &b| {
-                    contacts[a]
-                        .point
-                        .distance(point)
-                        .total_cmp(&contacts[b].point.distance(point))
-                })
-            };
-            let k = pose
-                .finger_contacts
-                .get(finger)
-                .copied()
-                .filter(|&k| k < contacts.len())
-                .or_else(nearest)?;
+            let k = contact_of_finger(pose, contacts, finger, point)?;
             let contact = &contacts[k];
             if let Some(&face) = faces.get(k)
                 && (pad.face == face || pad.faces_under_pad.binary_search(&face).is_ok())
@@ -241,6 +228,30 @@ pub fn off_contact(
             let on = along.abs() <= CONTACT_PLANE_TOLERANCE_M && across <= pad_reach_m;
             (!on).then(|| (finger, point.distance(contact.point)))
         })
+}
+
+/// The index of the candidate contact (of `contacts`) that `finger`, closed at `point`, was put
+/// on: the one `pose.finger_contacts` names or, when the pose names none, the one nearest to
+/// `point`; `None` for no contacts.
+pub fn contact_of_finger(
+    pose: &TcpPose,
+    contacts: &[Contact],
+    finger: usize,
+    point: DVec3,
+) -> Option<usize> {
+    let nearest = || {
+        (0..contacts.len()).min_by(|&a, &b| {
+            contacts[a]
+                .point
+                .distance(point)
+                .total_cmp(&contacts[b].point.distance(point))
+        })
+    };
+    pose.finger_contacts
+        .get(finger)
+        .copied()
+        .filter(|&k| k < contacts.len())
+        .or_else(nearest)
 }
 
 /// The largest half-diagonal (m) of the pads of `mode` of `gripper` (0 for an unknown mode): how
