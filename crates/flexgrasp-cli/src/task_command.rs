@@ -4,7 +4,7 @@
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
@@ -160,21 +160,38 @@ fn generate_parallel(
     object: &str,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Dataset {
+    generate_until(generator, gripper, object, progress, None)
+        .unwrap_or_else(|| Dataset::from_grasps(gripper, object, Vec::new()))
+}
+
+/// [`generate_parallel`] stopped at `deadline`: `None` when it passed first.
+fn generate_until(
+    generator: &Generator<'_>,
+    gripper: &str,
+    object: &str,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    deadline: Option<Instant>,
+) -> Option<Dataset> {
     let total = generator.pose_count();
     let chunk = 2048;
     let done = std::sync::atomic::AtomicUsize::new(0);
+    let in_time = || deadline.is_none_or(|d| Instant::now() < d);
     let grasps: Vec<_> = (0..total.div_ceil(chunk))
         .into_par_iter()
         .flat_map_iter(|c| {
             let range = c * chunk..((c + 1) * chunk).min(total);
             let n = range.len();
-            let out = generator.run(range, &mut |_| true);
+            let out = if in_time() {
+                generator.run(range, &mut |_| in_time())
+            } else {
+                Vec::new()
+            };
             let so_far = done.fetch_add(n, std::sync::atomic::Ordering::Relaxed) + n;
             progress(so_far, total);
             out
         })
         .collect();
-    Dataset::from_grasps(gripper, object, grasps)
+    in_time().then(|| Dataset::from_grasps(gripper, object, grasps))
 }
 
 /// The object's dataset made on the fly for `plan --algorithm dataset` without `--dataset`: every
@@ -184,7 +201,8 @@ fn dataset_for(
     resolved: &ResolvedScene,
     object: usize,
     gripper: &Gripper,
-) -> anyhow::Result<Dataset> {
+    deadline: Option<Instant>,
+) -> anyhow::Result<Option<Dataset>> {
     let name = &resolved.scene.objects[object].name;
     let mut grasps = Vec::new();
     for mode in 0..gripper.mode_count() {
@@ -196,9 +214,13 @@ fn dataset_for(
                 ..DatasetOptions::default()
             },
         )?;
-        grasps.extend(generate_parallel(&generator, gripper.name(), name, &|_, _| {}).grasps);
+        let Some(made) = generate_until(&generator, gripper.name(), name, &|_, _| {}, deadline)
+        else {
+            return Ok(None);
+        };
+        grasps.extend(made.grasps);
     }
-    Ok(Dataset::from_grasps(gripper.name(), name, grasps))
+    Ok(Some(Dataset::from_grasps(gripper.name(), name, grasps)))
 }
 
 /// Plans one task with a wall-clock budget.
@@ -217,13 +239,15 @@ fn run_task(
     plan_task(resolved, request, algorithm, &options, &budget)
 }
 
-/// The dataset `plan --algorithm dataset` uses for `object`.
+/// The dataset `plan --algorithm dataset` uses for `object`; `None` when making it on the fly
+/// passed `deadline`.
 fn plan_dataset(
     args: &PlanArgs,
     resolved: &ResolvedScene,
     object: &str,
     gripper: Option<&str>,
-) -> anyhow::Result<Dataset> {
+    deadline: Instant,
+) -> anyhow::Result<Option<Dataset>> {
     let index = resolved
         .scene
         .object_index(object)
@@ -246,8 +270,8 @@ fn plan_dataset(
     };
     let built = Gripper::builtin(&gripper_name).context("unknown gripper")?;
     match &args.dataset {
-        Some(path) => read_dataset(path, &gripper_name, object),
-        None => dataset_for(resolved, index, &built),
+        Some(path) => read_dataset(path, &gripper_name, object).map(Some),
+        None => dataset_for(resolved, index, &built, Some(deadline)),
     }
 }
 
@@ -303,6 +327,14 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             args.algorithm
         );
     }
+    if let Some(path) = &args.dataset
+        && args.algorithm != "dataset"
+    {
+        bail!(
+            "--dataset {} is read only with --algorithm dataset (the default is analytical)",
+            path.display()
+        );
+    }
     let gripper = args.gripper.as_deref().map(gripper_by_name).transpose()?;
     let resolved = load_scene(&args.scene)?;
     let objects: Vec<&str> = args.object.split(',').map(str::trim).collect();
@@ -350,13 +382,33 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
                 Some(earlier) => dataset_of.push(dataset_of[earlier]),
                 None => {
                     dataset_of.push(datasets.len());
-                    datasets.push(plan_dataset(args, &resolved, object, gripper)?);
+                    let deadline = began + Duration::from_secs_f64(args.timeout_secs);
+                    let Some(dataset) = plan_dataset(args, &resolved, object, gripper, deadline)?
+                    else {
+                        // The time limit covers making the dataset too.
+                        let error = TaskError::TimedOut {
+                            candidates: 0,
+                            tried: 0,
+                            stage: "dataset generation",
+                            timeout_secs: args.timeout_secs,
+                        };
+                        let mut report = PlanReport::from_error(&error, &args.algorithm, args.seed);
+                        report.timings_ms.dataset = began.elapsed().as_secs_f64() * 1e3;
+                        return finish(args.json, &report, out, |r, o| print_plan(r, o));
+                    };
+                    datasets.push(dataset);
                 }
             }
         }
     }
     // A failed plan's total time is from here (a plan's own is from its start in the core).
     let planning = Instant::now();
+    // Making datasets on the fly, reported apart.
+    let dataset_ms = if args.algorithm == "dataset" && args.dataset.is_none() {
+        (planning - began).as_secs_f64() * 1e3
+    } else {
+        0.0
+    };
     let algorithm_of = |k: usize| match dataset_of.get(k) {
         Some(&i) => Algorithm::Dataset(&datasets[i]),
         None => Algorithm::Analytical,
@@ -400,6 +452,7 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
         let result = plan_task(&resolved, &requests[0], algorithm_of(0), &options, &budget);
         let mut report = PlanReport::from_result(result, &resolved, &args.algorithm, args.seed);
         failed_total(&mut report, planning);
+        report.timings_ms.dataset = dataset_ms;
         return finish(args.json, &report, out, |r, o| print_plan(r, o));
     }
     let result = flexgrasp_core::task::plan_sequence_each(
@@ -424,6 +477,7 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
                 .collect(),
             timings_ms: TimingsReport {
                 total,
+                dataset: dataset_ms,
                 ..TimingsReport::default()
             },
         },
@@ -448,6 +502,7 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
             },
             timings_ms: TimingsReport {
                 total,
+                dataset: dataset_ms,
                 ..TimingsReport::default()
             },
         },

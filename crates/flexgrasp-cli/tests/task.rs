@@ -235,6 +235,54 @@ fn failures_are_explained() {
         "a",
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("one goal per object"));
+    // The time limit covers making the dataset on the fly, which is timed apart.
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &scene,
+        "--object",
+        "cube",
+        "--goal",
+        "a",
+        "--algorithm",
+        "dataset",
+        "--timeout-secs",
+        "0.01",
+        "--json",
+    ]);
+    assert!(!out.status.success());
+    let plan = json_any(&out);
+    assert_eq!(plan["error_kind"], "timed_out", "{plan}");
+    assert!(
+        plan["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("during dataset generation")),
+        "{plan}"
+    );
+    assert!(
+        plan["timings_ms"]["dataset"]
+            .as_f64()
+            .is_some_and(|t| t >= 10.0),
+        "{plan}"
+    );
+    // A dataset file is not silently ignored by the default algorithm.
+    let out = flexgrasp(&[
+        "plan",
+        "--scene",
+        &scene,
+        "--object",
+        "cube",
+        "--goal",
+        "a",
+        "--dataset",
+        "d.csv",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("read only with --algorithm dataset"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // A negative seed is refused with what a seed is, not as an unknown flag.
     let out = flexgrasp(&[
         "plan", "--scene", &scene, "--object", "cube", "--goal", "a", "--seed", "-1",

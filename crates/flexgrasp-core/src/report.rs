@@ -119,6 +119,14 @@ pub struct TimingsReport {
     pub retract: f64,
     /// Everything.
     pub total: f64,
+    /// Making the dataset on the fly before planning (the CLI's `plan --algorithm dataset`
+    /// without `--dataset`), outside `total`; left out of the JSON when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub dataset: f64,
+}
+
+fn is_zero(ms: &f64) -> bool {
+    *ms == 0.0
 }
 
 /// A plan in the `flexgrasp plan --json` format.
@@ -247,6 +255,7 @@ impl PlanReport {
                 transfer: t.transfer_secs * 1e3,
                 retract: t.retract_secs * 1e3,
                 total: t.total_secs * 1e3,
+                dataset: 0.0,
             },
             candidates: plan.candidates,
             candidates_tried: plan.candidates_tried,

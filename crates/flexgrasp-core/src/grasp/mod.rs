@@ -300,6 +300,23 @@ pub enum GraspError {
         /// With a forbidden face under a pad.
         pad: usize,
     },
+    /// All matching faces are nearer together than the fully closed fingers reach.
+    #[error(
+        "no candidates: all {matched} matching face groups are narrower than the fully closed fingers reach"
+    )]
+    NarrowerThanClosed {
+        /// Matching groups found.
+        matched: usize,
+    },
+    /// Every candidate that fits and avoids forbidden faces has another part of the object in a
+    /// finger's way.
+    #[error(
+        "no candidates: for each of the {blocked} candidates that fit and avoid forbidden faces, another part of the object is in a finger's way"
+    )]
+    AllBlocked {
+        /// Candidates blocked.
+        blocked: usize,
+    },
     /// Candidates fit and avoid forbidden faces but none is force closure.
     #[error(
         "no candidates: none of {fitting} allowed candidates is force closure with friction {friction} ({blocked} more blocked by the object itself)"
@@ -1465,6 +1482,11 @@ pub(crate) fn empty_error(
         };
     }
     let fitting = stats.matched - stats.too_wide - stats.too_narrow;
+    if fitting == 0 && stats.too_wide == 0 && stats.too_narrow > 0 {
+        return GraspError::NarrowerThanClosed {
+            matched: stats.matched,
+        };
+    }
     if fitting == 0 && stats.too_wide > 0 {
         return GraspError::WiderThanOpening {
             matched: stats.matched,
@@ -1480,8 +1502,14 @@ pub(crate) fn empty_error(
             pad: stats.forbidden_pad,
         };
     }
+    let allowed = fitting.saturating_sub(forbidden + stats.blocked);
+    if allowed == 0 && stats.blocked > 0 {
+        return GraspError::AllBlocked {
+            blocked: stats.blocked,
+        };
+    }
     GraspError::NoForceClosure {
-        fitting: fitting.saturating_sub(forbidden + stats.blocked),
+        fitting: allowed,
         friction: options.friction.coefficient,
         blocked: stats.blocked,
     }
@@ -1751,6 +1779,42 @@ pub(crate) mod tests {
         assert!(matches!(
             telling_error(Some(forbidden()), opposed()),
             GraspError::AllFacesForbidden { .. }
+        ));
+    }
+
+    /// An empty search names what stopped it: triples all too narrow, or all blocked by the
+    /// object itself, are not "none is force closure" (a new user's three-finger mug said
+    /// "none of 0 allowed candidates is force closure").
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn empty_searches_say_what_stopped_them() {
+        let options = GraspOptions::three_finger();
+        let stats = |matched, too_narrow, blocked| SearchStats {
+            faces: 100,
+            allowed_faces: 100,
+            matched,
+            too_narrow,
+            blocked,
+            ..SearchStats::default()
+        };
+        let error = |s: SearchStats| empty_error(&s, &options, "120° apart", 0.1);
+        assert!(matches!(
+            error(stats(4, 4, 0)),
+            GraspError::NarrowerThanClosed { matched: 4 }
+        ));
+        let blocked = error(stats(3, 0, 3));
+        assert!(
+            matches!(blocked, GraspError::AllBlocked { blocked: 3 }),
+            "{blocked}"
+        );
+        assert!(blocked.to_string().contains("in a finger's way"));
+        assert!(matches!(
+            error(stats(5, 0, 3)),
+            GraspError::NoForceClosure {
+                fitting: 2,
+                blocked: 3,
+                ..
+            }
         ));
     }
 
