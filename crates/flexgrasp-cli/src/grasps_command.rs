@@ -55,16 +55,16 @@ pub struct GraspsArgs {
     pub mode: Option<String>,
     /// Keep at most N candidates (the best; fewer are scored). Default 32
     /// (`flexgrasp_core::grasp::DEFAULT_MAX_CANDIDATES`).
-    #[arg(long, conflicts_with = "all")]
+    #[arg(long, conflicts_with = "all", allow_negative_numbers = true, value_parser = parse_max)]
     pub max: Option<usize>,
     /// Score and return every candidate (the thesis's whole heap).
     #[arg(long)]
     pub all: bool,
     /// Angle tolerance (degrees; default 8 for two fingers, 16 for three).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub tolerance_deg: Option<f64>,
     /// Coulomb friction coefficient.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub friction: f64,
     /// Order by the thesis's key (face-centre distance, triangle area) instead of quality.
     #[arg(long)]
@@ -164,6 +164,14 @@ fn gripper_and_mode(choice: GripperChoice, mode: Option<&str>) -> anyhow::Result
     Ok((gripper, mode))
 }
 
+/// A `--max` value: a whole number of candidates, at least 1.
+fn parse_max(text: &str) -> Result<usize, String> {
+    match text.trim().parse::<usize>() {
+        Ok(max) if max > 0 => Ok(max),
+        _ => Err("a whole number of candidates, at least 1 (--all returns every candidate)".into()),
+    }
+}
+
 pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let (loaded, _) = load_file(&args.mesh, None, &LoadOptions::default())?;
     let (gripper, mode) = gripper_and_mode(args.gripper, args.mode.as_deref())?;
@@ -178,7 +186,7 @@ pub(crate) fn run(args: &GraspsArgs, out: &mut dyn Write) -> anyhow::Result<()> 
     }
     anyhow::ensure!(
         args.friction.is_finite() && args.friction >= 0.0,
-        "--friction must be ≥ 0, got {}",
+        "--friction must be a finite number ≥ 0, got {}",
         args.friction
     );
     options.friction.coefficient = args.friction;

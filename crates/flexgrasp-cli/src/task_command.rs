@@ -239,6 +239,16 @@ fn run_task(
     plan_task(resolved, request, algorithm, &options, &budget)
 }
 
+/// Marks an error of reading `plan --dataset F`: the plan's report names it `bad_dataset`.
+#[derive(Debug)]
+struct UnreadableDataset;
+
+impl std::fmt::Display for UnreadableDataset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the dataset file cannot be used")
+    }
+}
+
 /// The dataset `plan --algorithm dataset` uses for `object`; `None` when making it on the fly
 /// passed `deadline`.
 fn plan_dataset(
@@ -270,7 +280,9 @@ fn plan_dataset(
     };
     let built = Gripper::builtin(&gripper_name).context("unknown gripper")?;
     match &args.dataset {
-        Some(path) => read_dataset(path, &gripper_name, object).map(Some),
+        Some(path) => read_dataset(path, &gripper_name, object)
+            .map(Some)
+            .map_err(|e| e.context(UnreadableDataset)),
         None => dataset_for(resolved, index, &built, Some(deadline)),
     }
 }
@@ -383,8 +395,28 @@ pub(crate) fn run_plan(args: &PlanArgs, out: &mut dyn Write) -> anyhow::Result<(
                 None => {
                     dataset_of.push(datasets.len());
                     let deadline = began + Duration::from_secs_f64(args.timeout_secs);
-                    let Some(dataset) = plan_dataset(args, &resolved, object, gripper, deadline)?
-                    else {
+                    let made = match plan_dataset(args, &resolved, object, gripper, deadline) {
+                        Ok(made) => made,
+                        // An unusable file is a failed plan's report too, as a bad grasp in it.
+                        Err(e) if e.downcast_ref::<UnreadableDataset>().is_some() => {
+                            // The file's own errors, without the marker.
+                            let message = e
+                                .chain()
+                                .skip(1)
+                                .map(ToString::to_string)
+                                .collect::<Vec<_>>()
+                                .join(": ");
+                            let report = PlanReport::failed(
+                                "bad_dataset",
+                                &message,
+                                &args.algorithm,
+                                args.seed,
+                            );
+                            return finish(args.json, &report, out, |r, o| print_plan(r, o));
+                        }
+                        Err(e) => return Err(e),
+                    };
+                    let Some(dataset) = made else {
                         // The time limit covers making the dataset too.
                         let error = TaskError::TimedOut {
                             candidates: 0,

@@ -165,12 +165,29 @@ fn a_missing_mtl_is_a_warning_that_names_the_lost_forbidden_faces() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `--max 0` and negative numbers are refused by our own checks, saying what is wanted (clap
+/// read "-1" as an unknown flag).
 #[test]
 fn max_zero_is_refused_with_what_to_use_instead() {
-    let out = flexgrasp(&["grasps", &asset("objects/cube.obj"), "--max", "0"]);
-    assert!(!out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("--max 0: must be at least 1"), "{stderr}");
+    for (flag, value, expected) in [
+        ("--max", "0", "at least 1 (--all returns every candidate)"),
+        ("--max", "-1", "at least 1 (--all returns every candidate)"),
+        (
+            "--friction",
+            "-1",
+            "--friction must be a finite number ≥ 0, got -1",
+        ),
+        (
+            "--tolerance-deg",
+            "-5",
+            "--tolerance-deg must be in [0, 90), got -5",
+        ),
+    ] {
+        let out = flexgrasp(&["grasps", &asset("objects/cube.obj"), flag, value]);
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(expected), "{flag} {value}: {stderr}");
+    }
 }
 
 /// The hierarchy's build and the search's rays run on `--threads` threads: the candidates are

@@ -418,6 +418,16 @@ fn dataset_round_trip_through_plan() {
     assert_eq!(plan["error_kind"], "bad_dataset", "{plan}");
     let error = plan["error"].as_str().unwrap_or_default();
     assert!(error.contains("2 finger travels, but mode 0"), "{error}");
+    // A file that cannot be read as a dataset is a failed plan's report too, naming the column.
+    let header_without_tcp_y = text.replacen("tcp_y,", "", 1);
+    std::fs::write(&csv, header_without_tcp_y).expect("bad header");
+    let plan = plan_with("two-finger");
+    assert_eq!(plan["error_kind"], "bad_dataset", "{plan}");
+    let error = plan["error"].as_str().unwrap_or_default();
+    assert!(
+        error.contains("column 11 is \"tcp_z\", not \"tcp_y\""),
+        "{error}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -199,6 +199,11 @@ impl<'a> Generator<'a> {
                 options.points_per_axis
             )));
         }
+        let faces = mesh.face_count();
+        if faces > 0 && mesh.forbidden_count() == faces {
+            // No pose could keep clear of every red face: say so, not "try more points".
+            return Err(DatasetError::Mesh(GraspError::AllFacesForbidden { faces }));
+        }
         let grasp_mesh = GraspMesh::new(mesh)?;
         let object = GraspObject::new(mesh)
             .map_err(|e| DatasetError::Mesh(GraspError::BadMesh(e.to_string())))?;
@@ -464,9 +469,20 @@ impl Dataset {
             let line_no = n + 1;
             if n == 0 {
                 if line.trim() != CSV_HEADER {
+                    // Name the first column that differs, then the whole header.
+                    let found: Vec<&str> = line.trim().split(',').map(str::trim).collect();
+                    let differs = CSV_HEADER
+                        .split(',')
+                        .enumerate()
+                        .find(|&(k, want)| found.get(k) != Some(&want))
+                        .map(|(k, want)| match found.get(k) {
+                            Some(got) => format!("column {} is \"{got}\", not \"{want}\"; ", k + 1),
+                            None => format!("column {} (\"{want}\") is missing; ", k + 1),
+                        })
+                        .unwrap_or_else(|| "extra columns at the end; ".to_owned());
                     return Err(DatasetError::Csv {
                         line: 1,
-                        message: format!("expected the header \"{CSV_HEADER}\""),
+                        message: format!("{differs}expected the header \"{CSV_HEADER}\""),
                     });
                 }
                 continue;
@@ -751,6 +767,12 @@ mod tests {
             e.to_string().starts_with("dataset CSV line 3: column 1"),
             "{e}"
         );
+        // A header with a column left out names the first one missing from its place.
+        let header: Vec<&str> = CSV_HEADER.split(',').collect();
+        let short = header[..3].join(",") + "," + &header[4..].join(",") + "\n";
+        let e = Dataset::from_csv(&short, "two_finger_adaptive", "cube").expect_err("header");
+        let expected = format!("column 4 is \"{}\", not \"{}\"", header[4], header[3]);
+        assert!(e.to_string().contains(&expected), "{e}");
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
@@ -771,6 +793,21 @@ mod tests {
                 assert!(!mesh.forbidden()[f], "face {f} is red");
             }
         }
+        // All red: said so at once, not after testing every pose.
+        let mut red = BuiltinObject::Cube.mesh();
+        for face in 0..red.face_count() {
+            red.set_forbidden(face, true, crate::mesh::DEFAULT_MESH_COLOR);
+        }
+        let Err(error) = Generator::new(&red, &gripper, quick()) else {
+            panic!("an all-red mesh is refused")
+        };
+        assert!(
+            matches!(
+                error,
+                DatasetError::Mesh(GraspError::AllFacesForbidden { faces: 48 })
+            ),
+            "{error}"
+        );
     }
 
     #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
