@@ -212,17 +212,13 @@ fn failures_are_explained() {
         "{}",
         String::from_utf8_lossy(&out.stdout)
     );
-    let out = flexgrasp(&[
-        "plan",
-        "--scene",
-        &scene,
-        "--object",
-        "cube",
-        "--goal",
-        "a",
-        "--gripper",
-        "hand",
-    ]);
+    // The simple scene's cube to goal a, with more arguments.
+    let cube_plan = |extra: &[&str]| {
+        let mut args = vec!["plan", "--scene", &scene, "--object", "cube", "--goal", "a"];
+        args.extend_from_slice(extra);
+        flexgrasp(&args)
+    };
+    let out = cube_plan(&["--gripper", "hand"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown gripper 'hand'"));
     let out = flexgrasp(&[
@@ -236,20 +232,7 @@ fn failures_are_explained() {
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("one goal per object"));
     // The time limit covers making the dataset on the fly, which is timed apart.
-    let out = flexgrasp(&[
-        "plan",
-        "--scene",
-        &scene,
-        "--object",
-        "cube",
-        "--goal",
-        "a",
-        "--algorithm",
-        "dataset",
-        "--timeout-secs",
-        "0.01",
-        "--json",
-    ]);
+    let out = cube_plan(&["--algorithm", "dataset", "--timeout-secs", "0.01", "--json"]);
     assert!(!out.status.success());
     let plan = json_any(&out);
     assert_eq!(plan["error_kind"], "timed_out", "{plan}");
@@ -266,17 +249,7 @@ fn failures_are_explained() {
         "{plan}"
     );
     // A dataset file is not silently ignored by the default algorithm.
-    let out = flexgrasp(&[
-        "plan",
-        "--scene",
-        &scene,
-        "--object",
-        "cube",
-        "--goal",
-        "a",
-        "--dataset",
-        "d.csv",
-    ]);
+    let out = cube_plan(&["--dataset", "d.csv"]);
     assert!(!out.status.success());
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("read only with --algorithm dataset"),
@@ -284,9 +257,7 @@ fn failures_are_explained() {
         String::from_utf8_lossy(&out.stderr)
     );
     // A negative seed is refused with what a seed is, not as an unknown flag.
-    let out = flexgrasp(&[
-        "plan", "--scene", &scene, "--object", "cube", "--goal", "a", "--seed", "-1",
-    ]);
+    let out = cube_plan(&["--seed", "-1"]);
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(

@@ -226,6 +226,20 @@ pub enum TaskError {
         /// What collides, in words.
         collision: String,
     },
+    /// At the goal the object would be inside an obstacle (deeper than
+    /// [`GOAL_SINK_TOLERANCE_M`]).
+    #[error(
+        "at {goal} the object would be {:.1} mm inside '{obstacle}': the goal places the object's own frame, so raise the goal (or move the mesh's origin to its base)",
+        depth_m * 1e3
+    )]
+    GoalInCollision {
+        /// The goal, in words.
+        goal: String,
+        /// The obstacle.
+        obstacle: String,
+        /// How deep (m).
+        depth_m: f64,
+    },
     /// The candidate search found nothing.
     #[error(transparent)]
     NoCandidates(GraspError),
@@ -322,6 +336,7 @@ impl TaskError {
             TaskError::Gripper(_) => "gripper",
             TaskError::World(_) => "world",
             TaskError::HomeInCollision { .. } => "home_in_collision",
+            TaskError::GoalInCollision { .. } => "goal_in_collision",
             TaskError::NoCandidates(GraspError::AllForbidden { .. }) => "all_forbidden",
             TaskError::NoCandidates(GraspError::AllFacesForbidden { .. }) => "all_forbidden",
             TaskError::NoCandidates(GraspError::WiderThanOpening { .. }) => "too_wide",
@@ -455,6 +470,20 @@ pub fn plan_task(
         return Err(TaskError::HomeInCollision {
             robot: robot_name,
             collision: at_home.to_string(),
+        });
+    }
+    // A goal that sinks the object into the table (a mesh whose origin is at its centre, put
+    // at a goal on the table top) would be planned as a placement through it.
+    if let Some((obstacle, depth_m)) =
+        world.sunk_into(object, &world_from_object_place, GOAL_SINK_TOLERANCE_M)
+    {
+        return Err(TaskError::GoalInCollision {
+            goal: match &request.goal {
+                Goal::Named(name) => format!("goal '{name}'"),
+                Goal::Pose(_) => "the goal pose".to_owned(),
+            },
+            obstacle,
+            depth_m,
         });
     }
     let setup_secs = budget.elapsed_secs() - started;
@@ -874,6 +903,10 @@ pub fn plan_task(
         last,
     })
 }
+
+/// How deep (m) an object at its goal may reach into an obstacle: meshes touch their support
+/// to within rounding, scans a little more.
+pub const GOAL_SINK_TOLERANCE_M: f64 = 0.003;
 
 /// Approach classes of the planner's order (see [`plan_task`]).
 const CLASSES: u8 = 4;
@@ -2217,6 +2250,28 @@ mod tests {
         for grasp in [&plan.giver_grasp, &plan.taker_grasp] {
             assert!(grasp.force_closure);
         }
+    }
+
+    /// A goal that would sink the object 2 cm into the table is refused before any search,
+    /// naming the table and the depth; resting on it is fine.
+    #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test::wasm_bindgen_test)]
+    #[cfg_attr(not(target_arch = "wasm32"), test)]
+    fn a_goal_inside_the_table_is_refused() {
+        let mut scene =
+            Scene::from_json(include_str!("../../../assets/scenes/simple.json")).expect("scene");
+        scene.goals.get_mut("a").expect("goal a").position.z -= 0.02;
+        let resolved = scene.resolve_builtin().expect("resolved");
+        let error = plan_analytical(&resolved, &request("cube", "a")).expect_err("sunk");
+        assert_eq!(error.kind(), "goal_in_collision", "{error}");
+        let text = error.to_string();
+        assert!(
+            text.contains("'table'") && text.contains("20.0 mm"),
+            "{text}"
+        );
+        assert_eq!(error.candidates(), 0);
+        let mut on_it = resolved.clone();
+        on_it.scene.goals.get_mut("a").expect("goal a").position.z += 0.02;
+        assert!(plan_analytical(&on_it, &request("cube", "a")).is_ok());
     }
 
     /// A stop raised during the candidate search (seen when the first grasp is to be tried)

@@ -1049,6 +1049,46 @@ impl CollisionWorld {
         }
     }
 
+    /// The obstacle (name) that object `index`, put at `world_from_object`, would reach deepest
+    /// into, and how deep (m), when deeper than `tolerance_m`: a goal that sinks the object into
+    /// the table. The object's convex hull against each of the scene's obstacles and other
+    /// robots; pairs parry cannot measure are skipped. `None` for an unknown object.
+    pub fn sunk_into(
+        &self,
+        index: usize,
+        world_from_object: &DAffine3,
+        tolerance_m: f64,
+    ) -> Option<(String, f64)> {
+        let object = self.objects.get(index)?;
+        let pose = parry_pose(world_from_object);
+        let mut deepest: Option<(String, f64)> = None;
+        for obstacle in &self.obstacles {
+            let depth = if let narrow::Bound::Plane { normal, offset } = obstacle.bound {
+                // A half-space: how far the hull's lowest point along its normal is below it.
+                let Some(support) = object.hull.as_support_map() else {
+                    continue;
+                };
+                let deepest = support.support_point(&pose, -normal);
+                f64::from(offset - normal.dot(deepest))
+            } else {
+                let Ok(Some(contact)) = parry3d::query::contact(
+                    &pose,
+                    &*object.hull,
+                    &obstacle.pose,
+                    &*obstacle.shape,
+                    0.0,
+                ) else {
+                    continue;
+                };
+                -f64::from(contact.dist)
+            };
+            if depth > tolerance_m && deepest.as_ref().is_none_or(|(_, d)| depth > *d) {
+                deepest = Some((obstacle.name.clone(), depth));
+            }
+        }
+        deepest
+    }
+
     /// The distance (m) from `point` to the nearest static body: the scene's obstacles (planes
     /// included), other robots, and every object but `except` (the one being grasped). For
     /// ordering grasps by clearance; infinite when there is nothing.
