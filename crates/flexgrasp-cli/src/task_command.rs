@@ -928,8 +928,11 @@ fn write_markdown(rows: &[ExperimentRow], out: &mut dyn Write) -> anyhow::Result
         let Some(first) = mine.first() else { continue };
         writeln!(
             out,
-            "\n### Table {table}: {} — {} ({} runs)\n",
-            first.algorithm, first.scenario, first.runs
+            "\n### Table {table}: {} — {} ({} run{})\n",
+            first.algorithm,
+            first.scenario,
+            first.runs,
+            if first.runs == 1 { "" } else { "s" }
         )?;
         if table == "5.1" {
             writeln!(

@@ -581,6 +581,10 @@ fn experiment_reports_every_table() {
     let report = json(&out);
     let markdown = report["markdown"].as_str().expect("markdown");
     assert!(markdown.contains("Table 6.1"), "{markdown}");
+    assert!(
+        markdown.contains("(1 run)") && !markdown.contains("(1 runs)"),
+        "{markdown}"
+    );
     let heaps = report["table_6_1"].as_array().expect("table 6.1");
     assert_eq!(heaps.len(), 6, "{report}");
     assert!(

@@ -184,6 +184,10 @@ pub fn advice(outcome: &PlanOutcome, gripper: GripperKey) -> String {
         "home_in_collision" => "The arm collides with the scene at its home pose — move the \
                                 robot's base or change its home configuration."
             .to_owned(),
+        "goal_in_collision" => "At this goal the object would be inside an obstacle — choose \
+                                another goal, or check where the mesh's origin is (the goal \
+                                places it)."
+            .to_owned(),
         "handover_dataset" => "The handover between the two arms plans with analytical grasps \
                                only — choose the Analytical algorithm."
             .to_owned(),
@@ -723,6 +727,9 @@ mod tests {
         assert!(advice(&outcome, GripperKey::TwoFingerAdaptive).contains("erase some paint"));
         let outcome = PlanOutcome::failed("too_wide", "", AlgorithmKey::Analytical.name(), 0);
         assert!(advice(&outcome, GripperKey::TwoFingerAdaptive).contains("wider than"));
+        let outcome =
+            PlanOutcome::failed("goal_in_collision", "", AlgorithmKey::Analytical.name(), 0);
+        assert!(advice(&outcome, GripperKey::TwoFingerAdaptive).contains("inside an obstacle"));
     }
 
     #[test]
