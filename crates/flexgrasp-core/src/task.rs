@@ -925,20 +925,16 @@ fn take_closure(
     mesh: &GraspMesh<'_>,
     options: &GraspOptions,
 ) -> Result<(), String> {
+    attempt.travels = closure.travels();
     let mut off = None;
     if !attempt.measure {
         let candidate = Contact::zip(&attempt.contacts, &attempt.normals);
         let reach = pad_reach_m(gripper, attempt.mode);
         off = off_contact(closure, pose, &candidate, &attempt.faces, reach);
-        attempt.measure = off.is_some();
-    }
-    attempt.travels = closure.travels();
-    if !attempt.measure {
-        // The candidate's grasp, which the pads cover: its contacts, normals and faces (those
-        // its width and quality are of), in the fingers' order. The closing model's own points
-        // are each pad's touching point nearest its patch's centre, which on a face larger than
-        // the pad can lie anywhere under it.
-        let candidate = Contact::zip(&attempt.contacts, &attempt.normals);
+        // Landed: the candidate's grasp, which the pads cover: its contacts, normals and faces
+        // (those its width and quality are of), in the fingers' order. The closing model's own
+        // points are each pad's touching point nearest its patch's centre, which on a face
+        // larger than the pad can lie anywhere under it.
         let order: Vec<usize> = closure
             .fingers
             .iter()
@@ -947,7 +943,7 @@ fn take_closure(
                 contact_of_finger(pose, &candidate, finger, pad.point.as_dvec3())
             })
             .collect();
-        if order.len() == closure.fingers.len() {
+        if off.is_none() && order.len() == closure.fingers.len() {
             attempt.contacts = order.iter().map(|&k| attempt.contacts[k]).collect();
             attempt.normals = order.iter().map(|&k| attempt.normals[k]).collect();
             attempt.faces = order.iter().map(|&k| attempt.faces[k]).collect();
